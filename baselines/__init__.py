@@ -1,0 +1,1 @@
+"""Runners that reproduce the thesis tables and compare policies."""
