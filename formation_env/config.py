@@ -1,0 +1,401 @@
+"""Configuration of the formation environment: frozen, keyword-only, validated dataclasses.
+
+Every tunable lives here. Invalid values raise ``ValueError`` at construction, naming
+the field, what is allowed and what was given. Build a config with
+``FormationConfig(**fields)`` or let :func:`formation_env.parallel_env` do it from
+keyword overrides (``dataclasses.replace``, so a misspelt keyword fails loudly).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation_env.formations import SHAPES, formation_slots
+from formation_env.profiles import PROFILES
+from formation_env.world import MAPS, WorldMap, load_map
+
+__all__ = [
+    "CommConfig",
+    "FormationConfig",
+    "MotionNoise",
+    "RewardConfig",
+    "RobotConfig",
+    "SensorNoise",
+    "SonarConfig",
+]
+
+LEADER_INFO = ("measured", "communicated")
+
+
+def _positive(obj: object, *names: str, allow_zero: bool = False) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = ok and (value >= 0 if allow_zero else value > 0)
+        if not ok:
+            rel = ">= 0" if allow_zero else "> 0"
+            raise ValueError(
+                f"{type(obj).__name__}.{name} must be a finite number {rel}, got {value!r}"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotConfig:
+    """Pioneer 3-AT limits and body (SPEC §2)."""
+
+    v_max: float = 0.6  # [m/s]
+    w_max: float = 0.75  # [rad/s]
+    a_max: float = 0.3  # [m/s²]
+    alpha_max: float = 0.8  # [rad/s²]
+    radius: float = 0.30  # collision radius [m]
+    length: float = 0.50  # body length, for drawing [m]
+    width: float = 0.49  # body width, for drawing [m]
+
+    def __post_init__(self) -> None:
+        _positive(self, "v_max", "w_max", "a_max", "alpha_max", "radius", "length", "width")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SonarConfig:
+    """The 16-sonar ring (SPEC §2): cones sampled by rays, nearest hit wins."""
+
+    cone_width: float = math.radians(15.0)  # full width [rad]
+    rays_per_cone: int = 3
+    min_range: float = 0.15  # [m]
+    max_range: float = 7.0  # [m], also "no echo"
+
+    def __post_init__(self) -> None:
+        _positive(self, "min_range", "max_range")
+        _positive(self, "cone_width", allow_zero=True)
+        if not isinstance(self.rays_per_cone, int) or self.rays_per_cone < 1:
+            raise ValueError(
+                f"SonarConfig.rays_per_cone must be an int >= 1, got {self.rays_per_cone!r}"
+            )
+        if self.max_range <= self.min_range:
+            raise ValueError(
+                f"SonarConfig.max_range must be > min_range [m], got {self.max_range!r}"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotionNoise:
+    """Wheel slip: Gaussian noise on the applied (v, ω)."""
+
+    v_std: float = 0.01  # [m/s]
+    w_std: float = math.radians(0.5)  # [rad/s]
+
+    def __post_init__(self) -> None:
+        _positive(self, "v_std", "w_std", allow_zero=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """Sensor noise (SPEC §2): sonar, leader measurement (Sec. 4.3), own pose."""
+
+    sonar_std: float = 0.01  # [m], plus sonar_rel_std of the range
+    sonar_rel_std: float = 0.01  # [-]
+    range_std: float = 0.1  # leader range [m]
+    bearing_std: float = math.radians(5.0)  # [rad]
+    orientation_std: float = math.radians(5.0)  # relative orientation [rad]
+    pose_xy_std: float = 0.02  # own position [m]
+    pose_theta_std: float = math.radians(1.0)  # own heading [rad]
+
+    def __post_init__(self) -> None:
+        _positive(self, *(f.name for f in fields(self)), allow_zero=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CommConfig:
+    """Broadcast channel of ``leader_info="communicated"`` (thesis Sec. 1.2.4).
+
+    Each follower receives its leader's (x, y, θ, v, ω, a, α) ``delay`` steps late; a
+    message is lost with probability ``dropout`` (the follower keeps the last one it got);
+    every received component gets Gaussian noise.
+    """
+
+    delay: int = 0  # [steps]
+    dropout: float = 0.0  # probability in [0, 1)
+    pos_std: float = 0.0  # [m]
+    theta_std: float = 0.0  # [rad]
+    v_std: float = 0.0  # [m/s]
+    w_std: float = 0.0  # [rad/s]
+    acc_std: float = 0.0  # on a [m/s²] and α [rad/s²]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.delay, int) or isinstance(self.delay, bool) or self.delay < 0:
+            raise ValueError(f"CommConfig.delay must be an int >= 0 [steps], got {self.delay!r}")
+        if not (isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0):
+            raise ValueError(f"CommConfig.dropout must be in [0, 1), got {self.dropout!r}")
+        _positive(self, "pos_std", "theta_std", "v_std", "w_std", "acc_std", allow_zero=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RewardConfig:
+    """Reward weights. Per step and agent (followers)::
+
+        r = −(w_d e_d² + w_beta e_β² + w_theta e_θ²) − w_collision·[in contact]
+            − w_rate ‖a_t − a_{t−1}‖²
+
+    with e in [m, rad] and a the normalized action. A learning leader gets
+    ``w_progress`` × (metres gained toward the goal this step) minus the same collision
+    and rate terms, and ``goal_bonus`` on reaching the goal.
+    """
+
+    w_d: float = 1.0
+    w_beta: float = 0.25
+    w_theta: float = 0.05
+    w_collision: float = 1.0
+    w_rate: float = 0.01
+    w_progress: float = 1.0
+    goal_bonus: float = 10.0
+
+    def __post_init__(self) -> None:
+        _positive(self, *(f.name for f in fields(self)), allow_zero=True)
+
+
+def _leader_name(leader: object) -> str:
+    return leader if isinstance(leader, str) else getattr(leader, "__name__", type(leader).__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FormationConfig:
+    """Everything that defines a formation scenario.
+
+    Attributes:
+        scenario: Map name, one of ``open``, ``obstacles``, ``corridor``, ``office``.
+        formation: A shape name (``table3_1``, ``line``, ``column``, ``wedge``,
+            ``diamond``, ``triangle``), a sequence of ``(d, beta)`` or
+            ``(d, beta, theta)`` slots [m, rad], or None for the map's default.
+        n_followers: Number of followers; None: 5 for a shape name (at most 5 for
+            ``table3_1``), the slot count for a list.
+        spacing: Grid spacing of the generated shapes [m].
+        leader_ids: Leader of each follower for hierarchies (Sec. 2.2.4): 0 is the
+            leader robot, k is ``follower_{k-1}``; None: everyone follows the leader.
+        leader: A profile name (``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix``,
+            ``random``, ``route``, ``stop``), ``"agent"`` (the leader learns as
+            ``leader_0``), a batched callable ``(leader_state (B, 5), t (B,)) -> (v, omega)``,
+            or None for the map's default.
+        leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
+            broadcast leader state, see :class:`CommConfig`).
+        dt: Control period [s].
+        max_cycles: Steps per episode before truncation.
+        warmup_steps: Steps at v = 0.3 m/s, ω = 0.05 rad/s before the leader's profile
+            starts (the thesis's t_p phase); profile time t counts from its end.
+        motion_noise: :class:`MotionNoise`, True for the defaults, False for none.
+        sensor_noise: :class:`SensorNoise`, True for the defaults, False for none.
+        spawn_xy_std: Std of the followers' start offset from their slots [m].
+        spawn_theta_std: Std of the followers' start heading offset [rad].
+        spawn_max_tries: Draws allowed to place the robots without overlap.
+        goal_radius: The leader reaches the goal within this distance [m].
+        terminate_on_collision: End the episode when any robot collides.
+        expert: Name of an expert policy (see ``controllers.expert_policy``) whose
+            action is put in ``infos[agent]["expert_action"]``; None for none.
+        robot, sonar, comm, reward: Sub-configs.
+    """
+
+    scenario: str = "open"
+    formation: str | Sequence[Sequence[float]] | None = None
+    n_followers: int | None = None
+    spacing: float = 1.0  # [m]
+    leader_ids: Sequence[int] | None = None
+    leader: str | Callable[..., Any] | None = None
+    leader_info: str = "measured"
+    dt: float = 0.1  # [s]
+    max_cycles: int = 1000
+    warmup_steps: int = 0
+    motion_noise: MotionNoise | bool = True
+    sensor_noise: SensorNoise | bool = True
+    spawn_xy_std: float = 0.3  # [m]
+    spawn_theta_std: float = 0.2  # [rad]
+    spawn_max_tries: int = 200
+    goal_radius: float = 0.5  # [m]
+    terminate_on_collision: bool = False
+    expert: str | None = None
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    sonar: SonarConfig = field(default_factory=SonarConfig)
+    comm: CommConfig = field(default_factory=CommConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in MAPS:
+            raise ValueError(f"FormationConfig.scenario must be one of {MAPS}, got {self.scenario!r}")
+        if self.leader_info not in LEADER_INFO:
+            raise ValueError(
+                f"FormationConfig.leader_info must be one of {LEADER_INFO}, got {self.leader_info!r}"
+            )
+        leader = self.leader
+        if isinstance(leader, str):
+            if leader not in (*PROFILES, "agent"):
+                raise ValueError(
+                    f"FormationConfig.leader must be one of {(*PROFILES, 'agent')} or a callable, "
+                    f"got {leader!r}"
+                )
+        elif leader is not None and not callable(leader):
+            raise ValueError(
+                f"FormationConfig.leader must be a profile name, 'agent' or a callable, got {leader!r}"
+            )
+        _positive(self, "dt", "spacing", "goal_radius")
+        _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
+        for name in ("max_cycles", "spawn_max_tries"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"FormationConfig.{name} must be an int >= 1, got {value!r}")
+        if not isinstance(self.warmup_steps, int) or self.warmup_steps < 0:
+            raise ValueError(
+                f"FormationConfig.warmup_steps must be an int >= 0, got {self.warmup_steps!r}"
+            )
+        if self.n_followers is not None and (
+            not isinstance(self.n_followers, int)
+            or isinstance(self.n_followers, bool)
+            or self.n_followers < 1
+        ):
+            raise ValueError(
+                f"FormationConfig.n_followers must be an int >= 1 or None, got {self.n_followers!r}"
+            )
+        for name, cls in (("motion_noise", MotionNoise), ("sensor_noise", SensorNoise)):
+            if not isinstance(getattr(self, name), (bool, cls)):
+                raise ValueError(
+                    f"FormationConfig.{name} must be a bool or a {cls.__name__}, "
+                    f"got {getattr(self, name)!r}"
+                )
+        for name, cls in (("robot", RobotConfig), ("sonar", SonarConfig), ("comm", CommConfig),
+                          ("reward", RewardConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(
+                    f"FormationConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}"
+                )
+        if self.expert is not None and not isinstance(self.expert, str):
+            raise ValueError(f"FormationConfig.expert must be a name or None, got {self.expert!r}")
+        slots = self.slots  # validates formation and n_followers
+        self._check_slots(slots)
+        self._check_leader_ids(len(slots))
+
+    # ------------------------------------------------------------------ derived
+    @cached_property
+    def world(self) -> WorldMap:
+        """The scenario's map."""
+        return load_map(self.scenario)
+
+    @property
+    def leader_policy(self) -> str | Callable[..., Any]:
+        """The leader policy in force (the map's default when ``leader`` is None)."""
+        return self.leader if self.leader is not None else self.world.default_leader
+
+    @property
+    def leader_learns(self) -> bool:
+        """True when the leader is the learning agent ``leader_0``."""
+        return self.leader_policy == "agent"
+
+    @cached_property
+    def slots(self) -> NDArray[np.float64]:
+        """Desired slots ``(d^d, β^d, θ^d)`` of every follower, shape (N, 3)."""
+        formation = self.formation if self.formation is not None else self.world.default_formation
+        if isinstance(formation, str):
+            if formation not in SHAPES:
+                raise ValueError(
+                    f"FormationConfig.formation must be one of {SHAPES} or a list of (d, beta) "
+                    f"slots, got {formation!r}"
+                )
+            n = 5 if self.n_followers is None else self.n_followers
+            return formation_slots(formation, n, self.spacing)
+        try:
+            arr = np.array(formation, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.empty(0)
+        if arr.ndim != 2 or arr.shape[1] not in (2, 3) or len(arr) == 0:
+            raise ValueError(
+                "FormationConfig.formation must be a shape name or a non-empty list of (d, beta) "
+                f"or (d, beta, theta) slots, got {formation!r}"
+            )
+        if self.n_followers is not None and self.n_followers != len(arr):
+            raise ValueError(
+                f"FormationConfig.n_followers must equal the number of slots ({len(arr)}) "
+                f"when formation is a list, got {self.n_followers!r}"
+            )
+        if arr.shape[1] == 2:
+            arr = np.concatenate([arr, np.zeros((len(arr), 1))], axis=1)
+        return arr
+
+    @property
+    def n_robots(self) -> int:
+        """Leader plus followers."""
+        return len(self.slots) + 1
+
+    @property
+    def leader_index(self) -> NDArray[np.int64]:
+        """Robot index (0 = leader) of each follower's leader, shape (N,)."""
+        n = len(self.slots)
+        return np.zeros(n, dtype=np.int64) if self.leader_ids is None else np.asarray(
+            self.leader_ids, dtype=np.int64
+        )
+
+    @property
+    def motion(self) -> MotionNoise:
+        """Motion noise in force (zeros when switched off)."""
+        m = self.motion_noise
+        return m if isinstance(m, MotionNoise) else MotionNoise() if m else MotionNoise(v_std=0.0, w_std=0.0)
+
+    @property
+    def sensor(self) -> SensorNoise:
+        """Sensor noise in force (zeros when switched off)."""
+        s = self.sensor_noise
+        if isinstance(s, SensorNoise):
+            return s
+        if s:
+            return SensorNoise()
+        return SensorNoise(**{f.name: 0.0 for f in fields(SensorNoise)})
+
+    def describe(self) -> str:
+        """One line naming the scenario, for logs and plots."""
+        return (
+            f"{self.scenario}/{self.formation or self.world.default_formation}"
+            f"/{_leader_name(self.leader_policy)}/{len(self.slots)} followers"
+        )
+
+    # ------------------------------------------------------------------ checks
+    def _check_slots(self, slots: NDArray) -> None:
+        if not np.all(np.isfinite(slots)) or np.any(slots[:, 0] <= 0):
+            raise ValueError(
+                f"FormationConfig.formation slots need finite values and d > 0 [m], got {slots.tolist()}"
+            )
+        if self.leader_ids is not None:
+            return  # slots of a hierarchy are relative to different leaders
+        xy = np.stack([slots[:, 0] * np.cos(slots[:, 1]), slots[:, 0] * np.sin(slots[:, 1])], -1)
+        pts = np.concatenate([np.zeros((1, 2)), xy])
+        gap = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(gap, np.inf)
+        min_gap = 2 * self.robot.radius
+        if gap.min() < min_gap:
+            i, j = np.unravel_index(np.argmin(gap), gap.shape)
+            raise ValueError(
+                f"FormationConfig.formation has overlapping slots: robots {i} and {j} would be "
+                f"{gap[i, j]:.3f} m apart, at least {min_gap:.2f} m (2 x robot radius) is needed"
+            )
+
+    def _check_leader_ids(self, n: int) -> None:
+        if self.leader_ids is None:
+            return
+        ids = list(self.leader_ids)
+        if len(ids) != n or not all(isinstance(i, (int, np.integer)) for i in ids):
+            raise ValueError(
+                f"FormationConfig.leader_ids must be {n} ints (one per follower), got {self.leader_ids!r}"
+            )
+        for k, lid in enumerate(ids):
+            # a follower's leader must come before it, so the hierarchy is a tree rooted at 0
+            if not 0 <= lid <= k:
+                raise ValueError(
+                    f"FormationConfig.leader_ids[{k}] must be in [0, {k}] (0 = leader, j = "
+                    f"follower_{{j-1}}, earlier followers only), got {lid!r}"
+                )
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names accepted as keyword overrides."""
+        return tuple(f.name for f in fields(cls))

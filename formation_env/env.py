@@ -1,0 +1,329 @@
+"""The PettingZoo ``ParallelEnv`` of leader-follower formation control.
+
+See :class:`FormationEnv` for the user manual.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from formation_env.config import FormationConfig
+from formation_env.sim import Simulator
+
+__all__ = ["FormationEnv", "make_config", "validate_actions"]
+
+_TRAIL = 400  # trail points kept per robot for rendering
+
+
+def make_config(config: FormationConfig | None, overrides: Mapping[str, Any]) -> FormationConfig:
+    """Apply keyword overrides to a config (``dataclasses.replace``: unknown keys fail).
+
+    Raises:
+        ValueError: an override is not a field of :class:`FormationConfig`.
+    """
+    base = FormationConfig() if config is None else config
+    if not isinstance(base, FormationConfig):
+        raise ValueError(f"config must be a FormationConfig or None, got {type(base).__name__}")
+    unknown = sorted(set(overrides) - set(FormationConfig.field_names()))
+    if unknown:
+        raise ValueError(
+            f"unknown config field(s) {unknown}; FormationConfig fields are "
+            f"{list(FormationConfig.field_names())}"
+        )
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+def validate_actions(actions: NDArray, names: list[str]) -> NDArray:
+    """Check and clip a batch of normalized actions, shape (..., A, 2).
+
+    Finite actions outside [-1, 1] are clipped; NaN or inf raise ``ValueError`` naming
+    the agent (``names[a]``).
+    """
+    bad = ~np.isfinite(actions)
+    if bad.any():
+        a = int(np.argwhere(bad)[0][-2])
+        raise ValueError(f"action of agent {names[a]!r} is not finite: {actions[..., a, :].tolist()}")
+    return np.clip(actions, -1.0, 1.0)
+
+
+class FormationEnv(ParallelEnv):
+    """Leader-follower formation control of Pioneer 3-AT robots (PettingZoo Parallel API).
+
+    ## Description
+    One leader and N followers, unicycles with the P3AT's limits (|v| ≤ 0.6 m/s,
+    |ω| ≤ 0.75 rad/s, |a| ≤ 0.3 m/s², |α| ≤ 0.8 rad/s²), in a map of circular obstacles
+    and walls. Each follower should hold its slot (d^d, β^d, θ^d) relative to its
+    leader using its 16 sonars, a noisy range/bearing/orientation measurement of the
+    leader (visible within 7 m unless a wall is in between) and its own noisy pose.
+    The leader follows a velocity profile, a waypoint route, a callable, or learns.
+
+    ## Agents
+    ``follower_0 … follower_{N-1}``, plus ``leader_0`` first when ``leader="agent"``.
+    No agent leaves before the episode ends.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: ``(v / v_max, ω / ω_max)``. Finite values outside
+    [-1, 1] are clipped; the command is then scaled to keep its curvature and
+    rate-limited by the acceleration limits. NaN/inf raise ``ValueError`` naming the agent.
+
+    ## Observation Space
+    One float32 ``Box`` shared by all agents; fields by name in ``env.obs_layout``:
+
+    | field | size | content | unit |
+    |---|---|---|---|
+    | ``sonar`` | 16 | sonar ranges, [0.15, 7], 7 = no echo | m |
+    | ``leader_measurement`` | 3 | range, bearing in own frame, θ_l − θ_f (0 if not visible) | m, rad, rad |
+    | ``leader_visible`` | 1 | 1 if the leader is within 7 m and not behind a wall | – |
+    | ``pose`` | 3 | own measured x, y, θ | m, m, rad |
+    | ``velocity`` | 2 | own applied v, ω | m/s, rad/s |
+    | ``slot`` | 3 | own desired d^d, β^d, θ^d (zeros for ``leader_0``) | m, rad, rad |
+    | ``goal`` | 2 | range and bearing to the map's goal (zeros if none) | m, rad |
+    | ``leader_state`` | 7 | (``leader_info="communicated"``) received x, y, θ, v, ω, a, α of own leader | SI |
+
+    ## Rewards
+    See :class:`formation_env.config.RewardConfig`: the negative weighted squared
+    formation error, a collision penalty and a control-rate penalty per follower.
+
+    ## Episode End
+    All agents end together: truncation after ``max_cycles`` steps; termination when the
+    leader reaches the map's goal, or on any new collision with
+    ``terminate_on_collision=True``. Stepping after the end raises ``RuntimeError``
+    asking for ``reset()``.
+
+    ## Infos
+    ``infos[agent]`` holds ground truth: ``pose`` (x, y, θ), ``velocity`` (v, ω),
+    ``leader_state`` (x, y, θ, v, ω of its leader), ``formation_error``
+    (e_d, e_β, e_θ), ``collisions`` (contact onsets this episode), ``leader_visible``,
+    ``goal_reached``; with ``expert=...`` also ``expert_action``. Every step returns
+    fresh arrays and dicts.
+
+    ## Arguments
+    ``FormationEnv(config=None, *, render_mode=None, **overrides)``; see
+    :class:`formation_env.config.FormationConfig` for every field.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {
+        "name": "formation_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        config: FormationConfig | None = None,
+        *,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        self.config = make_config(config, overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.sim = Simulator(self.config, 1)
+        n = self.sim.N
+        followers = [f"follower_{k}" for k in range(n)]
+        self.possible_agents = (["leader_0"] if self.sim.leader_learns else []) + followers
+        self.agents: list[str] = []
+        self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
+        self.obs_layout: dict[str, slice] = dict(self.sim.layout)
+        self._obs_space = _observation_space(self.sim)
+        self._act_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.state_space = gymnasium.spaces.Box(
+            -np.inf, np.inf, (self.sim.R * 5,), np.float32
+        )
+        self._done = True
+        self._expert: Any = None
+        self._renderer: Any = None
+        self._trails: list[list[NDArray]] = []
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        self._check_agent(agent)
+        return self._obs_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        self._check_agent(agent)
+        return self._act_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.agent_name_mapping:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray], dict[str, dict[str, Any]]]:
+        self.sim.reset(seeds=[seed])
+        self.agents = list(self.possible_agents)
+        self._done = False
+        self._trails = [[p.copy()] for p in self.sim.pose[0, :, :2]]
+        obs = self._obs_dict(self.sim.observations()[0])
+        return obs, self._infos(obs)
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[
+        dict[str, NDArray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict]
+    ]:
+        if self._done:
+            raise RuntimeError("the episode has ended (or never started): call reset() first")
+        batch = np.zeros((1, len(self.possible_agents), 2))
+        for agent, act in actions.items():
+            if agent not in self.agent_name_mapping:
+                raise ValueError(f"unknown agent {agent!r} in actions; agents are {self.agents}")
+            arr = np.asarray(act, dtype=np.float64)
+            if arr.shape != (2,):
+                raise ValueError(
+                    f"action of agent {agent!r} must have shape (2,), got shape {arr.shape}"
+                )
+            batch[0, self.agent_name_mapping[agent]] = arr
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions missing for agents {missing}")
+        batch = validate_actions(batch, self.possible_agents)
+        res = self.sim.step(batch)
+        obs = self._obs_dict(res.obs[0])
+        rewards = {a: float(res.rewards[0, i]) for i, a in enumerate(self.possible_agents)}
+        term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
+        terminations = {a: term for a in self.possible_agents}
+        truncations = {a: trunc for a in self.possible_agents}
+        infos = self._infos(obs)
+        for trail, p in zip(self._trails, self.sim.pose[0, :, :2]):
+            trail.append(p.copy())
+            del trail[:-_TRAIL]
+        if term or trunc:
+            self._done = True
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _obs_dict(self, rows: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
+        return {a: rows[i].copy() for i, a in enumerate(self.possible_agents)}
+
+    def _infos(self, obs: Mapping[str, NDArray]) -> dict[str, dict[str, Any]]:
+        truth = self.sim.truth()
+        goal = bool(self.sim.goal_reached[0])
+        infos = {
+            a: {
+                "pose": truth["pose"][0, i],
+                "velocity": truth["velocity"][0, i],
+                "leader_state": truth["leader_state"][0, i],
+                "formation_error": truth["formation_error"][0, i],
+                "collisions": int(truth["collisions"][0, i]),
+                "leader_visible": bool(truth["leader_visible"][0, i]),
+                "goal_reached": goal,
+            }
+            for i, a in enumerate(self.possible_agents)
+        }
+        if self.config.expert is not None:
+            expert_actions = self.expert(obs)
+            for a in self.possible_agents:
+                if a in expert_actions:
+                    infos[a]["expert_action"] = np.asarray(expert_actions[a], np.float32).copy()
+        return infos
+
+    @property
+    def expert(self) -> Any:
+        """The expert policy named by ``config.expert`` (built on first use)."""
+        if self._expert is None:
+            try:
+                from controllers import expert_policy
+            except ImportError as exc:  # pragma: no cover - ships in the same distribution
+                raise ImportError("config.expert needs the 'controllers' package: pip install formation-env") from exc
+            self._expert = expert_policy(self.config.expert, self)
+        return self._expert
+
+    def state(self) -> NDArray[np.float32]:
+        """Global state: x, y, θ, v, ω of every robot (leader first), shape (5 (N+1),)."""
+        return self.sim.state()[0]
+
+    # ------------------------------------------------------------------ render
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode to the env")
+            return None
+        from formation_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(
+                self.sim.world.bounds, mode=self.render_mode, fps=self.metadata["render_fps"]
+            )
+        return self._renderer.draw(**frame_arrays(self.sim, 0, self._trails))
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_expert"] = None
+        return state
+
+
+def frame_arrays(sim: Simulator, b: int, trails: list[list[NDArray]] | None = None) -> dict[str, Any]:
+    """What the renderer draws of world ``b``: robots, map, sonar cones and hits, slots."""
+    from formation_env.geometry import slot_position
+
+    pose = sim.pose[b]
+    c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
+    mount = sim.ray_xy[:: sim.config.sonar.rays_per_cone]  # one origin per cone
+    heading = sim.ray_angle.reshape(sim.n_sonars, -1).mean(axis=1)
+    ox = pose[:, None, 0] + c * mount[None, :, 0] - s * mount[None, :, 1]
+    oy = pose[:, None, 1] + s * mount[None, :, 0] + c * mount[None, :, 1]
+    ang = pose[:, 2:3] + heading[None, :]
+    rng = sim.sonar[b]
+    hits = np.stack([ox + rng * np.cos(ang), oy + rng * np.sin(ang)], axis=-1)
+    slots = slot_position(pose[sim.leader_index], sim.slots)
+    t = sim.step_count[b] * sim.config.dt
+    err = sim.formation_error()[b]
+    return {
+        "poses": pose,
+        "leader_mask": np.arange(sim.R) == 0,
+        "circles": sim.circles[b],
+        "segments": sim.segments,
+        "sonar_origins": np.stack([ox, oy], axis=-1),
+        "sonar_hits": hits,
+        "hit_mask": rng < sim.config.sonar.max_range,
+        "slots": slots,
+        "trails": [np.array(tr) for tr in trails] if trails else None,
+        "goal": sim.world.goal,
+        "text": f"t = {t:6.1f} s   mean |e_d| = {np.abs(err[:, 0]).mean():.3f} m   "
+        f"collisions = {int(sim.collisions[b].sum())}",
+    }
+
+
+def _observation_space(sim: Simulator) -> gymnasium.spaces.Box:
+    """The shared observation Box with per-field bounds."""
+    D = sim.obs_dim
+    low = np.full(D, -np.inf, dtype=np.float32)
+    high = np.full(D, np.inf, dtype=np.float32)
+    L, son = sim.layout, sim.config.sonar
+    low[L["sonar"]], high[L["sonar"]] = son.min_range, son.max_range
+    m = L["leader_measurement"].start
+    low[m], low[m + 1 : m + 3], high[m + 1 : m + 3] = 0.0, -np.pi, np.pi
+    low[L["leader_visible"]], high[L["leader_visible"]] = 0.0, 1.0
+    p = L["pose"].start
+    low[p + 2], high[p + 2] = -np.pi, np.pi
+    g = L["goal"].start
+    low[g], low[g + 1], high[g + 1] = 0.0, -np.pi, np.pi
+    s = L["slot"].start
+    low[s], low[s + 1 : s + 3], high[s + 1 : s + 3] = 0.0, -np.pi, np.pi
+    if "leader_state" in L:
+        q = L["leader_state"].start
+        low[q + 2], high[q + 2] = -np.pi, np.pi
+    return gymnasium.spaces.Box(low, high, (D,), np.float32)

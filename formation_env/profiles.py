@@ -1,0 +1,157 @@
+"""Leader policies: the SPEC §8 velocity profiles, a waypoint route, and user callables.
+
+Every leader policy is batched over worlds: called with the leader states
+``(B, 5)`` = ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s] and the profile time ``t``
+``(B,)`` [s] (counted from the end of the warm-up), it returns ``(v, ω)`` commands
+broadcastable to ``(B,)``. The commands then pass through the robot's velocity scaling
+and acceleration limits like any other.
+
+| name | v(t) [m/s] | ω(t) [rad/s] |
+|---|---|---|
+| ``vc_wc`` | 0.3 | 0.05 |
+| ``vd_wc`` | 0.3 + 0.1 sin(2πt/45) | 0.05 |
+| ``vc_wd`` | 0.3 | 0.08 sin(2πt/60) |
+| ``vd_wd`` | 0.3 + 0.1 sin(2πt/45) | 0.08 sin(2πt/60) + 0.03 sin(2πt/23) |
+| ``mix`` | 60 s each of the four above, in that order, repeating | |
+| ``random`` | seeded sum of three sines, 0.1 ≤ v ≤ 0.45 | \\|ω\\| ≤ 0.15 |
+| ``route`` | static-FL point control through the map's waypoints | |
+| ``stop`` | 0 | 0 |
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["PROFILES", "LeaderDriver", "profile_command"]
+
+#: Names accepted by ``FormationConfig.leader`` besides ``"agent"`` and callables.
+PROFILES: tuple[str, ...] = ("vc_wc", "vd_wc", "vc_wd", "vd_wd", "mix", "random", "route", "stop")
+#: Constant warm-up command (the thesis's t_p phase) [m/s, rad/s].
+WARMUP_COMMAND = (0.3, 0.05)
+_TAU = 2.0 * np.pi
+_MIX_ORDER = ("vc_wc", "vd_wc", "vc_wd", "vd_wd")
+_MIX_PERIOD = 60.0  # [s] per profile in "mix"
+
+
+def profile_command(name: str, t: NDArray) -> tuple[NDArray, NDArray]:
+    """Evaluate a deterministic velocity profile.
+
+    Args:
+        name: ``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix`` or ``stop``.
+        t: Profile time, shape (B,) [s].
+
+    Returns:
+        ``(v, omega)``, each shape (B,) [m/s, rad/s].
+    """
+    t = np.asarray(t, dtype=float)
+    if name == "mix":
+        seg = np.floor(t / _MIX_PERIOD).astype(np.int64) % len(_MIX_ORDER)
+        local = np.mod(t, _MIX_PERIOD)
+        v = np.empty_like(t)
+        w = np.empty_like(t)
+        for k, sub in enumerate(_MIX_ORDER):  # four profiles, not a loop over worlds
+            m = seg == k
+            v[m], w[m] = profile_command(sub, local[m])
+        return v, w
+    one = np.ones_like(t)
+    if name == "vc_wc":
+        return 0.3 * one, 0.05 * one
+    if name == "vd_wc":
+        return 0.3 + 0.1 * np.sin(_TAU * t / 45.0), 0.05 * one
+    if name == "vc_wd":
+        return 0.3 * one, 0.08 * np.sin(_TAU * t / 60.0)
+    if name == "vd_wd":
+        return (
+            0.3 + 0.1 * np.sin(_TAU * t / 45.0),
+            0.08 * np.sin(_TAU * t / 60.0) + 0.03 * np.sin(_TAU * t / 23.0),
+        )
+    if name == "stop":
+        return 0.0 * one, 0.0 * one
+    raise ValueError(f"profile must be one of {PROFILES}, got {name!r}")
+
+
+class LeaderDriver:
+    """The scripted leader of every world of a batch.
+
+    Holds the per-world state a policy needs (the random profile's coefficients, the
+    route's current waypoint) and resets it per world.
+
+    Args:
+        policy: A profile name or a batched callable ``(state (B, 5), t (B,)) -> (v, ω)``.
+        num_worlds: B.
+        route: Waypoints of the ``route`` policy, shape (W, 2) [m].
+        cruise: Cruise speed of the ``route`` policy [m/s].
+        offset: Offset of the controlled point ahead of the robot for ``route`` [m].
+        switch_radius: Distance at which ``route`` moves to the next waypoint [m].
+    """
+
+    def __init__(
+        self,
+        policy: str | Callable[..., Any],
+        num_worlds: int,
+        *,
+        route: NDArray | None = None,
+        cruise: float = 0.3,
+        offset: float = 0.3,
+        switch_radius: float = 0.5,
+    ) -> None:
+        self.policy = policy
+        self.route = np.zeros((0, 2)) if route is None else np.asarray(route, dtype=float)
+        if policy == "route" and len(self.route) == 0:
+            raise ValueError("FormationConfig.leader 'route' needs a map with a route; this map has none")
+        self.cruise, self.offset, self.switch_radius = cruise, offset, switch_radius
+        self.waypoint = np.zeros(num_worlds, dtype=np.int64)
+        # random profile: 3 sines each for v and ω: amplitude, period [s], phase
+        self.coef = np.zeros((num_worlds, 2, 3, 3))
+
+    def reset(self, ids: NDArray, rngs: list[np.random.Generator]) -> None:
+        """Reset the worlds ``ids`` (one generator each, from their episode seed)."""
+        self.waypoint[ids] = 0
+        if self.policy == "random":
+            for b, rng in zip(ids, rngs):  # at reset only, one draw per world
+                amp = rng.dirichlet(np.ones(3), size=2) * np.array([[0.15], [0.15]])
+                period = rng.uniform(20.0, 90.0, size=(2, 3))
+                phase = rng.uniform(0.0, _TAU, size=(2, 3))
+                self.coef[b] = np.stack([amp, period, phase], axis=-1)
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset(ids)
+
+    def __call__(self, state: NDArray, t: NDArray) -> tuple[NDArray, NDArray]:
+        """Commands of every world's leader, each shape (B,)."""
+        if callable(self.policy):
+            v, w = self.policy(state, t)
+            shape = t.shape
+            return np.broadcast_to(np.asarray(v, float), shape), np.broadcast_to(
+                np.asarray(w, float), shape
+            )
+        if self.policy == "random":
+            c = self.coef
+            s = np.sum(c[..., 0] * np.sin(_TAU * t[:, None, None] / c[..., 1] + c[..., 2]), -1)
+            # v: 0.275 ± 0.15 stays in [0.125, 0.425]; ω: |ω| ≤ 0.15
+            return 0.275 + s[:, 0], s[:, 1]
+        if self.policy == "route":
+            return self._route(state)
+        return profile_command(self.policy, t)  # type: ignore[arg-type]
+
+    def _route(self, state: NDArray) -> tuple[NDArray, NDArray]:
+        """Static feedback linearization of the offset point toward the waypoint (Eq. 2.8-2.9)."""
+        o = self.offset
+        x, y, th = state[:, 0], state[:, 1], state[:, 2]
+        last = len(self.route) - 1
+        wp = self.route[self.waypoint]
+        near = np.hypot(wp[:, 0] - x, wp[:, 1] - y) < self.switch_radius
+        self.waypoint = np.where(near & (self.waypoint < last), self.waypoint + 1, self.waypoint)
+        wp = self.route[self.waypoint]
+        px, py = x + o * np.cos(th), y + o * np.sin(th)
+        ux, uy = 0.5 * (wp[:, 0] - px), 0.5 * (wp[:, 1] - py)
+        speed = np.hypot(ux, uy)
+        k = np.minimum(1.0, self.cruise / np.maximum(speed, 1e-12))
+        ux, uy = ux * k, uy * k
+        v = ux * np.cos(th) + uy * np.sin(th)  # Eq. (2.9): [v, ω] = A(θ)⁻¹ u
+        w = (-ux * np.sin(th) + uy * np.cos(th)) / o
+        return v, w

@@ -1,0 +1,440 @@
+"""The batched simulator: B worlds × R robots stepped together (SPEC §2–3).
+
+One :class:`Simulator` serves the single env (B = 1) and :func:`formation_env.vector_env`
+alike; there is no second copy of the dynamics. Robot 0 of every world is the leader,
+robots 1..N the followers. State arrays are shaped ``(B, R, …)``.
+
+A step: commands → curvature-preserving scaling → acceleration limits → wheel-slip
+noise → exact arc integration → collision resolution (numba) → sensing: sonar ray
+casting (numba), the leader measurement with range limit and wall occlusion (numba),
+own-pose noise, the communication channel.
+
+Randomness: every world has its own episode seed (a ``SeedSequence``) that spawns the
+spawn, noise and leader-profile generators, so a world's trajectory depends only on its
+seed, never on B or on the other worlds. Gaussian noise is drawn per world in blocks of
+:data:`NOISE_BLOCK` steps (one generator call per world every 32 steps, not one per step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import ndtri
+
+from formation_env import kernels
+from formation_env.config import FormationConfig
+from formation_env.geometry import formation_errors
+from formation_env.kinematics import limit_acceleration, scale_velocity, unicycle_step, wrap_angle
+from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
+
+__all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
+
+#: Steps of Gaussian noise drawn per world and generator call.
+NOISE_BLOCK = 32
+_COLLISION_PASSES = 4
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one batched step produced (every array fresh, shapes per world)."""
+
+    obs: NDArray[np.float32]  # (B, A, D)
+    rewards: NDArray[np.float64]  # (B, A)
+    terminated: NDArray[np.bool_]  # (B,)
+    truncated: NDArray[np.bool_]  # (B,)
+
+
+class Simulator:
+    """B formation worlds stepped in one call.
+
+    Args:
+        config: The scenario.
+        num_worlds: B ≥ 1.
+
+    Attributes:
+        pose: True poses, shape (B, R, 3) [m, m, rad].
+        vel: Applied velocities (v, ω) after scaling and limits, shape (B, R, 2).
+        acc: Applied accelerations (a, α), shape (B, R, 2) [m/s², rad/s²].
+        circles: Obstacles per world, shape (B, K, 3).
+        step_count: Steps since each world's reset, shape (B,).
+        collisions: Collision events (contact onsets) this episode, shape (B, R).
+        contact: Robots in contact after this step's resolution, shape (B, R).
+        sonar: Last true sonar ranges, shape (B, R, 16) [m].
+        layout: Observation field → slice.
+    """
+
+    def __init__(self, config: FormationConfig, num_worlds: int = 1) -> None:
+        if not isinstance(num_worlds, int) or num_worlds < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_worlds!r}")
+        cfg = self.config = config
+        world = self.world = config.world
+        B = self.B = num_worlds
+        self.slots = config.slots  # (N, 3)
+        N = self.N = len(self.slots)
+        R = self.R = N + 1
+        self.leader_index = config.leader_index  # (N,)
+        self.leader_learns = config.leader_learns
+        self.agent_robots = np.arange(R) if self.leader_learns else np.arange(1, R)
+        self.A = len(self.agent_robots)
+        self.segments = np.ascontiguousarray(world.segments, dtype=np.float64)
+        self.circles = np.zeros((B, world.n_circles, 3))
+        self.circles[:] = world.circles if not world.random_circles else 0.0
+        self.ray_xy, self.ray_angle = kernels.sonar_rays(
+            kernels.P3AT_SONARS, cfg.sonar.cone_width, cfg.sonar.rays_per_cone
+        )
+        self.n_sonars = len(kernels.P3AT_SONARS)
+        self.communicated = cfg.leader_info == "communicated"
+        self.motion, self.sensor = cfg.motion, cfg.sensor
+        self.layout = self._make_layout()
+        self.obs_dim = max(s.stop for s in self.layout.values())
+        self.driver = None if self.leader_learns else LeaderDriver(
+            cfg.leader_policy, B, route=world.route
+        )
+        # noise channels of one step: (name, width); all standard normal
+        chans = [("motion", 2 * R), ("sonar", self.n_sonars * R), ("meas", 3 * N), ("pose", 3 * R)]
+        if self.communicated:
+            chans += [("comm", 7 * N), ("drop", N)]
+        self._noise_slices: dict[str, slice] = {}
+        start = 0
+        for name, width in chans:
+            self._noise_slices[name] = slice(start, start + width)
+            start += width
+        self._noise_buf = np.zeros((B, NOISE_BLOCK, start), dtype=np.float32)
+        self._noise_pos = np.full(B, NOISE_BLOCK, dtype=np.int64)
+        self._noise_rng: list[np.random.Generator | None] = [None] * B
+        self._drop_z = float(ndtri(cfg.comm.dropout)) if cfg.comm.dropout > 0 else -np.inf
+        # state
+        self.pose = np.zeros((B, R, 3))
+        self.vel = np.zeros((B, R, 2))
+        self.acc = np.zeros((B, R, 2))
+        self.step_count = np.zeros(B, dtype=np.int64)
+        self.collisions = np.zeros((B, R), dtype=np.int64)
+        self.contact = np.zeros((B, R), dtype=bool)
+        self.prev_action = np.zeros((B, self.A, 2))
+        self.sonar = np.full((B, R, self.n_sonars), cfg.sonar.max_range)
+        self.occluded = np.zeros((B, N), dtype=bool)
+        self.goal_reached = np.zeros(B, dtype=bool)
+        self._goal_dist = np.zeros(B)
+        self._hist = np.zeros((B, cfg.comm.delay + 1, R, 7))  # comm ring buffer of true states
+        self.received = np.zeros((B, N, 7))
+        self._meta: list[np.random.SeedSequence | None] = [None] * B
+        self._obs = np.zeros((B, self.A, self.obs_dim), dtype=np.float32)
+
+    # ------------------------------------------------------------------ layout
+    def _make_layout(self) -> dict[str, slice]:
+        fields_ = [
+            ("sonar", self.n_sonars),
+            ("leader_measurement", 3),
+            ("leader_visible", 1),
+            ("pose", 3),
+            ("velocity", 2),
+            ("slot", 3),
+            ("goal", 2),
+        ]
+        if self.communicated:
+            fields_.append(("leader_state", 7))
+        layout, start = {}, 0
+        for name, width in fields_:
+            layout[name] = slice(start, start + width)
+            start += width
+        return layout
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, ids: NDArray | None = None, seeds: list[int | None] | None = None) -> None:
+        """Start new episodes in the worlds ``ids`` (all by default).
+
+        Args:
+            ids: World indices, shape (k,).
+            seeds: One seed per world (None: continue that world's seed stream, or fresh
+                OS entropy on its first reset).
+
+        Raises:
+            ValueError: the robots could not be placed without overlap.
+        """
+        ids = np.arange(self.B) if ids is None else np.asarray(ids, dtype=np.int64)
+        seeds = [None] * len(ids) if seeds is None else list(seeds)
+        profile_rngs = []
+        for b, seed in zip(ids, seeds):  # reset only: one episode seed per world
+            if seed is not None or self._meta[b] is None:
+                self._meta[b] = np.random.SeedSequence(seed)
+            episode = self._meta[b].spawn(1)[0]  # type: ignore[union-attr]
+            spawn_ss, noise_ss, profile_ss = episode.spawn(3)
+            spawn_rng = np.random.default_rng(spawn_ss)
+            self._noise_rng[b] = np.random.default_rng(noise_ss)
+            self._noise_pos[b] = NOISE_BLOCK
+            profile_rngs.append(np.random.default_rng(profile_ss))
+            self.circles[b] = self.world.sample_circles(spawn_rng)
+            self.pose[b] = self._spawn(spawn_rng, self.circles[b])
+        self.vel[ids] = 0.0
+        self.acc[ids] = 0.0
+        self.step_count[ids] = 0
+        self.collisions[ids] = 0
+        self.contact[ids] = False
+        self.prev_action[ids] = 0.0
+        self.goal_reached[ids] = False
+        if self.driver is not None:
+            self.driver.reset(ids, profile_rngs)
+        self._hist[ids] = self._true_state()[ids, None]
+        self.received[ids] = self._true_state()[ids][:, self.leader_index]
+        self._goal_dist[ids] = self._distance_to_goal()[ids]
+        noise = self._take_noise(ids)
+        if self.communicated:
+            self._communicate(ids, noise, initial=True)
+        self._sense(ids, noise)
+
+    def _spawn(self, rng: np.random.Generator, circles: NDArray) -> NDArray:
+        """Poses of one world: the leader at the map's start, followers near their slots."""
+        cfg = self.config
+        r = cfg.robot.radius
+        pose = np.zeros((self.R, 3))
+        pose[0] = self.world.start
+        for k in range(self.N):  # reset only; each follower placed after its leader
+            lead = pose[self.leader_index[k]]
+            d, beta, _ = self.slots[k]
+            for _try in range(cfg.spawn_max_tries):
+                ang = lead[2] + beta
+                xy = lead[:2] + d * np.array([np.cos(ang), np.sin(ang)])
+                xy = xy + rng.normal(0.0, cfg.spawn_xy_std, 2)
+                th = wrap_angle(lead[2] + rng.normal(0.0, cfg.spawn_theta_std))
+                if self._free(xy, pose[: k + 1, :2], circles, r):
+                    pose[k + 1] = (xy[0], xy[1], th)
+                    break
+            else:
+                raise ValueError(
+                    f"could not place follower_{k} without overlap in scenario "
+                    f"{cfg.scenario!r} after spawn_max_tries={cfg.spawn_max_tries} draws: the "
+                    f"formation does not fit the map's start area; choose another formation, "
+                    f"fewer followers or a smaller spacing"
+                )
+        return pose
+
+    def _free(self, xy: NDArray, others: NDArray, circles: NDArray, r: float) -> bool:
+        """Whether a disc of radius r at xy clears robots, circles, walls and bounds."""
+        margin = 0.05
+        if len(others) and np.min(np.hypot(*(others - xy).T)) < 2 * r + margin:
+            return False
+        if len(circles) and np.any(np.hypot(*(circles[:, :2] - xy).T) < r + circles[:, 2] + margin):
+            return False
+        seg = self.segments
+        if len(seg):
+            p1, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
+            u = np.clip(np.sum((xy - p1) * e, 1) / np.maximum(np.sum(e * e, 1), 1e-12), 0, 1)
+            if np.min(np.hypot(*(p1 + u[:, None] * e - xy).T)) < r + margin:
+                return False
+        bounds = self.world.bounds
+        if bounds is not None:
+            xmin, xmax, ymin, ymax = bounds
+            if not (xmin + r <= xy[0] <= xmax - r and ymin + r <= xy[1] <= ymax - r):
+                return False
+        return True
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: NDArray) -> StepResult:
+        """Advance every world by one control period.
+
+        Args:
+            actions: Normalized commands in [-1, 1] (already validated and clipped),
+                shape (B, A, 2): ``(v / v_max, ω / ω_max)`` per agent.
+        """
+        cfg, rob = self.config, self.config.robot
+        dt = cfg.dt
+        cmd = np.empty((self.B, self.R, 2))
+        scale = np.array([rob.v_max, rob.w_max])
+        cmd[:, self.agent_robots] = actions * scale
+        if self.driver is not None:
+            t = (self.step_count - cfg.warmup_steps) * dt
+            v_l, w_l = self.driver(self._true_state()[:, 0, :5], t)
+            warm = self.step_count < cfg.warmup_steps
+            cmd[:, 0, 0] = np.where(warm, WARMUP_COMMAND[0], v_l)
+            cmd[:, 0, 1] = np.where(warm, WARMUP_COMMAND[1], w_l)
+            if not np.all(np.isfinite(cmd[:, 0])):
+                raise ValueError("the leader policy returned a non-finite (v, omega) command")
+        v_s, w_s = scale_velocity(cmd[..., 0], cmd[..., 1], rob.v_max, rob.w_max)
+        v, w = limit_acceleration(
+            self.vel[..., 0], self.vel[..., 1], v_s, w_s, rob.a_max, rob.alpha_max, dt
+        )
+        new_vel = np.stack([v, w], axis=-1)
+        self.acc = (new_vel - self.vel) / dt
+        self.vel = new_vel
+        all_ids = np.arange(self.B)
+        noise = self._take_noise(all_ids)
+        slip = noise[:, self._noise_slices["motion"]].reshape(self.B, self.R, 2)
+        v_eff = v + self.motion.v_std * slip[..., 0]
+        w_eff = w + self.motion.w_std * slip[..., 1]
+        self.pose = unicycle_step(self.pose, v_eff, w_eff, dt)
+        was_contact = self.contact.copy()
+        kernels.resolve_collisions(
+            self.pose, self.circles, self.segments, rob.radius, _COLLISION_PASSES, self.contact
+        )
+        self.collisions += self.contact & ~was_contact
+        self.step_count += 1
+        if self.communicated:
+            self._communicate(all_ids, noise, initial=False)
+        self._sense(all_ids, noise)
+        # rewards and episode ends
+        rw = cfg.reward
+        rate = np.sum((actions - self.prev_action) ** 2, axis=-1)
+        self.prev_action = actions.copy()
+        contact = self.contact[:, self.agent_robots].astype(float)
+        rewards = -rw.w_collision * contact - rw.w_rate * rate
+        err = self.formation_error()
+        fol = slice(1, None) if self.leader_learns else slice(None)
+        rewards[:, fol] -= rw.w_d * err[..., 0] ** 2 + rw.w_beta * err[..., 1] ** 2 + rw.w_theta * err[..., 2] ** 2
+        dist = self._distance_to_goal()
+        reached = dist < cfg.goal_radius if self.world.goal is not None else np.zeros(self.B, bool)
+        if self.leader_learns:
+            rewards[:, 0] += rw.w_progress * (self._goal_dist - dist) + rw.goal_bonus * reached
+        self._goal_dist = dist
+        self.goal_reached = reached
+        terminated = reached.copy()
+        if cfg.terminate_on_collision:
+            terminated |= np.any(self.contact & ~was_contact, axis=1)
+        truncated = self.step_count >= cfg.max_cycles
+        return StepResult(self._obs.copy(), rewards, terminated, truncated & ~terminated)
+
+    # ------------------------------------------------------------------ sensing
+    def _take_noise(self, ids: NDArray) -> NDArray:
+        """One step of standard-normal noise for each world in ``ids``, shape (k, C)."""
+        for b in ids[self._noise_pos[ids] >= NOISE_BLOCK]:  # once per NOISE_BLOCK steps
+            rng = self._noise_rng[b]
+            assert rng is not None  # every world is reset before it steps
+            rng.standard_normal(out=self._noise_buf[b], dtype=np.float32)
+            self._noise_pos[b] = 0
+        out = self._noise_buf[ids, self._noise_pos[ids]].astype(np.float64)
+        self._noise_pos[ids] += 1
+        return out
+
+    def _true_state(self) -> NDArray:
+        """``[x, y, θ, v, ω, a, α]`` of every robot, shape (B, R, 7)."""
+        return np.concatenate([self.pose, self.vel, self.acc], axis=-1)
+
+    def _distance_to_goal(self) -> NDArray:
+        goal = self.world.goal
+        if goal is None:
+            return np.zeros(self.B)
+        return np.hypot(goal[0] - self.pose[:, 0, 0], goal[1] - self.pose[:, 0, 1])
+
+    def _communicate(self, ids: NDArray, noise: NDArray, *, initial: bool) -> None:
+        """Broadcast channel: delayed, lossy, noisy copies of each follower's leader state."""
+        c = self.config.comm
+        true = self._true_state()[ids]
+        if initial:
+            self._hist[ids] = true[:, None]
+        else:
+            self._hist[ids] = np.concatenate([self._hist[ids, 1:], true[:, None]], axis=1)
+        sent = self._hist[ids, 0][:, self.leader_index]  # (k, N, 7), `delay` steps old
+        std = np.array([c.pos_std, c.pos_std, c.theta_std, c.v_std, c.w_std, c.acc_std, c.acc_std])
+        msg = sent + std * noise[:, self._noise_slices["comm"]].reshape(len(ids), self.N, 7)
+        msg[..., 2] = wrap_angle(msg[..., 2])
+        if initial:
+            self.received[ids] = msg
+        else:
+            lost = noise[:, self._noise_slices["drop"]] < self._drop_z  # P(lost) = dropout
+            self.received[ids] = np.where(lost[..., None], self.received[ids], msg)
+
+    def _sense(self, ids: NDArray, noise: NDArray) -> None:
+        """Sonar, leader measurement, own pose: write the observations of worlds ``ids``."""
+        cfg, sn = self.config, self.sensor
+        B, R, N = self.B, self.R, self.N
+        full = len(ids) == B
+        kernels.cast_sonar(
+            self.pose, self.ray_xy, self.ray_angle, cfg.sonar.rays_per_cone, self.circles,
+            self.segments, cfg.robot.radius, cfg.sonar.max_range, self.sonar,
+        )
+        kernels.leader_occluded(self.pose, self.leader_index, self.segments, self.occluded)
+        k = len(ids)
+        pose = self.pose[ids]
+        sonar = self.sonar[ids]
+        z = noise[:, self._noise_slices["sonar"]].reshape(k, R, self.n_sonars)
+        echo = sonar < cfg.sonar.max_range  # no echo reads max_range exactly
+        sonar = np.where(
+            echo,
+            np.clip(
+                sonar + (sn.sonar_std + sn.sonar_rel_std * sonar) * z,
+                cfg.sonar.min_range, cfg.sonar.max_range,
+            ),
+            sonar,
+        )
+        # leader measurement of each follower (Eq. 4.2): range, bearing in its frame, θ_l − θ_f
+        lead = pose[:, self.leader_index]
+        fol = pose[:, 1:]
+        dx, dy = lead[..., 0] - fol[..., 0], lead[..., 1] - fol[..., 1]
+        rng_true = np.hypot(dx, dy)
+        zm = noise[:, self._noise_slices["meas"]].reshape(k, N, 3)
+        meas = np.stack(
+            [
+                np.maximum(rng_true + sn.range_std * zm[..., 0], 0.0),
+                wrap_angle(np.arctan2(dy, dx) - fol[..., 2] + sn.bearing_std * zm[..., 1]),
+                wrap_angle(lead[..., 2] - fol[..., 2] + sn.orientation_std * zm[..., 2]),
+            ],
+            axis=-1,
+        )
+        visible = (rng_true <= cfg.sonar.max_range) & ~self.occluded[ids]
+        meas *= visible[..., None]
+        zp = noise[:, self._noise_slices["pose"]].reshape(k, R, 3)
+        measured = pose + zp * np.array([sn.pose_xy_std, sn.pose_xy_std, sn.pose_theta_std])
+        measured[..., 2] = wrap_angle(measured[..., 2])
+        L = self.layout
+        obs = np.zeros((k, R, self.obs_dim))
+        obs[..., L["sonar"]] = sonar
+        obs[:, 1:, L["leader_measurement"]] = meas
+        obs[:, 1:, L["leader_visible"]] = visible[..., None]
+        obs[..., L["pose"]] = measured
+        obs[..., L["velocity"]] = self.vel[ids]
+        obs[:, 1:, L["slot"]] = self.slots
+        goal = self.world.goal
+        if goal is not None:
+            gx, gy = goal[0] - measured[..., 0], goal[1] - measured[..., 1]
+            obs[..., L["goal"].start] = np.hypot(gx, gy)
+            obs[..., L["goal"].start + 1] = wrap_angle(np.arctan2(gy, gx) - measured[..., 2])
+        if self.communicated:
+            obs[:, 1:, L["leader_state"]] = self.received[ids]
+        if not np.all(np.isfinite(obs)):
+            raise FloatingPointError(
+                "the simulation produced a non-finite observation; this is a bug, please report it "
+                "with the config and seed"
+            )
+        rows = obs[:, self.agent_robots].astype(np.float32)
+        if full:
+            self._obs[:] = rows
+        else:
+            self._obs[ids] = rows
+
+    # ------------------------------------------------------------------ truth
+    def formation_error(self) -> NDArray:
+        """True ``(e_d, e_β, e_θ)`` of every follower, shape (B, N, 3) [m, rad, rad]."""
+        return formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
+
+    def observations(self) -> NDArray[np.float32]:
+        """A fresh copy of the current observations, shape (B, A, D)."""
+        return self._obs.copy()
+
+    def truth(self) -> dict[str, NDArray]:
+        """Ground truth per agent for ``infos`` (fresh arrays, leading shape (B, A))."""
+        st = self._true_state()
+        err = np.zeros((self.B, self.R, 3))
+        err[:, 1:] = self.formation_error()
+        leader_state = np.zeros((self.B, self.R, 5))
+        leader_state[:, 1:] = st[:, self.leader_index, :5]
+        visible = np.zeros((self.B, self.R), dtype=bool)
+        visible[:, 1:] = self._obs_visible()
+        a = self.agent_robots
+        return {
+            "pose": self.pose[:, a].copy(),
+            "velocity": self.vel[:, a].copy(),
+            "leader_state": leader_state[:, a],
+            "formation_error": err[:, a],
+            "collisions": self.collisions[:, a].copy(),
+            "leader_visible": visible[:, a],
+        }
+
+    def _obs_visible(self) -> NDArray[np.bool_]:
+        col = self.layout["leader_visible"].start
+        rows = self._obs[:, 1:, col] if self.leader_learns else self._obs[:, :, col]
+        return rows > 0.5
+
+    def state(self) -> NDArray[np.float32]:
+        """Global state: ``[x, y, θ, v, ω]`` of every robot, shape (B, R·5)."""
+        return np.concatenate([self.pose, self.vel], axis=-1).reshape(self.B, -1).astype(np.float32)
