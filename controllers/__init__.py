@@ -1,1 +1,70 @@
-"""Expert controllers of the thesis: formation keeping (Ch. 3) and the DES supervisor (Ch. 5)."""
+"""Expert controllers of the thesis: formation keeping (Ch. 3) and the DES supervisor (Ch. 5).
+
+Formation-keeping controllers (each a small class with a frozen gains dataclass,
+``reset()`` and ``__call__(state, dt) -> (v, omega)``, batched over leading axes):
+
+========================  ======================================  ==============
+name                      class                                   thesis
+========================  ======================================  ==============
+``approx_linearization``  :class:`ApproxLinearization`            Eq. 3.12
+``lyapunov``              :class:`Lyapunov`                       Eq. 3.14
+``static_fl``             :class:`StaticFL`                       Eq. 3.16–3.18
+``dynamic_fl``            :class:`DynamicFL`                      Eq. 3.19–3.23
+``hybrid``                :class:`ThesisHybrid`                   Ch. 4 intro
+``blended_hybrid``        :class:`BlendedHybrid`                  this project
+========================  ======================================  ==============
+"""
+
+from __future__ import annotations
+
+from controllers.approx_linearization import ApproxLinearization, ApproxLinearizationGains
+from controllers.dynamic_fl import DynamicFL, DynamicFLGains
+from controllers.feedforward import (
+    FeedForward,
+    achievable_heading,
+    achievable_orientation_error,
+    feedforward,
+)
+from controllers.hybrid import BlendedHybrid, BlendedHybridGains, ThesisHybrid, ThesisHybridGains
+from controllers.lyapunov import Lyapunov, LyapunovGains
+from controllers.posture import PostureGains, posture_command
+from controllers.state import P3AT_LIMITS, PairState, RobotLimits, pair_state
+from controllers.static_fl import StaticFL, StaticFLGains
+from controllers.tracking import tracking_errors
+
+#: Controller classes by name.
+CONTROLLERS = {
+    "approx_linearization": ApproxLinearization,
+    "lyapunov": Lyapunov,
+    "static_fl": StaticFL,
+    "dynamic_fl": DynamicFL,
+    "hybrid": ThesisHybrid,
+    "blended_hybrid": BlendedHybrid,
+}
+
+__all__ = [
+    "CONTROLLERS",
+    "P3AT_LIMITS",
+    "ApproxLinearization",
+    "ApproxLinearizationGains",
+    "BlendedHybrid",
+    "BlendedHybridGains",
+    "DynamicFL",
+    "DynamicFLGains",
+    "FeedForward",
+    "Lyapunov",
+    "LyapunovGains",
+    "PairState",
+    "PostureGains",
+    "RobotLimits",
+    "StaticFL",
+    "StaticFLGains",
+    "ThesisHybrid",
+    "ThesisHybridGains",
+    "achievable_heading",
+    "achievable_orientation_error",
+    "feedforward",
+    "pair_state",
+    "posture_command",
+    "tracking_errors",
+]

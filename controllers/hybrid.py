@@ -1,0 +1,207 @@
+"""Hybrids of static and dynamic feedback linearization (thesis Ch. 4 intro, Sec. 6.3).
+
+:class:`ThesisHybrid` is the thesis's switch: static FL (controller 3) while the
+follower's speed is below ``v_threshold``, dynamic FL (controller 4) otherwise. The
+thesis names its weaknesses (Sec. 6.3): no constant threshold suits every
+acceleration, and the command jumps at the switch — the two laws even converge
+different points (controller 3 the offset point, controller 4 the origin), so a switch
+moves the target by o.
+
+:class:`BlendedHybrid` is this project's replacement. Three changes:
+
+1. *One target.* Its static part uses ``origin_on_slot`` (:mod:`controllers.static_fl`),
+   so both laws put the origin on the slot and agree in steady motion.
+2. *A blend, not a switch.* ``u = (1 − w) u_static + w u_dynamic`` with a C¹
+   smoothstep weight ``w(s)``, so the command is continuous in the state.
+3. *An acceleration-aware, look-ahead speed.* ``s = min(|ξ|, |ξ + a_s τ|)`` with the
+   dynamic law's own acceleration a_s over a horizon τ: a follower braking toward
+   ξ = 0 hands over to the static law *before* the singularity, not after. The blend
+   band ``[s_lo, s_lo + a_max τ_band]`` is set by how fast the robot can change speed
+   rather than by a hand-picked speed.
+
+Both keep the dynamic extension ξ synchronized with the commanded speed, so a hand-over
+to the dynamic law starts from the speed the robot actually has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.dynamic_fl import DynamicFLGains, dynamic_fl_accel, reset_singular
+from controllers.state import PairState
+from controllers.static_fl import StaticFLGains, static_fl_command
+from formation_env.kinematics import scale_velocity
+
+__all__ = ["BlendedHybrid", "BlendedHybridGains", "ThesisHybrid", "ThesisHybridGains"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ThesisHybridGains:
+    """Gains of the thesis's hybrid.
+
+    Attributes:
+        static: Controller 3's gains.
+        dynamic: Controller 4's gains.
+        v_threshold: Switching speed [m/s] (the thesis: "an arbitrary small value").
+    """
+
+    static: StaticFLGains = field(default_factory=StaticFLGains)
+    dynamic: DynamicFLGains = field(default_factory=DynamicFLGains)
+    v_threshold: float = 0.05  # [m/s]
+
+    def __post_init__(self) -> None:
+        if not self.v_threshold > self.dynamic.v_lower:
+            raise ValueError(
+                "ThesisHybridGains.v_threshold must be > dynamic.v_lower [m/s], "
+                f"got {self.v_threshold!r}"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class BlendedHybridGains:
+    """Gains of the blended hybrid.
+
+    Attributes:
+        static: Static part's gains (``origin_on_slot`` defaults to True here).
+        dynamic: Dynamic part's gains.
+        horizon: Look-ahead τ of the speed that drives the blend [s].
+        band_time: Width of the blend band in time at a_max, τ_band [s].
+        s_lo: Speed below which the static law acts alone [m/s]; at least 2 v_lower.
+    """
+
+    static: StaticFLGains = field(default_factory=lambda: StaticFLGains(origin_on_slot=True))
+    dynamic: DynamicFLGains = field(default_factory=DynamicFLGains)
+    horizon: float = 0.5  # [s]
+    band_time: float = 0.3  # [s]
+    s_lo: float = 0.02  # [m/s]
+
+    def __post_init__(self) -> None:
+        if not self.horizon >= 0.0:
+            raise ValueError(f"BlendedHybridGains.horizon must be >= 0 [s], got {self.horizon!r}")
+        if not self.band_time > 0.0:
+            raise ValueError(
+                f"BlendedHybridGains.band_time must be > 0 [s], got {self.band_time!r}"
+            )
+        if not self.s_lo >= self.dynamic.v_lower:
+            raise ValueError(
+                f"BlendedHybridGains.s_lo must be >= dynamic.v_lower [m/s], got {self.s_lo!r}"
+            )
+
+
+def _smoothstep(x: NDArray) -> NDArray:
+    """C¹ ramp 3x² − 2x³ on [0, 1], clamped outside."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class _ExtendedState:
+    """Holds ξ for a batch and starts it from the applied speed after a reset."""
+
+    def __init__(self) -> None:
+        self.xi: NDArray[np.float64] | None = None
+
+    def current(self, state: PairState, v_lower: float) -> NDArray:
+        batch = state.follower_pose.shape[:-1]
+        if self.xi is None or self.xi.shape != batch:
+            self.xi = np.broadcast_to(state.follower_vel[..., 0], batch).astype(float)
+        return reset_singular(self.xi, self.xi, v_lower)
+
+
+def _check_dt(dt: float) -> None:
+    if not dt > 0.0:
+        raise ValueError(f"dt must be > 0 [s], got {dt!r}")
+
+
+class ThesisHybrid:
+    """The thesis's hybrid: a hard switch at ``|v_s| = v_threshold`` (Ch. 4 intro).
+
+    Args:
+        gains: Gains; thesis defaults when omitted.
+    """
+
+    name = "hybrid"
+
+    def __init__(self, gains: ThesisHybridGains | None = None) -> None:
+        self.gains = ThesisHybridGains() if gains is None else gains
+        self._ext = _ExtendedState()
+
+    @property
+    def xi(self) -> NDArray | None:
+        """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
+        return self._ext.xi
+
+    def reset(self) -> None:
+        """Forget ξ."""
+        self._ext.xi = None
+
+    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
+        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each, inside the limits.
+
+        Raises:
+            ValueError: If ``dt`` is not positive.
+        """
+        _check_dt(dt)
+        dyn, lim = self.gains.dynamic, self.gains.dynamic.limits
+        xi = self._ext.current(state, dyn.v_lower)
+        a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
+        xi_new = np.clip(xi + np.clip(a_s, -lim.a_max, lim.a_max) * dt, -lim.v_max, lim.v_max)
+        v_st, w_st = static_fl_command(state, self.gains.static)
+        use_static = np.abs(state.follower_vel[..., 0]) < self.gains.v_threshold  # Ch. 4
+        v = np.where(use_static, v_st, xi_new)
+        omega = np.where(use_static, w_st, w_dyn)
+        v, omega = scale_velocity(v, omega, lim.v_max, lim.w_max)
+        self._ext.xi = reset_singular(v, xi, dyn.v_lower)
+        return v, omega
+
+
+class BlendedHybrid:
+    """This project's hybrid: a look-ahead, acceleration-aware blend (module docstring).
+
+    Args:
+        gains: Gains; defaults when omitted.
+    """
+
+    name = "blended_hybrid"
+
+    def __init__(self, gains: BlendedHybridGains | None = None) -> None:
+        self.gains = BlendedHybridGains() if gains is None else gains
+        self._ext = _ExtendedState()
+
+    @property
+    def xi(self) -> NDArray | None:
+        """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
+        return self._ext.xi
+
+    def reset(self) -> None:
+        """Forget ξ."""
+        self._ext.xi = None
+
+    def blend_weight(self, xi: NDArray, a_s: NDArray) -> NDArray:
+        """Weight w ∈ [0, 1] of the dynamic law for speed ξ [m/s], acceleration a_s [m/s²]."""
+        g = self.gains
+        s = np.minimum(np.abs(xi), np.abs(xi + a_s * g.horizon))  # look-ahead speed
+        s_hi = g.s_lo + g.dynamic.limits.a_max * g.band_time
+        return _smoothstep((s - g.s_lo) / (s_hi - g.s_lo))
+
+    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
+        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each, inside the limits.
+
+        Raises:
+            ValueError: If ``dt`` is not positive.
+        """
+        _check_dt(dt)
+        dyn, lim = self.gains.dynamic, self.gains.dynamic.limits
+        xi = self._ext.current(state, dyn.v_lower)
+        a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
+        a_s = np.clip(a_s, -lim.a_max, lim.a_max)
+        xi_new = np.clip(xi + a_s * dt, -lim.v_max, lim.v_max)
+        v_st, w_st = static_fl_command(state, self.gains.static)
+        w = self.blend_weight(xi, a_s)
+        v = (1.0 - w) * v_st + w * xi_new
+        omega = (1.0 - w) * w_st + w * w_dyn
+        v, omega = scale_velocity(v, omega, lim.v_max, lim.w_max)
+        self._ext.xi = reset_singular(v, xi, dyn.v_lower)
+        return v, omega

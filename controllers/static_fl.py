@@ -1,0 +1,137 @@
+"""Controller 3: static feedback linearization, the l-ψ controller of Desai et al.
+
+The output is an offset point ahead of the follower's origin (Eq. 3.16, o_y = 0)::
+
+    p_s^n = p_s + o (cos θ_s, sin θ_s)
+
+and d, β, γ are computed from p_s^n. Its pair kinematics (Eq. 3.17) are
+``ż = G1 u_s + F1 u_l`` with ``z = [d, β]``, ``u = [v, ω]``::
+
+    G1 = [[cos γ, o sin γ], [−sin γ / d, o cos γ / d]]      det G1 = o / d
+    F1 = [[−cos β, 0], [sin β / d, −1]]
+
+and the linearizing feedback (Eq. 3.18) ``u_s = G1⁻¹ (K (z^d − z) − F1 u_l)`` makes
+``ż = K (z^d − z)``. It converges the *offset point*, so the robot's origin settles o
+away from its slot (the thesis's criticism, Sec. 1.2.3).
+
+``origin_on_slot=True`` (not in the thesis; used by :class:`controllers.hybrid.BlendedHybrid`)
+moves the target of the offset point forward by o along the feed-forward heading θ^f
+(Eq. 3.3), so that in steady formation motion the origin, not the offset point, lands
+on the slot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controllers.feedforward import feedforward
+from controllers.state import PairState
+from formation_env.geometry import formation_geometry
+from formation_env.kinematics import wrap_angle
+
+__all__ = ["StaticFL", "StaticFLGains", "offset_point", "static_fl_command", "static_fl_target"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class StaticFLGains:
+    """Gains of controller 3 (thesis values, Sec. 3.3.1).
+
+    Attributes:
+        k1: Gain on the distance error [1/s].
+        k2: Gain on the bearing error [1/s].
+        offset: Offset o of the output point along the heading [m].
+        origin_on_slot: Shift the target so the origin (not the offset point) lands on
+            the slot in steady motion (not in the thesis; default off).
+    """
+
+    k1: float = 0.9  # [1/s]
+    k2: float = 0.9  # [1/s]
+    offset: float = 0.3  # [m]
+    origin_on_slot: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "offset"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"StaticFLGains.{name} must be finite and > 0, got {value!r}")
+
+
+def offset_point(pose: ArrayLike, offset: float) -> NDArray:
+    """The output point ``p + o (cos θ, sin θ)`` with the robot's heading (Eq. 3.16).
+
+    Args:
+        pose: Robot poses [x, y, theta], shape (..., 3), [m, m, rad].
+        offset: Offset o along the heading [m].
+
+    Returns:
+        Poses of the output point [x^n, y^n, theta], shape (..., 3).
+    """
+    p = np.asarray(pose, dtype=float)
+    out = p.copy()
+    out[..., 0] = p[..., 0] + offset * np.cos(p[..., 2])  # Eq. (3.16)
+    out[..., 1] = p[..., 1] + offset * np.sin(p[..., 2])  # Eq. (3.16)
+    return out
+
+
+def static_fl_target(state: PairState, gains: StaticFLGains) -> NDArray:
+    """Desired output ``z^d = [d^d, β^d]`` of the offset point, shape (..., 2).
+
+    The slot's (d^d, β^d) unless ``gains.origin_on_slot``; then the (d, β) of the point
+    o ahead of the slot along the feed-forward heading θ^f.
+    """
+    slot = state.slot
+    if not gains.origin_on_slot:
+        return slot[..., :2]
+    ff = feedforward(state.leader_pose, state.leader_vel, state.leader_acc, slot)
+    target = offset_point(ff.pose, gains.offset)
+    d_t, beta_t, _, _ = formation_geometry(state.leader_pose, target)
+    return np.stack([d_t, beta_t], axis=-1)
+
+
+def static_fl_command(state: PairState, gains: StaticFLGains) -> tuple[NDArray, NDArray]:
+    """Controller 3's command for a batch of pairs (Eq. 3.18).
+
+    Args:
+        state: The pair state, batch shape (...).
+        gains: Controller gains.
+
+    Returns:
+        ``(v, omega)``, each shape (...) [m/s, rad/s], before velocity scaling.
+    """
+    o = gains.offset
+    z_d = static_fl_target(state, gains)
+    d, beta, _, gamma = formation_geometry(
+        state.leader_pose, offset_point(state.follower_pose, o)
+    )
+    v_l, w_l = state.leader_vel[..., 0], state.leader_vel[..., 1]
+    r1 = gains.k1 * (z_d[..., 0] - d) + np.cos(beta) * v_l  # K(z^d − z) − F1 u_l, Eq. (3.18)
+    r2 = gains.k2 * wrap_angle(z_d[..., 1] - beta) - np.sin(beta) / d * v_l + w_l
+    cg, sg = np.cos(gamma), np.sin(gamma)
+    v = cg * r1 - d * sg * r2  # G1⁻¹ r, det G1 = o/d, Eq. (3.18)
+    omega = (sg * r1 + d * cg * r2) / o  # Eq. (3.18)
+    return v, omega
+
+
+class StaticFL:
+    """Controller 3, static feedback linearization with an offset point (Eq. 3.16–3.18).
+
+    Stateless.
+
+    Args:
+        gains: Controller gains; thesis defaults when omitted.
+    """
+
+    name = "static_fl"
+
+    def __init__(self, gains: StaticFLGains | None = None) -> None:
+        self.gains = StaticFLGains() if gains is None else gains
+
+    def reset(self) -> None:
+        """Forget episode state (none for this controller)."""
+
+    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
+        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each; ``dt`` [s] is unused."""
+        return static_fl_command(state, self.gains)
