@@ -1,0 +1,76 @@
+"""Batched linear algebra the square-root filters need and NumPy/filterpy lack.
+
+Written here: a batched Cholesky rank-1 update/downdate (``cholupdate``; filterpy has
+none, SciPy only unbatched ``qr_update``) and the "tria" operation (the lower
+triangular factor of ``A Aᵀ`` from a batched QR of ``Aᵀ``). Everything runs over
+arbitrary leading batch axes; the only Python loops are over the matrix dimension.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["cholupdate", "symmetrize", "tria"]
+
+
+def symmetrize(P: NDArray) -> NDArray:
+    """``½ (P + Pᵀ)`` over the last two axes, shape (..., n, n)."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def tria(A: NDArray) -> NDArray:
+    """Lower triangular ``S`` with ``S Sᵀ = A Aᵀ``, from a QR of ``Aᵀ``.
+
+    Args:
+        A: Compound matrices, shape (..., n, k) with k ≥ n.
+
+    Returns:
+        ``S``, shape (..., n, n), lower triangular with a non-negative diagonal.
+    """
+    r = np.linalg.qr(np.swapaxes(A, -1, -2), mode="r")  # (..., n, n) upper: Aᵀ = Q r
+    S = np.swapaxes(r, -1, -2)
+    sign = np.where(np.diagonal(S, axis1=-2, axis2=-1) < 0.0, -1.0, 1.0)
+    return S * sign[..., None, :]
+
+
+def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
+    """Rank-1 update of a lower Cholesky factor: ``S' S'ᵀ = S Sᵀ + weight · x xᵀ``.
+
+    A negative ``weight`` is a downdate. Classic column-by-column Givens form
+    (Golub & Van Loan §6.5.4), vectorized over the batch.
+
+    Args:
+        S: Lower Cholesky factors, shape (..., n, n), positive diagonal.
+        x: Update vectors, shape (..., n).
+        weight: Scalar or shape broadcastable to (...).
+
+    Returns:
+        The updated factor, shape (..., n, n), lower triangular, positive diagonal.
+
+    Raises:
+        numpy.linalg.LinAlgError: If a downdate would leave the matrix indefinite.
+    """
+    S = np.array(S, dtype=float, copy=True)
+    w = np.asarray(weight, dtype=float)
+    sign = np.sign(w)
+    x = np.array(x, dtype=float, copy=True) * np.sqrt(np.abs(w))[..., None]
+    x = np.broadcast_to(x, S.shape[:-1]).copy()
+    sign = np.broadcast_to(sign, S.shape[:-2])
+    n = S.shape[-1]
+    for k in range(n):
+        Skk = S[..., k, k]
+        r2 = Skk**2 + sign * x[..., k] ** 2
+        if np.any(r2 <= 0.0):
+            raise np.linalg.LinAlgError(
+                "cholupdate: the downdate would make the matrix not positive definite"
+            )
+        r = np.sqrt(r2)
+        c = r / Skk
+        s = x[..., k] / Skk
+        S[..., k, k] = r
+        if k + 1 < n:
+            col = (S[..., k + 1 :, k] + (sign * s)[..., None] * x[..., k + 1 :]) / c[..., None]
+            x[..., k + 1 :] = c[..., None] * x[..., k + 1 :] - s[..., None] * col
+            S[..., k + 1 :, k] = col
+    return S
