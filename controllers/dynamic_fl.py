@@ -152,7 +152,7 @@ def dynamic_fl_accel(
     d, beta, _, gamma = formation_geometry(state.leader_pose, state.follower_pose)
     v_l, w_l = state.leader_vel[..., 0], state.leader_vel[..., 1]
     a_l, alpha_l = state.leader_acc[..., 0], state.leader_acc[..., 1]
-    G2, F2, L, z_dot = dynamic_model(d, beta, gamma, xi, v_l, w_l, alpha_l)
+    _, F2, L, z_dot = dynamic_model(d, beta, gamma, xi, v_l, w_l, alpha_l)  # G2 inverted below
     e = np.stack([state.slot[..., 0] - d, wrap_angle(state.slot[..., 1] - beta)], -1)
     C = -gains.k1 * z_dot + gains.k2 * e  # Eq. (3.23), ż^d = z̈^d = 0
     u_l = np.stack(np.broadcast_arrays(a_l, w_l), -1)

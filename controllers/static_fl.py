@@ -15,7 +15,7 @@ and the linearizing feedback (Eq. 3.18) ``u_s = G1⁻¹ (K (z^d − z) − F1 u_
 away from its slot (the thesis's criticism, Sec. 1.2.3).
 
 ``origin_on_slot=True`` (not in the thesis; used by :class:`controllers.hybrid.BlendedHybrid`)
-moves the target of the offset point forward by o along the feed-forward heading θ^f
+moves the target of the offset point by o along the feed-forward line of motion θ^f
 (Eq. 3.3), so that in steady formation motion the origin, not the offset point, lands
 on the slot.
 """
@@ -80,13 +80,21 @@ def static_fl_target(state: PairState, gains: StaticFLGains) -> NDArray:
     """Desired output ``z^d = [d^d, β^d]`` of the offset point, shape (..., 2).
 
     The slot's (d^d, β^d) unless ``gains.origin_on_slot``; then the (d, β) of the point
-    o ahead of the slot along the feed-forward heading θ^f.
+    o from the slot along the feed-forward line of motion θ^f (Eq. 3.3), in the direction
+    on that line nearer the follower's heading (so that Eq. 3.3's kπ flip at a reversal
+    does not move the target).
     """
     slot = state.slot
     if not gains.origin_on_slot:
         return slot[..., :2]
     ff = feedforward(state.leader_pose, state.leader_vel, state.leader_acc, slot)
-    target = offset_point(ff.pose, gains.offset)
+    heading = ff.pose[..., 2]
+    # the line of motion θ^f mod π is continuous through a reversal (Eq. 3.3's kπ flips);
+    # take the direction on it nearer the follower's heading
+    behind = np.cos(heading - state.follower_pose[..., 2]) < 0.0
+    target = ff.pose.copy()
+    target[..., 2] = np.where(behind, heading + np.pi, heading)
+    target = offset_point(target, gains.offset)
     d_t, beta_t, _, _ = formation_geometry(state.leader_pose, target)
     return np.stack([d_t, beta_t], axis=-1)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from controller_sim import TABLE3_1
 
 from controllers.feedforward import (
     achievable_heading,
@@ -13,7 +14,6 @@ from controllers.feedforward import (
 from controllers.tracking import tracking_errors
 from formation_env.geometry import slot_position
 from formation_env.kinematics import unicycle_step, wrap_angle
-from tests.controllers.sim import TABLE3_1
 
 
 def test_constant_leader_gives_leader_rate_and_slot_pose() -> None:

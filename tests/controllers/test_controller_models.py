@@ -57,7 +57,7 @@ def test_static_model_with_offset_point_eq_3_17() -> None:
     o = 0.3
     lead = _trajectory([0.0, 0.0, 0.2], _leader, 3, H)
     foll = _trajectory([-1.0, 0.8, -0.4], _follower, 3, H)
-    d, beta, theta, gamma = _series(lead, offset_point(foll, o))
+    d, beta, _, gamma = _series(lead, offset_point(foll, o))
     z_dot = np.array([(x[2] - x[0]) / (2 * H) for x in (d, beta)])
     v_l, w_l = _leader(H)
     v_s, w_s = _follower(H)
@@ -66,7 +66,7 @@ def test_static_model_with_offset_point_eq_3_17() -> None:
     F1 = np.array([[-cb, 0.0], [sb / d[1], -1.0]])
     np.testing.assert_allclose(z_dot, G1 @ [v_s, w_s] + F1 @ [v_l, w_l], atol=1e-6)
     # without the offset the same matrices are wrong: the test can fail
-    d0, b0, _, g0 = _series(lead, foll)
+    d0, b0, _, _ = _series(lead, foll)
     z0 = np.array([(x[2] - x[0]) / (2 * H) for x in (d0, b0)])
     assert np.max(np.abs(z0 - (G1 @ [v_s, w_s] + F1 @ [v_l, w_l]))) > 1e-2
 
@@ -75,7 +75,7 @@ def test_dynamic_model_z_ddot_eq_3_21() -> None:
     h = 1e-2
     lead = _trajectory([0.0, 0.0, 0.2], _leader, 3, h, sub=200)
     foll = _trajectory([-1.0, 0.8, -0.4], _follower, 3, h, sub=200)
-    d, beta, theta, gamma = _series(lead, foll)
+    d, beta, _, gamma = _series(lead, foll)
     z_ddot = np.array([(x[2] - 2 * x[1] + x[0]) / h**2 for x in (d, beta)])
     z_dot_fd = np.array([(x[2] - x[0]) / (2 * h) for x in (d, beta)])
     v_l, w_l = _leader(h)
