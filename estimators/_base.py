@@ -1,0 +1,217 @@
+"""Shared shape of every filter: configuration only, beliefs in, beliefs out."""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from estimators.gaussian import Gaussian
+from estimators.models import StateSpaceModel
+
+__all__ = ["Innovation", "KalmanFilterBase"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Innovation:
+    """Innovation statistics of one update.
+
+    Attributes:
+        nu: Innovations ``z − ẑ`` (angles wrapped), shape (..., m).
+        S: Innovation covariances, shape (..., m, m).
+        nis: Normalized innovation squared ``νᵀ S⁻¹ ν``, shape (...).
+        log_likelihood: ``log N(ν; 0, S)``, shape (...).
+        mask: Which batch elements were updated, shape (...), bool.
+    """
+
+    nu: NDArray[np.float64]
+    S: NDArray[np.float64]
+    nis: NDArray[np.float64]
+    log_likelihood: NDArray[np.float64]
+    mask: NDArray[np.bool_]
+
+
+def innovation_stats(nu: NDArray, S: NDArray, mask: NDArray) -> Innovation:
+    """NIS and Gaussian log-likelihood of innovations ``nu`` (..., m) with cov ``S``."""
+    m = nu.shape[-1]
+    sol = np.linalg.solve(S, nu[..., None])[..., 0]
+    nis = np.einsum("...i,...i->...", nu, sol)
+    _, logdet = np.linalg.slogdet(S)
+    ll = -0.5 * (nis + logdet + m * np.log(2.0 * np.pi))
+    return Innovation(nu=nu, S=S, nis=nis, log_likelihood=ll, mask=mask)
+
+
+def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.float64]:
+    """Convert ``a`` to float and check its trailing shape and finiteness.
+
+    Raises:
+        ValueError: Naming ``name`` if the trailing shape is wrong or it holds NaN/inf.
+    """
+    arr = np.asarray(a, dtype=float)
+    k = len(last)
+    if arr.ndim < k or arr.shape[arr.ndim - k :] != last:
+        raise ValueError(f"{name} must have shape (..., {', '.join(map(str, last))}), got {arr.shape}")
+    if np.isnan(arr).any():
+        raise ValueError(f"{name} contains NaN; pass z=None or mask=False for a missing measurement")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got inf")
+    return arr
+
+
+class KalmanFilterBase(abc.ABC):
+    """Base of the Gaussian filters: ``initial_belief``, ``predict``, ``update``.
+
+    Subclasses implement ``_predict(b) -> Gaussian`` and
+    ``_update(b, z, aux) -> (Gaussian, nu, S)`` for a full batch; this class checks
+    inputs, handles ``z=None`` and the per-element ``mask``, and keeps the object
+    free of state (it holds configuration only).
+
+    Args:
+        model: The state-space model.
+        dt: Sampling period [s].
+    """
+
+    name: str = "base"
+    keeps_chol: bool = False
+
+    def __init__(self, model: StateSpaceModel, dt: float) -> None:
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite float > 0 [s], got {dt!r}")
+        self.model = model
+        self.dt = float(dt)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(dt={self.dt}, {self._params_repr()})"
+
+    def _params_repr(self) -> str:
+        return ""
+
+    # -- public API ---------------------------------------------------------------
+    def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> Gaussian:
+        """Start a batch of beliefs.
+
+        Args:
+            mean: Initial means, shape (..., n).
+            cov: Initial covariances, shape (..., n, n) or (n, n) broadcast over the
+                batch; symmetric positive definite.
+
+        Returns:
+            The belief (square-root filters also store the Cholesky factor, the only
+            factorization of P they ever do).
+
+        Raises:
+            ValueError: If shapes disagree or ``cov`` is not positive definite.
+        """
+        n = self.model.dim_x
+        mean = check_array("mean", mean, (n,))
+        cov = check_array("cov", cov, (n, n))
+        cov = np.broadcast_to(cov, mean.shape + (n,)).copy()
+        mean = self.model.x_wrap(mean)
+        try:
+            S = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError as e:
+            raise ValueError("cov must be symmetric positive definite") from e
+        return Gaussian(mean, cov, S if self.keeps_chol else None)
+
+    def predict(self, belief: Gaussian) -> Gaussian:
+        """Time update over one step ``dt``.
+
+        Args:
+            belief: Posterior at step k, mean (..., n).
+
+        Returns:
+            Prior at step k+1, same shapes.
+        """
+        return self._predict(self._check_belief(belief))
+
+    def update(
+        self,
+        belief: Gaussian,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> Gaussian:
+        """Measurement update; see :meth:`update_with_innovation`."""
+        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
+
+    def update_with_innovation(
+        self,
+        belief: Gaussian,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> tuple[Gaussian, Innovation | None]:
+        """Measurement update that also returns the innovation statistics.
+
+        Args:
+            belief: Prior, mean (..., n).
+            z: Measurements, shape (..., m) ([m, rad, rad] for the leader model), or
+                ``None`` when nothing was measured (the belief is returned unchanged).
+            follower_pose: Measuring robot's pose, broadcastable to (..., 3)
+                [m, m, rad]; required by models with ``dim_aux > 0``.
+            mask: Optional bool, shape broadcastable to the batch (...): False marks
+                an element as not measured (its prior is kept and its row of ``z``
+                may hold NaN).
+
+        Returns:
+            ``(posterior, innovation)``; the innovation is ``None`` when ``z`` is None.
+
+        Raises:
+            ValueError: If ``z`` or ``follower_pose`` holds NaN (in a measured
+                element) or has the wrong trailing shape.
+        """
+        b = self._check_belief(belief)
+        if z is None:
+            return b, None
+        mdl = self.model
+        batch = b.mean.shape[:-1]
+        z = np.asarray(z, dtype=float)
+        if mask is None:
+            m = np.ones(batch, dtype=bool)
+        else:
+            m = np.broadcast_to(np.asarray(mask, dtype=bool), batch)
+            z = np.where(m[..., None], z, 0.0)
+        z = check_array("z", z, (mdl.dim_z,))
+        if mdl.dim_aux:
+            if follower_pose is None:
+                raise ValueError("follower_pose (..., 3) is required by this model's update")
+            aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
+        else:
+            aux = np.zeros(batch + (0,))
+        z = np.broadcast_to(z, batch + (mdl.dim_z,))
+        aux = np.broadcast_to(aux, batch + (mdl.dim_aux,))
+        post, nu, S = self._update(b, z, aux)
+        if not m.all():
+            post = Gaussian(
+                np.where(m[..., None], post.mean, b.mean),
+                np.where(m[..., None, None], post.cov, b.cov),
+                None if post.chol is None else np.where(m[..., None, None], post.chol, b.chol),
+            )
+        return post, innovation_stats(nu, S, m.copy())
+
+    # -- helpers ------------------------------------------------------------------
+    def _check_belief(self, b: Any) -> Gaussian:
+        if not isinstance(b, Gaussian):
+            raise TypeError(f"belief must be a Gaussian from initial_belief/predict, got {type(b)!r}")
+        if b.mean.shape[-1] != self.model.dim_x:
+            raise ValueError(f"belief.mean must have shape (..., {self.model.dim_x}), got {b.mean.shape}")
+        if self.keeps_chol and b.chol is None:
+            raise ValueError(f"{self.name} needs a belief with chol; start it with initial_belief")
+        return b
+
+    def _gain(self, Pxz: NDArray, Pzz: NDArray) -> NDArray:
+        """``K = Pxz Pzz⁻¹`` by a batched solve, shape (..., n, m)."""
+        return np.swapaxes(np.linalg.solve(Pzz, np.swapaxes(Pxz, -1, -2)), -1, -2)
+
+    @abc.abstractmethod
+    def _predict(self, b: Gaussian) -> Gaussian:
+        """Time update of a checked belief."""
+
+    @abc.abstractmethod
+    def _update(
+        self, b: Gaussian, z: NDArray, aux: NDArray
+    ) -> tuple[Gaussian, NDArray, NDArray]:
+        """Update of a checked belief; returns ``(posterior, nu (..., m), S (..., m, m))``."""

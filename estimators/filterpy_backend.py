@@ -1,0 +1,164 @@
+"""Single-filter filterpy backend under our ``initial_belief/predict/update`` shape.
+
+``make_filter("ekf" | "ukf", backend="filterpy")`` returns one of these: one filterpy
+``ExtendedKalmanFilter`` or ``UnscentedKalmanFilter`` (``MerweScaledSigmaPoints``),
+unbatched (mean (n,)). The filterpy object is only a work area: every call loads the
+belief into it and reads the result out, so the wrapper is as stateless as ours.
+filterpy's UKF gets our angle hooks (``residual_x/residual_z/x_mean_fn/z_mean_fn``);
+the state-dependent Q of Eq. 4.1 is set before each predict.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from estimators._base import Innovation, check_array, innovation_stats
+from estimators.gaussian import Gaussian
+from estimators.models import StateSpaceModel
+from estimators.sigma_points import weighted_mean
+
+__all__ = ["FilterpyEKF", "FilterpyUKF"]
+
+
+def _require_filterpy() -> Any:
+    try:
+        import filterpy.kalman as fk
+    except ImportError as e:  # pragma: no cover - filterpy is a core dependency
+        raise ImportError("backend='filterpy' needs filterpy: pip install 'filterpy>=1.4.5'") from e
+    return fk
+
+
+class _FilterpyBase:
+    name = "base"
+
+    def __init__(self, model: StateSpaceModel, dt: float) -> None:
+        self.model = model
+        self.dt = float(dt)
+
+    def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> Gaussian:
+        """One belief: ``mean`` shape (n,), ``cov`` (n, n); batches are not supported."""
+        n = self.model.dim_x
+        mean = check_array("mean", mean, (n,))
+        cov = check_array("cov", cov, (n, n))
+        if mean.ndim != 1 or cov.ndim != 2:
+            raise ValueError(
+                f"backend='filterpy' runs one filter: mean must be ({n},) and cov ({n}, {n}), "
+                f"got {mean.shape} and {cov.shape}; use backend='numpy' for batches"
+            )
+        return Gaussian(self.model.x_wrap(mean), cov.copy())
+
+    def _out(self, x: NDArray, P: NDArray) -> Gaussian:
+        return Gaussian(self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float))
+
+    def update(
+        self,
+        belief: Gaussian,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> Gaussian:
+        """Measurement update; ``z=None`` (or ``mask=False``) keeps the belief."""
+        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
+
+    def update_with_innovation(
+        self,
+        belief: Gaussian,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> tuple[Gaussian, Innovation | None]:
+        """Update of one belief with ``z`` (m,) seen from ``follower_pose`` (3,)."""
+        if z is None or (mask is not None and not bool(np.asarray(mask))):
+            return belief, None
+        mdl = self.model
+        z = check_array("z", z, (mdl.dim_z,))
+        if follower_pose is None:
+            raise ValueError("follower_pose (3,) is required by this model's update")
+        fp = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
+        post, nu, S = self._fp_update(belief, z, fp)
+        return post, innovation_stats(nu, S, np.array(True))
+
+
+class FilterpyEKF(_FilterpyBase):
+    """filterpy ``ExtendedKalmanFilter`` with ``f`` from the model (not ``F x``)."""
+
+    name = "ekf"
+
+    def __init__(self, model: StateSpaceModel, dt: float) -> None:
+        super().__init__(model, dt)
+        fk = _require_filterpy()
+        fx = model.fx
+
+        class _EKF(fk.ExtendedKalmanFilter):  # type: ignore[misc,name-defined]
+            def predict_x(self, u: Any = 0) -> None:
+                self.x = fx(self.x, dt)
+
+        self._kf = _EKF(dim_x=model.dim_x, dim_z=model.dim_z)
+        self._kf.R = model.R
+
+    def predict(self, belief: Gaussian) -> Gaussian:
+        """filterpy ``predict`` with ``F = G(x)``, ``Q = Q(x)``."""
+        kf, mdl = self._kf, self.model
+        kf.x, kf.P = belief.mean.copy(), belief.cov.copy()
+        kf.F = mdl.F_jac(belief.mean, self.dt)
+        kf.Q = mdl.Q(belief.mean, self.dt)
+        kf.predict()
+        return self._out(kf.x, kf.P)
+
+    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        kf, mdl = self._kf, self.model
+        kf.x, kf.P = b.mean.copy(), b.cov.copy()
+        kf.update(z, mdl.H_jac, mdl.hx, args=(fp,), hx_args=(fp,), residual=mdl.z_residual)
+        return self._out(kf.x, kf.P), np.array(kf.y, dtype=float), np.array(kf.S, dtype=float)
+
+
+class FilterpyUKF(_FilterpyBase):
+    """filterpy ``UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints(α, β, κ)``."""
+
+    name = "ukf"
+
+    def __init__(
+        self,
+        model: StateSpaceModel,
+        dt: float,
+        *,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ) -> None:
+        super().__init__(model, dt)
+        fk = _require_filterpy()
+        pts = fk.MerweScaledSigmaPoints(
+            model.dim_x, alpha=alpha, beta=beta, kappa=kappa, subtract=model.x_residual
+        )
+        self._kf = fk.UnscentedKalmanFilter(
+            dim_x=model.dim_x,
+            dim_z=model.dim_z,
+            dt=dt,
+            hx=model.hx,
+            fx=model.fx,
+            points=pts,
+            x_mean_fn=lambda s, w: weighted_mean(s, w, model.x_angles),
+            z_mean_fn=lambda s, w: weighted_mean(s, w, model.z_angles),
+            residual_x=model.x_residual,
+            residual_z=model.z_residual,
+        )
+        self._kf.R = model.R
+
+    def predict(self, belief: Gaussian) -> Gaussian:
+        """filterpy ``predict`` with ``Q = Q(x)``."""
+        kf, mdl = self._kf, self.model
+        kf.x, kf.P = belief.mean.copy(), belief.cov.copy()
+        kf.Q = mdl.Q(belief.mean, self.dt)
+        kf.predict()
+        return self._out(kf.x, kf.P)
+
+    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        kf = self._kf
+        kf.x, kf.P = b.mean.copy(), b.cov.copy()
+        kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)  # points of this prior
+        kf.update(z, follower_pose=fp)
+        return self._out(kf.x, kf.P), np.array(kf.y, dtype=float), np.array(kf.S, dtype=float)

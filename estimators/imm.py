@@ -1,0 +1,194 @@
+"""Batched interacting multiple model estimator (filterpy ``IMMEstimator``'s recursion).
+
+filterpy's ``IMMEstimator`` mixes a list of single filters in Python loops; this is the
+same recursion (Bar-Shalom's IMM: mixing, mode-matched filtering, mode-probability
+update) over leading batch axes, with any of our Gaussian filters as mode filters. The
+default modes are Eq. 4.1's constant-turn-rate model at the chosen process noise and a
+manoeuvring model whose accelerations are ``maneuver_scale`` times noisier, for a
+leader whose v and ω both change (thesis Table 4.x, ``vd_wd``).
+
+Unlike filterpy, the belief keeps the *predicted* mode probabilities ``c̄ = μ M``
+after a predict, so a missing measurement (predict-only step) mixes correctly next
+time; with a measurement every step the two are identical.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from estimators._base import Innovation, KalmanFilterBase, innovation_stats
+from estimators.gaussian import Gaussian
+from formation_env.kinematics import wrap_angle
+
+__all__ = ["IMM", "IMMBelief"]
+
+
+@dataclasses.dataclass(frozen=True)
+class IMMBelief:
+    """Mode-conditioned Gaussians and mode probabilities.
+
+    Attributes:
+        modes: Per-mode beliefs, mean (..., M, n), cov (..., M, n, n).
+        mu: Mode probabilities, shape (..., M), summing to 1.
+        angles: Angular state indices.
+    """
+
+    modes: Gaussian
+    mu: NDArray[np.float64]
+    angles: tuple[int, ...] = ()
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """Combined mean ``Σ μ_j x_j`` (angles about mode 0), shape (..., n)."""
+        return _mix_mean(self.modes.mean, self.mu, self.angles)
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        """Combined covariance ``Σ μ_j (P_j + d_j d_jᵀ)``, shape (..., n, n)."""
+        return _mix_cov(self.modes.mean, self.modes.cov, self.mu, self.mean, self.angles)
+
+    @property
+    def var(self) -> NDArray[np.float64]:
+        """Diagonal of :attr:`cov`, shape (..., n)."""
+        return np.diagonal(self.cov, axis1=-2, axis2=-1).copy()
+
+
+def _resid(x: NDArray, ref: NDArray, angles: tuple[int, ...]) -> NDArray:
+    d = x - ref
+    for i in angles:
+        d[..., i] = wrap_angle(d[..., i])
+    return d
+
+
+def _mix_mean(x: NDArray, w: NDArray, angles: tuple[int, ...]) -> NDArray:
+    """``Σ_j w_j x_j`` over axis -2 of x (..., M, n), w (..., M); angles about mode 0."""
+    ref = x[..., :1, :]
+    m = ref[..., 0, :] + np.einsum("...j,...jn->...n", w, _resid(x, ref, angles))
+    for i in angles:
+        m[..., i] = wrap_angle(m[..., i])
+    return m
+
+
+def _mix_cov(x: NDArray, P: NDArray, w: NDArray, m: NDArray, angles: tuple[int, ...]) -> NDArray:
+    d = _resid(x, m[..., None, :], angles)
+    return np.einsum("...j,...jab->...ab", w, P + d[..., :, None] * d[..., None, :])
+
+
+class IMM:
+    """IMM over mode filters sharing one state space.
+
+    Args:
+        filters: Mode-matched filters (Gaussian, without square-root state), M ≥ 2.
+        transition: Mode transition matrix ``M[i, j] = P(mode j | mode i)``, (M, M).
+        mu0: Initial mode probabilities, shape (M,).
+    """
+
+    name = "imm"
+
+    def __init__(
+        self,
+        filters: Sequence[KalmanFilterBase],
+        transition: ArrayLike,
+        mu0: ArrayLike | None = None,
+    ) -> None:
+        Mn = len(filters)
+        if Mn < 2:
+            raise ValueError(f"IMM needs at least two mode filters, got {Mn}")
+        T = np.asarray(transition, dtype=float)
+        if T.shape != (Mn, Mn) or np.any(T < 0) or not np.allclose(T.sum(1), 1.0):
+            raise ValueError(f"transition must be a ({Mn}, {Mn}) row-stochastic matrix, got {T!r}")
+        mu = np.full(Mn, 1.0 / Mn) if mu0 is None else np.asarray(mu0, dtype=float)
+        if mu.shape != (Mn,) or np.any(mu < 0) or mu.sum() <= 0:
+            raise ValueError(f"mu0 must be {Mn} non-negative probabilities, got {mu0!r}")
+        self.filters = tuple(filters)
+        self.transition = T
+        self.mu0 = mu / mu.sum()
+        self.model = filters[0].model
+        self.dt = filters[0].dt
+
+    def __repr__(self) -> str:
+        return f"IMM({[f.name for f in self.filters]}, transition={self.transition.tolist()})"
+
+    def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> IMMBelief:
+        """Every mode starts at ``N(mean (..., n), cov (..., n, n))``, μ = ``mu0``."""
+        g = self.filters[0].initial_belief(mean, cov)
+        Mn = len(self.filters)
+        modes = Gaussian(
+            np.repeat(g.mean[..., None, :], Mn, axis=-2),
+            np.repeat(g.cov[..., None, :, :], Mn, axis=-3),
+        )
+        mu = np.broadcast_to(self.mu0, g.mean.shape[:-1] + (Mn,)).copy()
+        return IMMBelief(modes, mu, self.model.x_angles)
+
+    def predict(self, belief: IMMBelief) -> IMMBelief:
+        """Mixing (interaction) and mode-matched prediction.
+
+        ``c̄_j = Σ_i M_ij μ_i``, ``ω_ij = M_ij μ_i / c̄_j``, ``x_j⁰ = Σ_i ω_ij x_i``,
+        ``P_j⁰ = Σ_i ω_ij (P_i + (x_i − x_j⁰)(…)ᵀ)``, then each filter predicts.
+        """
+        x, P, mu, ang = belief.modes.mean, belief.modes.cov, belief.mu, belief.angles
+        cbar = mu @ self.transition  # (..., M)
+        omega = self.transition * mu[..., :, None] / cbar[..., None, :]  # (..., i, j)
+        means, covs = [], []
+        for j, f in enumerate(self.filters):
+            w = omega[..., :, j]
+            x0 = _mix_mean(x, w, ang)
+            P0 = _mix_cov(x, P, w, x0, ang)
+            g = f.predict(f._check_belief(Gaussian(x0, P0)))
+            means.append(g.mean)
+            covs.append(g.cov)
+        return IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), cbar, ang)
+
+    def update(
+        self,
+        belief: IMMBelief,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> IMMBelief:
+        """Mode-matched updates and ``μ_j ∝ c̄_j Λ_j``; ``z=None`` keeps the belief."""
+        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
+
+    def update_with_innovation(
+        self,
+        belief: IMMBelief,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> tuple[IMMBelief, Innovation | None]:
+        """As :meth:`update`, also returning the μ-weighted combined innovation.
+
+        Args:
+            belief: Prior.
+            z: Measurements (..., m) or ``None``.
+            follower_pose: Measuring robot's pose, broadcastable to (..., 3).
+            mask: Optional bool (...): False keeps that element predict-only.
+
+        Raises:
+            ValueError: If ``z`` or ``follower_pose`` holds NaN in a measured element.
+        """
+        if z is None:
+            return belief, None
+        means, covs, lls, nus, Ss = [], [], [], [], []
+        for j, f in enumerate(self.filters):
+            g = Gaussian(belief.modes.mean[..., j, :], belief.modes.cov[..., j, :, :])
+            post, inn = f.update_with_innovation(g, z, follower_pose, mask)
+            assert inn is not None
+            means.append(post.mean)
+            covs.append(post.cov)
+            lls.append(inn.log_likelihood)
+            nus.append(inn.nu)
+            Ss.append(inn.S)
+        ll = np.stack(lls, -1)
+        logp = np.log(belief.mu) + ll
+        mu = np.exp(logp - np.logaddexp.reduce(logp, axis=-1, keepdims=True))
+        m = inn.mask
+        mu = np.where(m[..., None], mu, belief.mu)
+        nu = np.einsum("...j,...jm->...m", belief.mu, np.stack(nus, -2))
+        S = np.einsum("...j,...jab->...ab", belief.mu, np.stack(Ss, -3))
+        post_b = IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), mu, belief.angles)
+        return post_b, innovation_stats(nu, S, m)

@@ -1,0 +1,158 @@
+"""Batched square-root UKF and CDKF (thesis Sec. 4.4.3; van der Merwe & Wan 2001).
+
+Written here: filterpy has no square-root sigma-point filters. The belief carries the
+lower Cholesky factor S of P, propagated by QR of the compound matrix
+(:func:`estimators.linalg.tria`) and Cholesky rank-1 up/downdates
+(:func:`estimators.linalg.cholupdate`); P itself is never re-factorized (it is only
+formed, ``S Sᵀ``, for the reader).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators._base import KalmanFilterBase
+from estimators.cdkf import central_differences
+from estimators.gaussian import Gaussian
+from estimators.linalg import cholupdate, tria
+from estimators.models import StateSpaceModel
+from estimators.sigma_points import cdkf_set, merwe_set, points, weighted_mean
+
+__all__ = ["SRCDKF", "SRUKF"]
+
+
+def _T(a: NDArray) -> NDArray:
+    return np.swapaxes(a, -1, -2)
+
+
+def _with_cov(x: NDArray, S: NDArray) -> Gaussian:
+    return Gaussian(x, S @ _T(S), S)
+
+
+class _SquareRootBase(KalmanFilterBase):
+    keeps_chol = True
+
+    def _finish_update(
+        self, b: Gaussian, z: NDArray, zhat: NDArray, Pxz: NDArray, Sz: NDArray
+    ) -> tuple[Gaussian, NDArray, NDArray]:
+        mdl = self.model
+        assert b.chol is not None  # guaranteed by _check_belief
+        # K = P_xz (S_z S_zᵀ)⁻¹ by two triangular solves
+        tmp = np.linalg.solve(Sz, _T(Pxz))
+        K = _T(np.linalg.solve(_T(Sz), tmp))
+        nu = mdl.z_residual(z, zhat)
+        x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
+        U = K @ Sz  # P = P⁻ − U Uᵀ: one rank-1 downdate per measurement dimension
+        S = b.chol
+        for j in range(U.shape[-1]):
+            S = cholupdate(S, U[..., :, j], -1.0)
+        return _with_cov(x, S), nu, Sz @ _T(Sz)
+
+
+class SRUKF(_SquareRootBase):
+    """Square-root unscented Kalman filter (additive noise).
+
+    Predict: ``S⁻ = cholupdate(tria([√W^c_1 ΔY_{1:2n}, L_Q]), ΔY_0, W^c_0)``.
+    Update: ``S_z = cholupdate(tria([√W^c_1 ΔZ_{1:2n}, L_R]), ΔZ_0, W^c_0)``,
+    ``K = P_xz S_z⁻ᵀ S_z⁻¹``, ``S = cholupdate(S⁻, K S_z, −1)`` column by column.
+    Equal to :class:`estimators.ukf.UKF` to rounding.
+
+    Args:
+        model: State-space model.
+        dt: Sampling period [s].
+        alpha, beta, kappa: Scaling of the sigma points.
+    """
+
+    name = "srukf"
+
+    def __init__(
+        self,
+        model: StateSpaceModel,
+        dt: float,
+        *,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ) -> None:
+        super().__init__(model, dt)
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        self.sigma = merwe_set(model.dim_x, self.alpha, self.beta, self.kappa)
+
+    def _params_repr(self) -> str:
+        return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
+
+    def _sqrt_moments(self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray) -> NDArray:
+        sp = self.sigma
+        D = resid(Y, mean[..., None, :])  # type: ignore[operator]
+        Dw = np.sqrt(sp.Wc[1]) * _T(D[..., 1:, :])  # (..., n, 2n)
+        noise = np.broadcast_to(noise_sqrt, Dw.shape[:-1] + noise_sqrt.shape[-1:])
+        S = tria(np.concatenate([Dw, noise], axis=-1))
+        return cholupdate(S, D[..., 0, :], sp.Wc[0]) if sp.Wc[0] != 0.0 else S
+
+    def _predict(self, b: Gaussian) -> Gaussian:
+        mdl, sp = self.model, self.sigma
+        assert b.chol is not None
+        Y = mdl.fx(points(b.mean, b.chol, sp), self.dt)
+        x = weighted_mean(Y, sp.Wm, mdl.x_angles)
+        S = self._sqrt_moments(Y, x, mdl.x_residual, mdl.Q_sqrt(b.mean, self.dt))
+        return _with_cov(x, S)
+
+    def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        mdl, sp = self.model, self.sigma
+        assert b.chol is not None
+        X = points(b.mean, b.chol, sp)
+        Z = mdl.hx(X, aux[..., None, :])
+        zhat = weighted_mean(Z, sp.Wm, mdl.z_angles)
+        Sz = self._sqrt_moments(Z, zhat, mdl.z_residual, mdl.R_sqrt)
+        Dx = mdl.x_residual(X, b.mean[..., None, :])
+        Dz = mdl.z_residual(Z, zhat[..., None, :])
+        Pxz = np.einsum("k,...ki,...kj->...ij", sp.Wc, Dx, Dz)
+        return self._finish_update(b, z, zhat, Pxz, Sz)
+
+
+class SRCDKF(_SquareRootBase):
+    """Square-root central difference Kalman filter.
+
+    Predict: ``S⁻ = tria([A, B, L_Q])`` with the divided differences of
+    :func:`estimators.cdkf.central_differences`. Update: ``S_z = tria([A_z, B_z, L_R])``,
+    ``P_xz = S⁻ A_z``, then as the SRUKF. Equal to :class:`estimators.cdkf.CDKF` to
+    rounding.
+
+    Args:
+        model: State-space model.
+        dt: Sampling period [s].
+        h: Central-difference step (√3).
+    """
+
+    name = "srcdkf"
+
+    def __init__(self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))) -> None:
+        super().__init__(model, dt)
+        self.h = float(h)
+        self.sigma = cdkf_set(model.dim_x, self.h)
+
+    def _params_repr(self) -> str:
+        return f"h={self.h}"
+
+    @staticmethod
+    def _compound(A: NDArray, B: NDArray, noise_sqrt: NDArray) -> NDArray:
+        cols = np.concatenate([_T(A), _T(B)], axis=-1)
+        noise = np.broadcast_to(noise_sqrt, cols.shape[:-1] + noise_sqrt.shape[-1:])
+        return tria(np.concatenate([cols, noise], axis=-1))
+
+    def _predict(self, b: Gaussian) -> Gaussian:
+        mdl = self.model
+        assert b.chol is not None
+        Y = mdl.fx(points(b.mean, b.chol, self.sigma), self.dt)
+        x, A, B = central_differences(Y, self.h, mdl.x_residual)
+        S = self._compound(A, B, mdl.Q_sqrt(b.mean, self.dt))
+        return _with_cov(mdl.x_wrap(x), S)
+
+    def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        mdl = self.model
+        assert b.chol is not None
+        Z = mdl.hx(points(b.mean, b.chol, self.sigma), aux[..., None, :])
+        zhat, Az, Bz = central_differences(Z, self.h, mdl.z_residual)
+        Sz = self._compound(Az, Bz, mdl.R_sqrt)
+        return self._finish_update(b, z, zhat, b.chol @ Az, Sz)

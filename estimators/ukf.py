@@ -1,0 +1,104 @@
+"""Batched unscented and cubature Kalman filters (thesis Sec. 4.4.1, App. A "UKF").
+
+filterpy's ``UnscentedKalmanFilter`` (with ``MerweScaledSigmaPoints``) and
+``CubatureKalmanFilter`` handle one filter at a time; these are the same additive-noise
+algorithms over leading batch axes, with angle-aware residuals and circular means in
+place of filterpy's ``residual_x/residual_z/x_mean_fn/z_mean_fn`` hooks. Like
+filterpy 2's UKF, the update redraws sigma points from the predicted (x⁻, P⁻).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators._base import KalmanFilterBase
+from estimators.gaussian import Gaussian
+from estimators.linalg import symmetrize
+from estimators.models import StateSpaceModel
+from estimators.sigma_points import SigmaSet, cubature_set, merwe_set, points, weighted_mean
+
+__all__ = ["CKF", "UKF"]
+
+
+def outer_sum(W: NDArray, A: NDArray, B: NDArray) -> NDArray:
+    """``Σ_k W_k A_k B_kᵀ`` for points A (..., k, n), B (..., k, m) -> (..., n, m)."""
+    return np.einsum("k,...ki,...kj->...ij", W, A, B)
+
+
+class UKF(KalmanFilterBase):
+    """Unscented Kalman filter with scaled sigma points (α, β, κ).
+
+    Predict: ``Y_i = f(X_i)``, ``x⁻ = Σ W^m_i Y_i``, ``P⁻ = Σ W^c_i ΔY_i ΔY_iᵀ + Q(x)``.
+    Update: ``Z_i = h(X_i⁻)``, ``P_zz = Σ W^c ΔZ ΔZᵀ + R``, ``P_xz = Σ W^c ΔX ΔZᵀ``,
+    ``K = P_xz P_zz⁻¹``, ``x = x⁻ + K ν``, ``P = P⁻ − K P_zz Kᵀ``.
+
+    Args:
+        model: State-space model.
+        dt: Sampling period [s].
+        alpha, beta, kappa: Scaling of the sigma points (App. A).
+    """
+
+    name = "ukf"
+
+    def __init__(
+        self,
+        model: StateSpaceModel,
+        dt: float,
+        *,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ) -> None:
+        super().__init__(model, dt)
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        self.sigma = self._make_set()
+
+    def _make_set(self) -> SigmaSet:
+        return merwe_set(self.model.dim_x, self.alpha, self.beta, self.kappa)
+
+    def _params_repr(self) -> str:
+        return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
+
+    def _predict(self, b: Gaussian) -> Gaussian:
+        mdl, sp = self.model, self.sigma
+        X = points(b.mean, np.linalg.cholesky(b.cov), sp)
+        Y = mdl.fx(X, self.dt)
+        x = weighted_mean(Y, sp.Wm, mdl.x_angles)
+        D = mdl.x_residual(Y, x[..., None, :])
+        P = outer_sum(sp.Wc, D, D) + mdl.Q(b.mean, self.dt)
+        return Gaussian(x, symmetrize(P))
+
+    def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        mdl, sp = self.model, self.sigma
+        X = points(b.mean, np.linalg.cholesky(b.cov), sp)
+        Z = mdl.hx(X, aux[..., None, :])
+        zhat = weighted_mean(Z, sp.Wm, mdl.z_angles)
+        Dz = mdl.z_residual(Z, zhat[..., None, :])
+        Dx = mdl.x_residual(X, b.mean[..., None, :])
+        Pzz = outer_sum(sp.Wc, Dz, Dz) + mdl.R
+        Pxz = outer_sum(sp.Wc, Dx, Dz)
+        K = self._gain(Pxz, Pzz)
+        nu = mdl.z_residual(z, zhat)
+        x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
+        P = b.cov - K @ Pzz @ np.swapaxes(K, -1, -2)
+        return Gaussian(x, symmetrize(P)), nu, Pzz
+
+
+class CKF(UKF):
+    """Cubature Kalman filter (Arasaratnam & Haykin 2009; filterpy ``CubatureKalmanFilter``).
+
+    The UKF recursion with the 2n spherical-radial points ``x̄ ± √n S_{:,i}``, weights
+    1/(2n). Unlike filterpy's CKF, the update redraws the points from (x⁻, P⁻).
+    """
+
+    name = "ckf"
+
+    def __init__(self, model: StateSpaceModel, dt: float) -> None:
+        super().__init__(model, dt)
+
+    def _make_set(self) -> SigmaSet:
+        return cubature_set(self.model.dim_x)
+
+    def _params_repr(self) -> str:
+        return ""
