@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from controllers.approx_linearization import ApproxLinearization, ApproxLinearizationGains
 from controllers.dynamic_fl import DynamicFL, DynamicFLGains
+from controllers.expert import EXPERTS, ExpertPolicy, LeaderTracker, expert_policy
 from controllers.feedforward import (
     FeedForward,
     achievable_heading,
@@ -44,6 +45,7 @@ CONTROLLERS = {
 
 __all__ = [
     "CONTROLLERS",
+    "EXPERTS",
     "P3AT_LIMITS",
     "ApproxLinearization",
     "ApproxLinearizationGains",
@@ -51,7 +53,9 @@ __all__ = [
     "BlendedHybridGains",
     "DynamicFL",
     "DynamicFLGains",
+    "ExpertPolicy",
     "FeedForward",
+    "LeaderTracker",
     "Lyapunov",
     "LyapunovGains",
     "PairState",
@@ -63,6 +67,7 @@ __all__ = [
     "ThesisHybridGains",
     "achievable_heading",
     "achievable_orientation_error",
+    "expert_policy",
     "feedforward",
     "pair_state",
     "posture_command",

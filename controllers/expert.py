@@ -1,0 +1,283 @@
+"""Expert policies: the formation controllers driving env agents from their observations.
+
+``expert_policy(name, env, **gains)`` wraps a controller of :data:`controllers.CONTROLLERS`
+for a :class:`formation_env.env.FormationEnv` (observation dict → action dict) or a
+:class:`formation_env.vector.FormationVectorEnv` (:meth:`ExpertPolicy.act_batch`,
+obs (B, A, D) → actions (B, A, 2)). Fields are read by name through ``env.obs_layout``.
+
+Where the leader's state comes from, in order of preference:
+
+* ``leader_estimate`` (x, y, θ, v, ω), added by the estimator wrappers;
+* ``leader_state`` (x, y, θ, v, ω, a, α), with ``leader_info="communicated"``;
+* otherwise the measurement (range, bearing, θ_l − θ_f) and the follower's own
+  measured pose give the leader's pose, and a unicycle α-β tracker
+  (:class:`LeaderTracker`) differentiates it into (v, ω). While the leader is not
+  visible the tracker predicts it forward with its last velocities.
+
+Leader accelerations not supplied by a field are taken as zero (the thesis's ω^f = ω_l
+regime). Actions are ``(v / v_max, ω / ω_max)`` after the curvature-keeping scaling of
+Sec. 3.1.1, clipped to [-1, 1], float32. The leader agent (``leader="agent"``) gets no
+expert action.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.approx_linearization import ApproxLinearization, ApproxLinearizationGains
+from controllers.dynamic_fl import DynamicFL, DynamicFLGains
+from controllers.hybrid import BlendedHybrid, BlendedHybridGains, ThesisHybrid, ThesisHybridGains
+from controllers.lyapunov import Lyapunov, LyapunovGains
+from controllers.state import PairState, RobotLimits, pair_state
+from controllers.static_fl import StaticFL, StaticFLGains
+from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
+
+__all__ = ["EXPERTS", "ExpertPolicy", "LeaderTracker", "LeaderTrackerGains", "expert_policy"]
+
+#: Expert names → (controller class, gains class).
+EXPERTS: dict[str, tuple[type, type]] = {
+    "approx_linearization": (ApproxLinearization, ApproxLinearizationGains),
+    "lyapunov": (Lyapunov, LyapunovGains),
+    "static_fl": (StaticFL, StaticFLGains),
+    "dynamic_fl": (DynamicFL, DynamicFLGains),
+    "hybrid": (ThesisHybrid, ThesisHybridGains),
+    "blended_hybrid": (BlendedHybrid, BlendedHybridGains),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class LeaderTrackerGains:
+    """Gains of the α-β tracker of the measured leader.
+
+    Attributes:
+        alpha: Pose correction gain in (0, 1].
+        beta: Velocity correction gain in (0, 1) (per step, scaled by 1/dt).
+    """
+
+    alpha: float = 0.2
+    beta: float = 0.02
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha <= 1.0:
+            raise ValueError(f"LeaderTrackerGains.alpha must be in (0, 1], got {self.alpha!r}")
+        if not 0.0 < self.beta < 1.0:
+            raise ValueError(f"LeaderTrackerGains.beta must be in (0, 1), got {self.beta!r}")
+
+
+class LeaderTracker:
+    """Unicycle α-β tracker: leader pose measurements → smoothed pose and (v, ω).
+
+    Predict with ``unicycle_step``; the residual ``r = z − pred`` (heading wrapped) is
+    split into the along-track part r_a (leader frame) and the heading part r_θ::
+
+        pose += α r,   v += β r_a / dt,   ω += β r_θ / dt
+
+    Holds one state per follower of the batch; the first measurement initializes it
+    with (v, ω) = 0. Missing measurements (``visible`` False) only predict.
+
+    Args:
+        dt: Step [s].
+        gains: Tracker gains.
+    """
+
+    def __init__(self, dt: float, gains: LeaderTrackerGains | None = None) -> None:
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 [s], got {dt!r}")
+        self.dt = dt
+        self.gains = LeaderTrackerGains() if gains is None else gains
+        self.pose: NDArray[np.float64] | None = None
+        self.vel: NDArray[np.float64] | None = None
+        self.seen: NDArray[np.bool_] | None = None
+
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget everything, or only the entries where ``mask`` (shape (...)) is True."""
+        if mask is None or self.seen is None:
+            self.pose = self.vel = self.seen = None
+        else:
+            self.seen = self.seen & ~mask
+
+    def update(self, z: NDArray, visible: NDArray) -> tuple[NDArray, NDArray]:
+        """Fold in one step of measured leader poses.
+
+        Args:
+            z: Measured leader poses [x, y, theta], shape (..., 3).
+            visible: Measurement valid, shape (...).
+
+        Returns:
+            ``(pose (..., 3), vel (..., 2))`` of the tracked leader.
+        """
+        z = np.asarray(z, dtype=float)
+        visible = np.asarray(visible, dtype=bool)
+        if self.pose is None or self.pose.shape != z.shape:
+            self.pose = z.copy()
+            self.vel = np.zeros((*z.shape[:-1], 2))
+            self.seen = visible.copy()
+            return self.pose.copy(), self.vel.copy()
+        assert self.vel is not None and self.seen is not None
+        g, dt = self.gains, self.dt
+        pred = unicycle_step(self.pose, self.vel[..., 0], self.vel[..., 1], dt)
+        r = z - pred
+        r[..., 2] = wrap_angle(r[..., 2])
+        r_a = r[..., 0] * np.cos(pred[..., 2]) + r[..., 1] * np.sin(pred[..., 2])
+        upd = pred + g.alpha * r
+        upd[..., 2] = wrap_angle(upd[..., 2])
+        vel = self.vel + (g.beta / dt) * np.stack([r_a, r[..., 2]], -1)
+        fresh = visible & ~self.seen  # first sighting: start from the measurement
+        use = visible[..., None]
+        self.pose = np.where(fresh[..., None], z, np.where(use, upd, pred))
+        self.vel = np.where(fresh[..., None], 0.0, np.where(use, vel, self.vel))
+        self.seen = self.seen | visible
+        return self.pose.copy(), self.vel.copy()
+
+
+class ExpertPolicy:
+    """A formation controller acting on env observations.
+
+    Args:
+        controller: A controller instance (``reset()``, ``__call__(state, dt)``).
+        obs_layout: Field name → slice of the observation vector.
+        agents: Agent names in observation-row order.
+        limits: Robot limits used for scaling and normalization.
+        dt: Control period [s].
+        tracker_gains: Gains of the measured-leader tracker.
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        obs_layout: Mapping[str, slice],
+        agents: list[str],
+        limits: RobotLimits,
+        dt: float,
+        tracker_gains: LeaderTrackerGains | None = None,
+    ) -> None:
+        for name in ("leader_measurement", "leader_visible", "pose", "velocity", "slot"):
+            if name not in obs_layout:
+                raise ValueError(
+                    f"obs_layout lacks the field {name!r}; it has {sorted(obs_layout)}"
+                )
+        self.controller = controller
+        self.layout = dict(obs_layout)
+        self.agents = list(agents)
+        self.followers = [a for a in self.agents if a.startswith("follower_")]
+        self.rows = np.array([self.agents.index(a) for a in self.followers], dtype=np.int64)
+        self.limits = limits
+        self.dt = dt
+        self.tracker = LeaderTracker(dt, tracker_gains)
+
+    def reset(self) -> None:
+        """Forget the controller's and the tracker's state (call at each env reset)."""
+        self.controller.reset()
+        self.tracker.reset()
+
+    def pair_state(self, rows: NDArray) -> PairState:
+        """The controller input from follower observation rows, shape (..., N, D)."""
+        L = self.layout
+        rows = np.asarray(rows, dtype=float)
+        own = rows[..., L["pose"]]
+        if "leader_estimate" in L:
+            est = rows[..., L["leader_estimate"]]
+            lp, lv, la = est[..., :3], est[..., 3:5], np.zeros((*est.shape[:-1], 2))
+        elif "leader_state" in L:
+            st = rows[..., L["leader_state"]]
+            lp, lv, la = st[..., :3], st[..., 3:5], st[..., 5:7]
+        else:
+            m = rows[..., L["leader_measurement"]]
+            visible = rows[..., L["leader_visible"]][..., 0] > 0.5
+            ang = own[..., 2] + m[..., 1]
+            z = np.stack(
+                [
+                    own[..., 0] + m[..., 0] * np.cos(ang),
+                    own[..., 1] + m[..., 0] * np.sin(ang),
+                    wrap_angle(own[..., 2] + m[..., 2]),
+                ],
+                -1,
+            )
+            lp, lv = self.tracker.update(z, visible)
+            la = np.zeros_like(lv)
+        return pair_state(lp, lv, own, rows[..., L["slot"]], leader_acc=la,
+                          follower_vel=rows[..., L["velocity"]])
+
+    def _act(self, rows: NDArray) -> NDArray:
+        lim = self.limits
+        v, w = self.controller(self.pair_state(rows), self.dt)
+        v, w = scale_velocity(v, w, lim.v_max, lim.w_max)
+        act = np.stack([v / lim.v_max, w / lim.w_max], -1)
+        return np.clip(act, -1.0, 1.0).astype(np.float32)
+
+    def __call__(self, obs: Mapping[str, NDArray]) -> dict[str, NDArray[np.float32]]:
+        """Actions of the followers of one env: {agent: (2,) float32 in [-1, 1]}.
+
+        Raises:
+            ValueError: If a follower's observation is missing.
+        """
+        missing = [a for a in self.followers if a not in obs]
+        if missing:
+            raise ValueError(f"obs lacks the followers {missing}")
+        rows = np.stack([np.asarray(obs[a]) for a in self.followers])
+        act = self._act(rows)
+        return {a: act[i] for i, a in enumerate(self.followers)}
+
+    def act_batch(self, obs: NDArray, done: NDArray | None = None) -> NDArray[np.float32]:
+        """Actions for a vector env: obs (B, A, D) → actions (B, A, 2) float32.
+
+        Args:
+            obs: Observations of every agent of every world, shape (B, A, D).
+            done: Worlds that were just reset, shape (B,); their tracker restarts.
+
+        Returns:
+            Actions, shape (B, A, 2); rows of non-follower agents are zero.
+
+        Raises:
+            ValueError: If ``obs`` does not have shape (B, A, D) with A agents.
+        """
+        obs = np.asarray(obs)
+        if obs.ndim != 3 or obs.shape[1] != len(self.agents):
+            raise ValueError(
+                f"obs must have shape (B, {len(self.agents)}, D), got {obs.shape}"
+            )
+        if done is not None and self.tracker.seen is not None:
+            mask = np.broadcast_to(np.asarray(done, bool)[:, None], self.tracker.seen.shape)
+            self.tracker.reset(mask)
+        out = np.zeros((*obs.shape[:2], 2), dtype=np.float32)
+        out[:, self.rows] = self._act(obs[:, self.rows])
+        return out
+
+
+def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
+    """The expert named ``name`` for ``env`` (a FormationEnv or FormationVectorEnv).
+
+    Args:
+        name: One of :data:`EXPERTS`.
+        env: The env; its ``obs_layout``, ``config.robot`` (limits) and ``config.dt`` are
+            used, and ``possible_agents`` (single env) or ``agents`` (vector env).
+        **gains: Fields of the controller's gains dataclass (e.g. ``offset=0.2`` for
+            ``"static_fl"``); unknown fields raise ``TypeError``.
+
+    Returns:
+        The :class:`ExpertPolicy`.
+
+    Raises:
+        ValueError: If ``name`` is unknown.
+    """
+    if name not in EXPERTS:
+        raise ValueError(f"expert name must be one of {sorted(EXPERTS)}, got {name!r}")
+    cls, gains_cls = EXPERTS[name]
+    cfg = env.config
+    rob = cfg.robot
+    limits = RobotLimits(v_max=rob.v_max, w_max=rob.w_max, a_max=rob.a_max,
+                         alpha_max=rob.alpha_max)
+    fields = {f.name for f in dataclasses.fields(gains_cls)}
+    if "limits" in fields:
+        gains.setdefault("limits", limits)
+    if "dynamic" in fields and "dynamic" not in gains:
+        gains["dynamic"] = DynamicFLGains(limits=limits)
+    controller = cls(gains_cls(**gains))
+    agents = list(getattr(env, "possible_agents", None) or env.agents)
+    return ExpertPolicy(controller, env.obs_layout, agents, limits, cfg.dt)
