@@ -142,9 +142,7 @@ class FormationEnv(ParallelEnv):
         self.obs_layout: dict[str, slice] = dict(self.sim.layout)
         self._obs_space = _observation_space(self.sim)
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.state_space = gymnasium.spaces.Box(
-            -np.inf, np.inf, (self.sim.R * 5,), np.float32
-        )
+        self.state_space = _state_space(self.sim)
         self._done = True
         self._expert: Any = None
         self._renderer: Any = None
@@ -307,23 +305,34 @@ def frame_arrays(sim: Simulator, b: int, trails: list[list[NDArray]] | None = No
     }
 
 
+#: Position bound of the spaces [m]: unbounded maps need one; no episode gets near it.
+POSITION_LIMIT = 1e5
+
+
 def _observation_space(sim: Simulator) -> gymnasium.spaces.Box:
-    """The shared observation Box with per-field bounds."""
+    """The shared observation Box, with finite per-field bounds."""
     D = sim.obs_dim
-    low = np.full(D, -np.inf, dtype=np.float32)
-    high = np.full(D, np.inf, dtype=np.float32)
-    L, son = sim.layout, sim.config.sonar
-    low[L["sonar"]], high[L["sonar"]] = son.min_range, son.max_range
-    m = L["leader_measurement"].start
-    low[m], low[m + 1 : m + 3], high[m + 1 : m + 3] = 0.0, -np.pi, np.pi
-    low[L["leader_visible"]], high[L["leader_visible"]] = 0.0, 1.0
-    p = L["pose"].start
-    low[p + 2], high[p + 2] = -np.pi, np.pi
-    g = L["goal"].start
-    low[g], low[g + 1], high[g + 1] = 0.0, -np.pi, np.pi
-    s = L["slot"].start
-    low[s], low[s + 1 : s + 3], high[s + 1 : s + 3] = 0.0, -np.pi, np.pi
-    if "leader_state" in L:
-        q = L["leader_state"].start
-        low[q + 2], high[q + 2] = -np.pi, np.pi
+    low = np.zeros(D, dtype=np.float32)
+    high = np.zeros(D, dtype=np.float32)
+    rob, son, pi, big = sim.config.robot, sim.config.sonar, np.pi, POSITION_LIMIT
+
+    def put(field: str, lo: list[float], hi: list[float]) -> None:
+        low[sim.layout[field]], high[sim.layout[field]] = lo, hi
+
+    put("sonar", [son.min_range], [son.max_range])
+    put("leader_measurement", [0.0, -pi, -pi], [big, pi, pi])
+    put("leader_visible", [0.0], [1.0])
+    put("pose", [-big, -big, -pi], [big, big, pi])
+    put("velocity", [-rob.v_max, -rob.w_max], [rob.v_max, rob.w_max])
+    put("slot", [0.0, -pi, -pi], [big, pi, pi])
+    put("goal", [0.0, -pi], [big, pi])
+    if "leader_state" in sim.layout:  # broadcast values carry channel noise: loose bounds
+        put("leader_state", [-big, -big, -pi, -big, -big, -big, -big], [big] * 2 + [pi] + [big] * 4)
     return gymnasium.spaces.Box(low, high, (D,), np.float32)
+
+
+def _state_space(sim: Simulator) -> gymnasium.spaces.Box:
+    """Box of :meth:`Simulator.state`: x, y, θ, v, ω per robot."""
+    rob, big = sim.config.robot, POSITION_LIMIT
+    lo = np.tile([-big, -big, -np.pi, -rob.v_max, -rob.w_max], sim.R).astype(np.float32)
+    return gymnasium.spaces.Box(lo, -lo, (5 * sim.R,), np.float32)

@@ -16,9 +16,12 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["cast_sonar", "leader_occluded", "resolve_collisions"]
+__all__ = ["cast_sonar", "leader_occluded", "resolve_collisions", "sonar_rays", "write_observations"]
 
 _EPS = 1e-12
+#: Below this many robots in a batch the serial compilation is used: thread start-up
+#: costs more than it saves (and a busy second core makes it worse).
+PARALLEL_MIN_ROBOTS = 256
 
 
 @nb.njit(cache=True, inline="always")
@@ -54,8 +57,7 @@ def _ray_segment(
     return t
 
 
-@nb.njit(cache=True, parallel=True)
-def cast_sonar(
+def _cast_sonar(
     pose: NDArray,
     ray_xy: NDArray,
     ray_angle: NDArray,
@@ -67,6 +69,10 @@ def cast_sonar(
     out: NDArray,
 ) -> None:
     """Nearest echo of every sonar cone of every robot of every world.
+
+    Per robot, the shapes within reach (``max_range`` plus the sonar's offset) are
+    gathered once; every ray then tests only those. Ray directions are rotated from
+    precomputed cosines, so a robot costs two trigonometric calls, not two per ray.
 
     Args:
         pose: Robot poses, shape (B, R, 3) [m, m, rad].
@@ -84,40 +90,56 @@ def cast_sonar(
     M = ray_xy.shape[0]
     K = circles.shape[1]
     S = segments.shape[0]
-    cull = max_range + 0.5
+    reach = max_range + 0.5  # sonars sit < 0.3 m from the centre
+    ca = np.cos(ray_angle)
+    sa = np.sin(ray_angle)
     for flat in nb.prange(B * R):
         b = flat // R
         i = flat % R
         x, y, th = pose[b, i, 0], pose[b, i, 1], pose[b, i, 2]
         c, s = math.cos(th), math.sin(th)
+        # shapes within reach: discs (circles and other robots) and segments
+        disc = np.empty((K + R, 3))
+        nd = 0
+        for k in range(K):
+            cx, cy, cr = circles[b, k, 0], circles[b, k, 1], circles[b, k, 2]
+            if (cx - x) ** 2 + (cy - y) ** 2 < (reach + cr) ** 2:
+                disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, cr
+                nd += 1
+        for j in range(R):
+            if j != i:
+                cx, cy = pose[b, j, 0], pose[b, j, 1]
+                if (cx - x) ** 2 + (cy - y) ** 2 < (reach + robot_radius) ** 2:
+                    disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, robot_radius
+                    nd += 1
+        segi = np.empty(S, np.int64)
+        ns = 0
+        for k in range(S):
+            x1, y1 = segments[k, 0], segments[k, 1]
+            ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
+            ll = ex * ex + ey * ey
+            u = ((x - x1) * ex + (y - y1) * ey) / ll if ll > _EPS else 0.0
+            u = min(1.0, max(0.0, u))
+            if (x1 + u * ex - x) ** 2 + (y1 + u * ey - y) ** 2 < reach * reach:
+                segi[ns] = k
+                ns += 1
         for m in range(0, M, rays_per_cone):
             out[b, i, m // rays_per_cone] = max_range
         for m in range(M):
             ox = x + c * ray_xy[m, 0] - s * ray_xy[m, 1]
             oy = y + s * ray_xy[m, 0] + c * ray_xy[m, 1]
-            a = th + ray_angle[m]
-            ux, uy = math.cos(a), math.sin(a)
+            ux = c * ca[m] - s * sa[m]
+            uy = s * ca[m] + c * sa[m]
             best = max_range
-            for k in range(K):
-                cx, cy, cr = circles[b, k, 0], circles[b, k, 1], circles[b, k, 2]
-                if abs(cx - x) > cull + cr or abs(cy - y) > cull + cr:
-                    continue
-                d = _ray_circle(ox, oy, ux, uy, cx, cy, cr)
+            for q in range(nd):
+                d = _ray_circle(ox, oy, ux, uy, disc[q, 0], disc[q, 1], disc[q, 2])
                 if d < best:
                     best = d
-            for k in range(S):
+            for q in range(ns):
+                k = segi[q]
                 d = _ray_segment(
                     ox, oy, ux, uy, segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3]
                 )
-                if d < best:
-                    best = d
-            for j in range(R):
-                if j == i:
-                    continue
-                cx, cy = pose[b, j, 0], pose[b, j, 1]
-                if abs(cx - x) > cull or abs(cy - y) > cull:
-                    continue
-                d = _ray_circle(ox, oy, ux, uy, cx, cy, robot_radius)
                 if d < best:
                     best = d
             cone = m // rays_per_cone
@@ -141,8 +163,7 @@ def _segments_cross(
     return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
 
 
-@nb.njit(cache=True, parallel=True)
-def leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, out: NDArray) -> None:
+def _leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, out: NDArray) -> None:
     """Whether a wall cuts the line of sight from each follower to its leader.
 
     Args:
@@ -170,8 +191,7 @@ def leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, out
         out[b, k] = hit
 
 
-@nb.njit(cache=True, parallel=True)
-def resolve_collisions(
+def _resolve_collisions(
     pose: NDArray,
     circles: NDArray,
     segments: NDArray,
@@ -296,3 +316,120 @@ P3AT_SONARS_MM_DEG = np.array(
 P3AT_SONARS = np.column_stack(
     [P3AT_SONARS_MM_DEG[:, :2] / 1000.0, np.radians(P3AT_SONARS_MM_DEG[:, 2])]
 )
+
+
+@nb.njit(cache=True, inline="always")
+def _wrap(a: float) -> float:
+    """Wrap to (-π, π]."""
+    return math.pi - ((math.pi - a) % (2.0 * math.pi))
+
+
+def _write_observations(
+    ids: NDArray,
+    pose: NDArray,
+    vel: NDArray,
+    sonar: NDArray,
+    occluded: NDArray,
+    leader_index: NDArray,
+    slots: NDArray,
+    goal: NDArray,
+    received: NDArray,
+    noise: NDArray,
+    noise_at: NDArray,
+    std: NDArray,
+    layout: NDArray,
+    first_agent: int,
+    min_range: float,
+    max_range: float,
+    obs: NDArray,
+) -> None:
+    """Noisy observations of every agent of the worlds ``ids`` (SPEC §2, Eq. 4.2).
+
+    Args:
+        ids: World indices to write, shape (k,).
+        pose, vel: True poses (B, R, 3) and applied velocities (B, R, 2).
+        sonar: True sonar ranges, shape (B, R, C) [m].
+        occluded: Wall between follower and leader, shape (B, N).
+        leader_index: Robot index of each follower's leader, shape (N,).
+        slots: Desired slots, shape (N, 3).
+        goal: Goal ``[x, y, valid]``, shape (3,).
+        received: Received leader states (communicated), shape (B, N, 7).
+        noise: Standard-normal draws of the worlds ``ids``, shape (k, Cn).
+        noise_at: Offsets of the sonar, measurement and pose noise in a noise row (3,).
+        std: ``[sonar, sonar_rel, range, bearing, orientation, pose_xy, pose_theta]``.
+        layout: Offsets of sonar, leader_measurement, leader_visible, pose, velocity,
+            slot, goal, leader_state (−1: absent) in an observation row (8,).
+        first_agent: 0 when the leader is an agent, else 1.
+        min_range, max_range: Sonar range [m]; also the leader's visibility range.
+        obs: Written rows, shape (B, A, D) float32.
+    """
+    R = pose.shape[1]
+    C = sonar.shape[2]
+    D = obs.shape[2]
+    so, mo, po = noise_at[0], noise_at[1], noise_at[2]
+    for q in nb.prange(ids.shape[0]):
+        b = ids[q]
+        for i in range(first_agent, R):
+            a = i - first_agent
+            row = obs[b, a]
+            for j in range(D):
+                row[j] = 0.0
+            for c in range(C):
+                s = sonar[b, i, c]
+                if s < max_range:  # no echo reads max_range exactly
+                    s += (std[0] + std[1] * s) * noise[q, so + i * C + c]
+                    s = min(max(s, min_range), max_range)
+                row[layout[0] + c] = s
+            mx = pose[b, i, 0] + std[5] * noise[q, po + 3 * i]
+            my = pose[b, i, 1] + std[5] * noise[q, po + 3 * i + 1]
+            mt = _wrap(pose[b, i, 2] + std[6] * noise[q, po + 3 * i + 2])
+            row[layout[3]], row[layout[3] + 1], row[layout[3] + 2] = mx, my, mt
+            row[layout[4]], row[layout[4] + 1] = vel[b, i, 0], vel[b, i, 1]
+            if goal[2] > 0.0:
+                gx, gy = goal[0] - mx, goal[1] - my
+                row[layout[6]] = math.sqrt(gx * gx + gy * gy)
+                row[layout[6] + 1] = _wrap(math.atan2(gy, gx) - mt)
+            if i == 0:
+                continue
+            k = i - 1
+            li = leader_index[k]
+            dx = pose[b, li, 0] - pose[b, i, 0]
+            dy = pose[b, li, 1] - pose[b, i, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if d <= max_range and not occluded[b, k]:
+                m = layout[1]
+                row[m] = max(d + std[2] * noise[q, mo + 3 * k], 0.0)
+                row[m + 1] = _wrap(math.atan2(dy, dx) - pose[b, i, 2] + std[3] * noise[q, mo + 3 * k + 1])
+                row[m + 2] = _wrap(pose[b, li, 2] - pose[b, i, 2] + std[4] * noise[q, mo + 3 * k + 2])
+                row[layout[2]] = 1.0
+            for j in range(3):
+                row[layout[5] + j] = slots[k, j]
+            if layout[7] >= 0:
+                for j in range(7):
+                    row[layout[7] + j] = received[b, k, j]
+
+
+def _dispatch(py_func):  # type: ignore[no-untyped-def]
+    """Compile one kernel twice, serial and thread-parallel; pick by batch size.
+
+    One source, two compilations: ``prange`` is a plain ``range`` in the serial one.
+    The first positional array whose leading axes are (B, R) decides.
+    """
+    serial = nb.njit(cache=True)(py_func)
+    parallel = nb.njit(cache=True, parallel=True)(py_func)
+
+    def kernel(*args):  # type: ignore[no-untyped-def]
+        pose = next(a for a in args if isinstance(a, np.ndarray) and a.ndim == 3)
+        big = pose.shape[0] * pose.shape[1] >= PARALLEL_MIN_ROBOTS
+        return (parallel if big else serial)(*args)
+
+    kernel.__doc__ = py_func.__doc__
+    kernel.__name__ = py_func.__name__.lstrip("_")
+    kernel.serial, kernel.parallel = serial, parallel  # type: ignore[attr-defined]
+    return kernel
+
+
+cast_sonar = _dispatch(_cast_sonar)
+leader_occluded = _dispatch(_leader_occluded)
+resolve_collisions = _dispatch(_resolve_collisions)
+write_observations = _dispatch(_write_observations)

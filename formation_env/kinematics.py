@@ -24,9 +24,7 @@ def wrap_angle(angle: ArrayLike) -> NDArray[np.floating]:
     Returns:
         The same angles in (-π, π] [rad].
     """
-    a = np.asarray(angle)
-    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
 
 
 def unicycle_step(pose: ArrayLike, v: ArrayLike, omega: ArrayLike, dt: float) -> NDArray:

@@ -121,6 +121,17 @@ class Simulator:
         self.received = np.zeros((B, N, 7))
         self._meta: list[np.random.SeedSequence | None] = [None] * B
         self._obs = np.zeros((B, self.A, self.obs_dim), dtype=np.float32)
+        self.err = np.zeros((B, N, 3))
+        self.visible = np.zeros((B, N), dtype=bool)
+        sn, L, ns = self.sensor, self.layout, self._noise_slices
+        self._sensor_std = np.array([sn.sonar_std, sn.sonar_rel_std, sn.range_std, sn.bearing_std,
+                                     sn.orientation_std, sn.pose_xy_std, sn.pose_theta_std])
+        names = ("sonar", "leader_measurement", "leader_visible", "pose", "velocity", "slot",
+                 "goal", "leader_state")
+        self._layout_at = np.array([L[n].start if n in L else -1 for n in names], dtype=np.int64)
+        self._noise_at = np.array([ns["sonar"].start, ns["meas"].start, ns["pose"].start])
+        goal = world.goal
+        self._goal = np.array([0.0, 0.0, 0.0]) if goal is None else np.array([*goal, 1.0])
 
     # ------------------------------------------------------------------ layout
     def _make_layout(self) -> dict[str, slice]:
@@ -245,7 +256,7 @@ class Simulator:
         cmd[:, self.agent_robots] = actions * scale
         if self.driver is not None:
             t = (self.step_count - cfg.warmup_steps) * dt
-            v_l, w_l = self.driver(self._true_state()[:, 0, :5], t)
+            v_l, w_l = self.driver(np.concatenate([self.pose[:, 0], self.vel[:, 0]], axis=-1), t)
             warm = self.step_count < cfg.warmup_steps
             cmd[:, 0, 0] = np.where(warm, WARMUP_COMMAND[0], v_l)
             cmd[:, 0, 1] = np.where(warm, WARMUP_COMMAND[1], w_l)
@@ -279,7 +290,7 @@ class Simulator:
         self.prev_action = actions.copy()
         contact = self.contact[:, self.agent_robots].astype(float)
         rewards = -rw.w_collision * contact - rw.w_rate * rate
-        err = self.formation_error()
+        err = self.err
         fol = slice(1, None) if self.leader_learns else slice(None)
         rewards[:, fol] -= rw.w_d * err[..., 0] ** 2 + rw.w_beta * err[..., 1] ** 2 + rw.w_theta * err[..., 2] ** 2
         dist = self._distance_to_goal()
@@ -336,76 +347,29 @@ class Simulator:
 
     def _sense(self, ids: NDArray, noise: NDArray) -> None:
         """Sonar, leader measurement, own pose: write the observations of worlds ``ids``."""
-        cfg, sn = self.config, self.sensor
-        B, R, N = self.B, self.R, self.N
-        full = len(ids) == B
+        cfg = self.config
         kernels.cast_sonar(
             self.pose, self.ray_xy, self.ray_angle, cfg.sonar.rays_per_cone, self.circles,
             self.segments, cfg.robot.radius, cfg.sonar.max_range, self.sonar,
         )
         kernels.leader_occluded(self.pose, self.leader_index, self.segments, self.occluded)
-        k = len(ids)
-        pose = self.pose[ids]
-        sonar = self.sonar[ids]
-        z = noise[:, self._noise_slices["sonar"]].reshape(k, R, self.n_sonars)
-        echo = sonar < cfg.sonar.max_range  # no echo reads max_range exactly
-        sonar = np.where(
-            echo,
-            np.clip(
-                sonar + (sn.sonar_std + sn.sonar_rel_std * sonar) * z,
-                cfg.sonar.min_range, cfg.sonar.max_range,
-            ),
-            sonar,
+        kernels.write_observations(
+            ids, self.pose, self.vel, self.sonar, self.occluded, self.leader_index, self.slots,
+            self._goal, self.received, noise, self._noise_at, self._sensor_std, self._layout_at,
+            0 if self.leader_learns else 1, cfg.sonar.min_range, cfg.sonar.max_range, self._obs,
         )
-        # leader measurement of each follower (Eq. 4.2): range, bearing in its frame, θ_l − θ_f
-        lead = pose[:, self.leader_index]
-        fol = pose[:, 1:]
-        dx, dy = lead[..., 0] - fol[..., 0], lead[..., 1] - fol[..., 1]
-        rng_true = np.hypot(dx, dy)
-        zm = noise[:, self._noise_slices["meas"]].reshape(k, N, 3)
-        meas = np.stack(
-            [
-                np.maximum(rng_true + sn.range_std * zm[..., 0], 0.0),
-                wrap_angle(np.arctan2(dy, dx) - fol[..., 2] + sn.bearing_std * zm[..., 1]),
-                wrap_angle(lead[..., 2] - fol[..., 2] + sn.orientation_std * zm[..., 2]),
-            ],
-            axis=-1,
-        )
-        visible = (rng_true <= cfg.sonar.max_range) & ~self.occluded[ids]
-        meas *= visible[..., None]
-        zp = noise[:, self._noise_slices["pose"]].reshape(k, R, 3)
-        measured = pose + zp * np.array([sn.pose_xy_std, sn.pose_xy_std, sn.pose_theta_std])
-        measured[..., 2] = wrap_angle(measured[..., 2])
-        L = self.layout
-        obs = np.zeros((k, R, self.obs_dim))
-        obs[..., L["sonar"]] = sonar
-        obs[:, 1:, L["leader_measurement"]] = meas
-        obs[:, 1:, L["leader_visible"]] = visible[..., None]
-        obs[..., L["pose"]] = measured
-        obs[..., L["velocity"]] = self.vel[ids]
-        obs[:, 1:, L["slot"]] = self.slots
-        goal = self.world.goal
-        if goal is not None:
-            gx, gy = goal[0] - measured[..., 0], goal[1] - measured[..., 1]
-            obs[..., L["goal"].start] = np.hypot(gx, gy)
-            obs[..., L["goal"].start + 1] = wrap_angle(np.arctan2(gy, gx) - measured[..., 2])
-        if self.communicated:
-            obs[:, 1:, L["leader_state"]] = self.received[ids]
-        if not np.all(np.isfinite(obs)):
+        self.err = formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
+        self.visible = (self.slots[:, 0] - self.err[..., 0] <= cfg.sonar.max_range) & ~self.occluded
+        if not np.all(np.isfinite(self._obs[ids])):
             raise FloatingPointError(
                 "the simulation produced a non-finite observation; this is a bug, please report it "
                 "with the config and seed"
             )
-        rows = obs[:, self.agent_robots].astype(np.float32)
-        if full:
-            self._obs[:] = rows
-        else:
-            self._obs[ids] = rows
 
     # ------------------------------------------------------------------ truth
     def formation_error(self) -> NDArray:
         """True ``(e_d, e_β, e_θ)`` of every follower, shape (B, N, 3) [m, rad, rad]."""
-        return formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
+        return self.err.copy()
 
     def observations(self) -> NDArray[np.float32]:
         """A fresh copy of the current observations, shape (B, A, D)."""
@@ -415,11 +379,11 @@ class Simulator:
         """Ground truth per agent for ``infos`` (fresh arrays, leading shape (B, A))."""
         st = self._true_state()
         err = np.zeros((self.B, self.R, 3))
-        err[:, 1:] = self.formation_error()
+        err[:, 1:] = self.err
         leader_state = np.zeros((self.B, self.R, 5))
         leader_state[:, 1:] = st[:, self.leader_index, :5]
         visible = np.zeros((self.B, self.R), dtype=bool)
-        visible[:, 1:] = self._obs_visible()
+        visible[:, 1:] = self.visible
         a = self.agent_robots
         return {
             "pose": self.pose[:, a].copy(),
@@ -429,11 +393,6 @@ class Simulator:
             "collisions": self.collisions[:, a].copy(),
             "leader_visible": visible[:, a],
         }
-
-    def _obs_visible(self) -> NDArray[np.bool_]:
-        col = self.layout["leader_visible"].start
-        rows = self._obs[:, 1:, col] if self.leader_learns else self._obs[:, :, col]
-        return rows > 0.5
 
     def state(self) -> NDArray[np.float32]:
         """Global state: ``[x, y, θ, v, ω]`` of every robot, shape (B, R·5)."""
