@@ -1,10 +1,9 @@
-"""Shared scenario: a `vc_wc` leader (v = 0.3 m/s, ω = 0.05 rad/s, dt = 0.5 s) seen by a
+"""Shared test scenario: a `vc_wc` leader (v = 0.3 m/s, ω = 0.05 rad/s, dt = 0.5 s) seen by a
 follower that keeps 1.5 m behind and 1 m to the side of it (SPEC §7, §8)."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from estimators.models import leader_model
 from formation_env.kinematics import unicycle_step
@@ -54,6 +53,3 @@ def run(f, truth, fp, z, mask=None):
     return np.stack(means, 1), beliefs
 
 
-@pytest.fixture(scope="session")
-def vc_wc():
-    return simulate_vc_wc(steps=160, batch=8, seed=3)
