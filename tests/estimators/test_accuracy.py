@@ -1,0 +1,179 @@
+"""Accuracy and numerics on the simulated leader: RMS bounds, NEES, ±π, SPD P."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from leader_scenario import DT, initial_guess, run, simulate_vc_wc
+from scipy import stats
+
+import estimators
+from estimators.models import leader_model, noise_map
+from formation_env.kinematics import unicycle_step
+
+ALL = list(estimators.FILTERS)
+# RMS bounds on vc_wc at the thesis's noise (after 20 s of convergence); the thesis's
+# EKF on v^c ω^c: 9.1e-3 m/s, 5.1e-4 rad/s, d 0.033 m, θ 6.3e-3 rad (SPEC §7).
+BOUNDS = {"v": 0.03, "w": 0.01, "pos": 0.12, "theta": 0.05}
+
+
+def _rms(name, truth, fp, z, noise="thesis"):
+    f = estimators.make_filter(name, dt=DT, noise=noise)
+    means, _ = run(f, truth, fp, z)
+    err = leader_model().x_residual(means, truth)[:, 40:]
+    return {
+        "v": np.sqrt(np.mean(err[..., 0] ** 2)),
+        "w": np.sqrt(np.mean(err[..., 1] ** 2)),
+        "pos": np.sqrt(np.mean(err[..., 2] ** 2 + err[..., 3] ** 2)),
+        "theta": np.sqrt(np.mean(err[..., 4] ** 2)),
+    }
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_rms_under_bounds_on_vc_wc(vc_wc, name):
+    rms = _rms(name, *vc_wc)
+    for key, bound in BOUNDS.items():
+        assert rms[key] < bound, f"{name}: RMS {key} {rms[key]:.4g} >= {bound}"
+    # better than the raw measurement: position from (range, bearing) alone
+    truth, fp, z = vc_wc
+    th = fp[..., 2] + z[..., 1]
+    raw = fp[..., :2] + z[..., :1] * np.stack([np.cos(th), np.sin(th)], -1)
+    raw_rms = np.sqrt(np.mean(np.sum((raw - truth[..., 2:4]) ** 2, -1)))
+    assert rms["pos"] < 0.8 * raw_rms
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "cdkf", "srukf", "srcdkf", "ckf"])
+def test_nees_inside_chi_square_interval(name):
+    """Truth drawn from the filter's own model (Eq. 4.1 with random p)."""
+    B, K, n = 100, 60, 5
+    rng = np.random.default_rng(123)
+    mdl = leader_model("tuned")
+    sd0 = np.array([0.05, 0.02, 0.2, 0.2, 0.1])
+    x = np.tile([0.3, 0.05, 0.0, 0.0, 0.5], (B, 1))
+    fp = np.array([-2.0, 1.0, 0.0])
+    f = estimators.make_filter(name, dt=DT, noise="tuned")
+    b = f.initial_belief(x + rng.standard_normal((B, n)) * sd0, np.diag(sd0**2))
+    nees = []
+    for k in range(K):
+        if k:
+            p = rng.standard_normal((B, 2)) * [mdl.Q_sqrt(x, DT)[0, 0, 0] / DT, mdl.Q_sqrt(x, DT)[0, 1, 1] / DT]
+            x = mdl.fx(x, DT) + np.einsum("bij,bj->bi", noise_map(x, DT), p)
+            b = f.predict(b)
+        z = mdl.hx(x, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
+        b = f.update(b, z, fp)
+        e = mdl.x_residual(b.mean, x)
+        nees.append(np.einsum("bi,bi->b", e, np.linalg.solve(b.cov, e[..., None])[..., 0]))
+    anees = np.mean(nees, axis=1)  # (K,) average over runs
+    lo, hi = stats.chi2.ppf([0.025, 0.975], B * n) / B
+    inside = np.mean((anees > lo) & (anees < hi))
+    assert inside >= 0.85, f"{name}: only {inside:.0%} of steps inside [{lo:.2f}, {hi:.2f}]"
+    assert lo < anees.mean() < hi
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_theta_crossing_pi(name):
+    # start at θ = π − 0.5 and turn 4 rad: θ crosses +π → −π
+    truth, fp, z = simulate_vc_wc(steps=160, batch=4, seed=8, theta0=np.pi - 0.5)
+    assert truth[..., 4].min() < -2.5 and truth[..., 4].max() > 2.5
+    means, beliefs = run(estimators.make_filter(name, dt=DT, noise="thesis"), truth, fp, z)
+    err = leader_model().x_residual(means, truth)
+    assert np.all(np.abs(err[:, 20:, 4]) < 0.15)
+    assert np.all(np.abs(err[:, 20:, 2:4]) < 0.5)
+    assert np.all((means[..., 4] > -np.pi) & (means[..., 4] <= np.pi))
+    assert np.all(beliefs[-1].var[..., 4] < 0.05)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "cdkf", "srukf", "srcdkf", "ckf"])
+def test_covariance_stays_symmetric_pd_over_1e5_filter_steps(name):
+    """1000 filters × 100 steps, random leaders, 30 % of measurements missing."""
+    B, K = 1000, 100
+    rng = np.random.default_rng(7)
+    mdl = leader_model("tuned")
+    f = estimators.make_filter(name, dt=DT)
+    x = np.column_stack([rng.uniform(0.1, 0.5, B), rng.uniform(-0.15, 0.15, B), rng.uniform(-3, 3, (B, 2)), rng.uniform(-np.pi, np.pi, B)])
+    fp = np.column_stack([rng.uniform(-3, 3, (B, 2)) + 4.0, rng.uniform(-np.pi, np.pi, B)])
+    b = f.initial_belief(x, np.diag([0.1, 0.05, 0.3, 0.3, 0.2]) ** 2)
+    for k in range(K):
+        x = mdl.fx(x, DT)
+        b = f.predict(b)
+        z = mdl.hx(x, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
+        b = f.update(b, z, fp, mask=rng.random(B) > 0.3)
+        assert np.array_equal(b.cov, b.cov.swapaxes(-1, -2))
+        if k % 10 == 9:
+            assert np.linalg.eigvalsh(b.cov).min() > 0.0
+    assert np.all(np.isfinite(b.mean))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_missing_measurements_are_predict_only(vc_wc, name):
+    truth, fp, z = vc_wc
+    f = estimators.make_filter(name, dt=DT)
+    mean0, cov0 = initial_guess(truth[:, 0], 0)
+    b = f.update(f.initial_belief(mean0, cov0), z[:, 0], fp[:, 0])
+    prior = f.predict(b)
+    assert f.update(prior, None, fp[:, 1]) is prior
+    mask = np.arange(len(mean0)) % 2 == 0
+    znan = np.where(mask[:, None], z[:, 1], np.nan)  # unmeasured rows may hold NaN
+    post = f.update(prior, znan, fp[:, 1], mask=mask)
+    np.testing.assert_array_equal(post.mean[~mask], prior.mean[~mask])
+    assert not np.allclose(post.mean[mask], prior.mean[mask])
+    # 20 s without the leader: uncertainty grows, then a few measurements recover it
+    g = prior
+    for _ in range(40):
+        g = f.predict(g)
+    assert np.all(g.var[..., 2] > prior.var[..., 2])
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_nan_measurement_raises(name):
+    f = estimators.make_filter(name)
+    b = f.predict(f.initial_belief(np.array([0.3, 0.0, 2.0, 0.0, 0.0]), np.eye(5) * 0.01))
+    with pytest.raises(ValueError, match="z contains NaN"):
+        f.update(b, np.array([1.0, np.nan, 0.0]), np.zeros(3))
+    with pytest.raises(ValueError, match="follower_pose contains NaN"):
+        f.update(b, np.array([1.0, 0.0, 0.0]), np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match=r"z must have shape \(\.\.\., 3\)"):
+        f.update(b, np.zeros(2), np.zeros(3))
+
+
+def test_factory_rejects_bad_names():
+    with pytest.raises(ValueError, match="name must be one of"):
+        estimators.make_filter("kf")
+    with pytest.raises(ValueError, match="noise must be a LeaderNoise or one of"):
+        estimators.make_filter("ukf", noise="loud")
+    with pytest.raises(TypeError):
+        estimators.make_filter("ekf", alpha=0.1)
+    with pytest.raises(ValueError, match="dt must be a finite float > 0"):
+        estimators.make_filter("ukf", dt=0.0)
+
+
+def test_sppf_is_reproducible_with_a_seed(vc_wc):
+    truth, fp, z = vc_wc
+    a, _ = run(estimators.make_filter("sppf", rng=4), truth[:, :20], fp[:, :20], z[:, :20])
+    b, _ = run(estimators.make_filter("sppf", rng=4), truth[:, :20], fp[:, :20], z[:, :20])
+    c, _ = run(estimators.make_filter("sppf", rng=5), truth[:, :20], fp[:, :20], z[:, :20])
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_imm_favours_the_manoeuvre_model_when_the_leader_manoeuvres():
+    """A `vc_wc` leader that at t = 15 s speeds up and turns hard (v 0.3→0.5, ω 0.05→0.3)."""
+    B, K = 8, 50
+    rng = np.random.default_rng(2)
+    mdl = leader_model("thesis")
+    pose = np.zeros((B, 3))
+    fp = np.array([-2.0, -1.0, 0.0])
+    f = estimators.make_filter("imm", noise="thesis")
+    b = f.initial_belief(np.tile([0.3, 0.05, 0.0, 0.0, 0.0], (B, 1)), np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2)
+    mu = []
+    for k in range(K):
+        v, w = (0.3, 0.05) if k < 30 else (0.5, 0.3)
+        pose = unicycle_step(pose, v, w, DT)
+        truth = np.column_stack([np.full(B, v), np.full(B, w), pose])
+        z = mdl.hx(truth, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
+        b = f.update(f.predict(b) if k else b, z, fp)
+        mu.append(b.mu[:, 1])
+    mu = np.array(mu)
+    assert mu[25:30].mean() < 0.4  # quiet leader: mostly the constant-turn-rate mode
+    assert mu[32:45].mean() > 0.7  # manoeuvre: the high-noise mode takes over
+    assert np.abs(mdl.x_residual(b.mean, truth)[:, 1]).max() < 0.1  # and tracks the new ω
