@@ -42,15 +42,22 @@ __all__ = [
 ]
 
 
+#: Id in PettingZoo's registry (``pettingzoo.make("parallel", REGISTRY_ID)``).
+REGISTRY_ID = "formation_env/formation-v0"
+
+
 def _register() -> None:
-    """Register ``formation_v0`` where the installed PettingZoo has a registry."""
-    try:
-        from pettingzoo.utils import registration  # type: ignore[attr-defined]
-    except ImportError:  # PettingZoo releases without a registry
+    """Register the env in PettingZoo's registries where the installed version has them."""
+    import pettingzoo
+
+    register = getattr(pettingzoo, "register", None)
+    if register is None:  # PettingZoo < 1.28 has no registry
         return
-    register = getattr(registration, "register", None)
-    if callable(register):
-        register(id="formation_v0", entry_point="formation_env.formation_v0:parallel_env")
+    registries = {"parallel": pettingzoo.parallel_registry, "aec": pettingzoo.aec_registry}
+    entry = {"parallel": "formation_env.formation_v0:parallel_env", "aec": "formation_env.formation_v0:env"}
+    for kind, registry in registries.items():
+        if REGISTRY_ID not in registry:
+            register(kind, REGISTRY_ID, entry_point=entry[kind])
 
 
 _register()

@@ -193,6 +193,7 @@ def _leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, ou
 
 def _resolve_collisions(
     pose: NDArray,
+    prev: NDArray,
     circles: NDArray,
     segments: NDArray,
     radius: float,
@@ -202,11 +203,14 @@ def _resolve_collisions(
     """Push robots (discs) out of obstacles, walls and each other, in place.
 
     Each pass moves a penetrating robot along the contact normal to touching distance
-    (shared half-and-half between two robots). Several passes settle chains of
-    contacts; the last pass leaves no penetration against static shapes.
+    (shared half-and-half between two robots). A robot still penetrating after the
+    passes (jammed between others and a wall) goes back to its previous, penetration-
+    free position, as does anything it then overlaps: no robot ever ends a step inside
+    another body.
 
     Args:
         pose: Robot poses, shape (B, R, 3), positions corrected in place.
+        prev: Poses before the move (penetration-free), shape (B, R, 3).
         circles: Obstacles per world, shape (B, K, 3) [m].
         segments: Walls, shape (S, 4) [m].
         radius: Robot collision radius [m].
@@ -278,6 +282,37 @@ def _resolve_collisions(
                         moved = True
             if not moved:
                 break
+        for _ in range(R + 1):  # jammed robots fall back to where they were
+            stuck = False
+            for i in range(R):
+                if _penetrates(pose, b, i, circles, segments, radius):
+                    pose[b, i, 0], pose[b, i, 1] = prev[b, i, 0], prev[b, i, 1]
+                    stuck = True
+            if not stuck:
+                break
+
+
+@nb.njit(cache=True)
+def _penetrates(pose: NDArray, b: int, i: int, circles: NDArray, segments: NDArray, radius: float) -> bool:
+    """Whether robot i of world b overlaps anything by more than 1e-6 m."""
+    tol = 1e-6
+    px, py = pose[b, i, 0], pose[b, i, 1]
+    for j in range(pose.shape[1]):
+        if j != i and (pose[b, j, 0] - px) ** 2 + (pose[b, j, 1] - py) ** 2 < (2 * radius - tol) ** 2:
+            return True
+    for k in range(circles.shape[1]):
+        rr = radius + circles[b, k, 2] - tol
+        if (circles[b, k, 0] - px) ** 2 + (circles[b, k, 1] - py) ** 2 < rr * rr:
+            return True
+    for k in range(segments.shape[0]):
+        x1, y1 = segments[k, 0], segments[k, 1]
+        ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
+        ll = ex * ex + ey * ey
+        u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
+        u = min(1.0, max(0.0, u))
+        if (x1 + u * ex - px) ** 2 + (y1 + u * ey - py) ** 2 < (radius - tol) ** 2:
+            return True
+    return False
 
 
 def sonar_rays(

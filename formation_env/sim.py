@@ -33,7 +33,7 @@ __all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
 
 #: Steps of Gaussian noise drawn per world and generator call.
 NOISE_BLOCK = 32
-_COLLISION_PASSES = 4
+_COLLISION_PASSES = 6
 
 
 @dataclass(frozen=True)
@@ -274,10 +274,12 @@ class Simulator:
         slip = noise[:, self._noise_slices["motion"]].reshape(self.B, self.R, 2)
         v_eff = v + self.motion.v_std * slip[..., 0]
         w_eff = w + self.motion.w_std * slip[..., 1]
-        self.pose = unicycle_step(self.pose, v_eff, w_eff, dt)
+        prev = self.pose
+        self.pose = unicycle_step(prev, v_eff, w_eff, dt)
         was_contact = self.contact.copy()
         kernels.resolve_collisions(
-            self.pose, self.circles, self.segments, rob.radius, _COLLISION_PASSES, self.contact
+            self.pose, prev, self.circles, self.segments, rob.radius, _COLLISION_PASSES,
+            self.contact,
         )
         self.collisions += self.contact & ~was_contact
         self.step_count += 1
