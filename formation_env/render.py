@@ -369,8 +369,8 @@ class Renderer:
             sonar_origins: World positions of each robot's sonars, shape (R, B, 2) [m]
                 (B = 16 on the P3AT); drawn only together with ``sonar_hits``.
             sonar_hits: World end points of the readings, shape (R, B, 2) [m].
-            hit_mask: True where a reading is an echo (drawn with a dot); False for
-                no-echo readings at max range. Shape (R, B); None: every reading a hit.
+            hit_mask: True where a reading is an echo (its cone, ray and dot are drawn); False for
+                no-echo readings at max range (not drawn). Shape (R, B); None: every reading a hit.
             slots: Desired follower slot positions, shape (N, 2) [m] (hollow markers).
             trails: Past positions per robot, a list of R arrays of shape (T_i, 2) [m];
                 trail i takes robot i's colour.
@@ -427,7 +427,9 @@ class Renderer:
                 pg.draw.lines(canvas, colour, False, self.world_to_pixel(trail).tolist(), 2)
 
         if origins is not None and hits is not None:
-            self._draw_sonar(pg, origins.reshape(-1, 2), hits.reshape(-1, 2))
+            # cones with no echo would cover the view with 7 m fans: only echoes are drawn
+            echo = mask.reshape(-1) if mask is not None else slice(None)
+            self._draw_sonar(pg, origins.reshape(-1, 2)[echo], hits.reshape(-1, 2)[echo])
 
         for x, y, r in self._visible_circles(circ):
             centre = self.world_to_pixel((x, y)).tolist()
