@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 from typing import Any
 
 import numpy as np
@@ -17,31 +18,34 @@ __all__ = ["Innovation", "KalmanFilterBase"]
 
 @dataclasses.dataclass(frozen=True)
 class Innovation:
-    """Innovation statistics of one update.
+    """Innovation statistics of one update (NIS and likelihood computed on demand).
 
     Attributes:
         nu: Innovations ``z − ẑ`` (angles wrapped), shape (..., m).
         S: Innovation covariances, shape (..., m, m).
-        nis: Normalized innovation squared ``νᵀ S⁻¹ ν``, shape (...).
-        log_likelihood: ``log N(ν; 0, S)``, shape (...).
         mask: Which batch elements were updated, shape (...), bool.
     """
 
     nu: NDArray[np.float64]
     S: NDArray[np.float64]
-    nis: NDArray[np.float64]
-    log_likelihood: NDArray[np.float64]
     mask: NDArray[np.bool_]
+
+    @functools.cached_property
+    def nis(self) -> NDArray[np.float64]:
+        """Normalized innovation squared ``νᵀ S⁻¹ ν``, shape (...)."""
+        sol = np.linalg.solve(self.S, self.nu[..., None])[..., 0]
+        return np.einsum("...i,...i->...", self.nu, sol)
+
+    @functools.cached_property
+    def log_likelihood(self) -> NDArray[np.float64]:
+        """``log N(ν; 0, S)``, shape (...)."""
+        _, logdet = np.linalg.slogdet(self.S)
+        return -0.5 * (self.nis + logdet + self.nu.shape[-1] * np.log(2.0 * np.pi))
 
 
 def innovation_stats(nu: NDArray, S: NDArray, mask: NDArray) -> Innovation:
-    """NIS and Gaussian log-likelihood of innovations ``nu`` (..., m) with cov ``S``."""
-    m = nu.shape[-1]
-    sol = np.linalg.solve(S, nu[..., None])[..., 0]
-    nis = np.einsum("...i,...i->...", nu, sol)
-    _, logdet = np.linalg.slogdet(S)
-    ll = -0.5 * (nis + logdet + m * np.log(2.0 * np.pi))
-    return Innovation(nu=nu, S=S, nis=nis, log_likelihood=ll, mask=mask)
+    """Bundle innovations ``nu`` (..., m), covariances ``S`` (..., m, m) and ``mask``."""
+    return Innovation(nu=nu, S=S, mask=mask)
 
 
 def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.float64]:

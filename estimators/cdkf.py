@@ -51,7 +51,7 @@ def central_differences(
 
 def _gram(A: NDArray) -> NDArray:
     """``Σ_i A_i A_iᵀ`` for rows A (..., L, m) -> (..., m, m)."""
-    return np.einsum("...ki,...kj->...ij", A, A)
+    return np.swapaxes(A, -1, -2) @ A
 
 
 class CDKF(KalmanFilterBase):

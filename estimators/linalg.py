@@ -58,19 +58,22 @@ def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     x = np.broadcast_to(x, S.shape[:-1]).copy()
     sign = np.broadcast_to(sign, S.shape[:-2])
     n = S.shape[-1]
+    ok = True
     for k in range(n):
         Skk = S[..., k, k]
-        r2 = Skk**2 + sign * x[..., k] ** 2
-        if np.any(r2 <= 0.0):
+        xk = x[..., k]
+        r2 = Skk * Skk + sign * xk * xk
+        ok = ok and bool(np.all(r2 > 0.0))
+        if not ok:
             raise np.linalg.LinAlgError(
                 "cholupdate: the downdate would make the matrix not positive definite"
             )
         r = np.sqrt(r2)
-        c = r / Skk
-        s = x[..., k] / Skk
+        c = (r / Skk)[..., None]
+        s = (xk / Skk)[..., None]
         S[..., k, k] = r
         if k + 1 < n:
-            col = (S[..., k + 1 :, k] + (sign * s)[..., None] * x[..., k + 1 :]) / c[..., None]
-            x[..., k + 1 :] = c[..., None] * x[..., k + 1 :] - s[..., None] * col
+            col = (S[..., k + 1 :, k] + sign[..., None] * s * x[..., k + 1 :]) / c
+            x[..., k + 1 :] = c * x[..., k + 1 :] - s * col
             S[..., k + 1 :, k] = col
     return S

@@ -41,6 +41,7 @@ __all__ = [
 #: Indices of angular entries in the leader state and in the measurement.
 STATE_ANGLES: tuple[int, ...] = (4,)
 MEASUREMENT_ANGLES: tuple[int, ...] = (1, 2)
+_TWO_PI = 2.0 * np.pi
 
 
 def process_model(x: ArrayLike, dt: float) -> NDArray[np.float64]:
@@ -286,15 +287,18 @@ class StateSpaceModel:
 
 
 def _wrapped_diff(a: NDArray, b: NDArray, idx: tuple[int, ...]) -> NDArray:
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    return _wrap_idx(d, idx)
+    d = np.subtract(a, b, dtype=float)
+    for i in idx:  # residuals: a − 2π·round(a/2π) is wrap_angle up to the ±π tie, and cheaper
+        d[..., i] -= _TWO_PI * np.round(d[..., i] / _TWO_PI)
+    return d
 
 
 def _wrap_idx(a: NDArray, idx: tuple[int, ...]) -> NDArray:
     if not idx:
         return a
     a = np.array(a, dtype=float, copy=True)
-    a[..., list(idx)] = wrap_angle(a[..., list(idx)])
+    for i in idx:
+        a[..., i] = wrap_angle(a[..., i])
     return a
 
 

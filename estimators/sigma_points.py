@@ -15,7 +15,17 @@ from numpy.typing import NDArray
 
 from formation_env.kinematics import wrap_angle
 
-__all__ = ["SigmaSet", "cdkf_set", "cubature_set", "merwe_set", "points", "weighted_mean"]
+_TWO_PI = 2.0 * np.pi
+
+__all__ = [
+    "SigmaSet",
+    "cdkf_set",
+    "cubature_set",
+    "merwe_set",
+    "outer_sum",
+    "points",
+    "weighted_mean",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,9 +119,15 @@ def weighted_mean(Y: NDArray, W: NDArray, angles: tuple[int, ...] = ()) -> NDArr
     Returns:
         Means, shape (..., n).
     """
-    m = np.einsum("k,...kn->...n", W, Y)
-    if angles:
-        idx = list(angles)
-        ref = Y[..., 0, idx]
-        m[..., idx] = wrap_angle(ref + np.einsum("k,...kn->...n", W, wrap_angle(Y[..., idx] - ref[..., None, :])))
+    m = W @ Y
+    for i in angles:
+        ref = Y[..., 0, i]
+        d = Y[..., i] - ref[..., None]
+        d -= _TWO_PI * np.round(d / _TWO_PI)  # wrap the residuals to [-π, π]
+        m[..., i] = wrap_angle(ref + d @ W)
     return m
+
+
+def outer_sum(W: NDArray, A: NDArray, B: NDArray) -> NDArray:
+    """``Σ_k W_k A_k B_kᵀ`` for points A (..., k, n), B (..., k, m) -> (..., n, m)."""
+    return np.swapaxes(A * W[:, None], -1, -2) @ B

@@ -17,7 +17,7 @@ from estimators.cdkf import central_differences
 from estimators.gaussian import Gaussian
 from estimators.linalg import cholupdate, tria
 from estimators.models import StateSpaceModel
-from estimators.sigma_points import cdkf_set, merwe_set, points, weighted_mean
+from estimators.sigma_points import cdkf_set, merwe_set, outer_sum, points, weighted_mean
 
 __all__ = ["SRCDKF", "SRUKF"]
 
@@ -38,22 +38,22 @@ class _SquareRootBase(KalmanFilterBase):
     ) -> tuple[Gaussian, NDArray, NDArray]:
         mdl = self.model
         assert b.chol is not None  # guaranteed by _check_belief
-        # K = P_xz (S_z S_zᵀ)⁻¹ by two triangular solves
-        tmp = np.linalg.solve(Sz, _T(Pxz))
-        K = _T(np.linalg.solve(_T(Sz), tmp))
+        Pzz = Sz @ _T(Sz)
+        K = self._gain(Pxz, Pzz)  # K = P_xz (S_z S_zᵀ)⁻¹
         nu = mdl.z_residual(z, zhat)
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
         U = K @ Sz  # P = P⁻ − U Uᵀ: one rank-1 downdate per measurement dimension
         S = b.chol
         for j in range(U.shape[-1]):
             S = cholupdate(S, U[..., :, j], -1.0)
-        return _with_cov(x, S), nu, Sz @ _T(Sz)
+        return _with_cov(x, S), nu, Pzz
 
 
 class SRUKF(_SquareRootBase):
     """Square-root unscented Kalman filter (additive noise).
 
-    Predict: ``S⁻ = cholupdate(tria([√W^c_1 ΔY_{1:2n}, L_Q]), ΔY_0, W^c_0)``.
+    Predict: ``S⁻ = cholupdate(tria([√W^c_1 ΔY_{1:2n}, L_Q]), ΔY_0, W^c_0)``
+    (for ``W^c_0 ≥ 0`` the centre column ``√W^c_0 ΔY_0`` joins the QR instead).
     Update: ``S_z = cholupdate(tria([√W^c_1 ΔZ_{1:2n}, L_R]), ΔZ_0, W^c_0)``,
     ``K = P_xz S_z⁻ᵀ S_z⁻¹``, ``S = cholupdate(S⁻, K S_z, −1)`` column by column.
     Equal to :class:`estimators.ukf.UKF` to rounding.
@@ -83,12 +83,16 @@ class SRUKF(_SquareRootBase):
         return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
 
     def _sqrt_moments(self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray) -> NDArray:
+        """``S`` with ``S Sᵀ = Σ W^c_i ΔY_i ΔY_iᵀ + L Lᵀ``: QR of the compound matrix,
+        the centre point inside it when ``W^c_0 ≥ 0``, else a Cholesky downdate."""
         sp = self.sigma
         D = resid(Y, mean[..., None, :])  # type: ignore[operator]
-        Dw = np.sqrt(sp.Wc[1]) * _T(D[..., 1:, :])  # (..., n, 2n)
+        w0 = sp.Wc[0]
+        first = 0 if w0 >= 0.0 else 1
+        Dw = _T(D[..., first:, :]) * np.sqrt(np.abs(sp.Wc[first:]))  # (..., n, k)
         noise = np.broadcast_to(noise_sqrt, Dw.shape[:-1] + noise_sqrt.shape[-1:])
         S = tria(np.concatenate([Dw, noise], axis=-1))
-        return cholupdate(S, D[..., 0, :], sp.Wc[0]) if sp.Wc[0] != 0.0 else S
+        return S if first == 0 else cholupdate(S, D[..., 0, :], w0)
 
     def _predict(self, b: Gaussian) -> Gaussian:
         mdl, sp = self.model, self.sigma
@@ -107,7 +111,7 @@ class SRUKF(_SquareRootBase):
         Sz = self._sqrt_moments(Z, zhat, mdl.z_residual, mdl.R_sqrt)
         Dx = mdl.x_residual(X, b.mean[..., None, :])
         Dz = mdl.z_residual(Z, zhat[..., None, :])
-        Pxz = np.einsum("k,...ki,...kj->...ij", sp.Wc, Dx, Dz)
+        Pxz = outer_sum(sp.Wc, Dx, Dz)
         return self._finish_update(b, z, zhat, Pxz, Sz)
 
 

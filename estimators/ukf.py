@@ -16,14 +16,16 @@ from estimators._base import KalmanFilterBase
 from estimators.gaussian import Gaussian
 from estimators.linalg import symmetrize
 from estimators.models import StateSpaceModel
-from estimators.sigma_points import SigmaSet, cubature_set, merwe_set, points, weighted_mean
+from estimators.sigma_points import (
+    SigmaSet,
+    cubature_set,
+    merwe_set,
+    outer_sum,
+    points,
+    weighted_mean,
+)
 
 __all__ = ["CKF", "UKF"]
-
-
-def outer_sum(W: NDArray, A: NDArray, B: NDArray) -> NDArray:
-    """``Σ_k W_k A_k B_kᵀ`` for points A (..., k, n), B (..., k, m) -> (..., n, m)."""
-    return np.einsum("k,...ki,...kj->...ij", W, A, B)
 
 
 class UKF(KalmanFilterBase):

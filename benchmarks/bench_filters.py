@@ -1,0 +1,105 @@
+"""Per-filter cost of filterpy's UKF and EKF vs our batched filters (issue 4).
+
+One predict + update of the 5-state leader model (Eqs. 4.1–4.2) at dt = 0.5 s.
+filterpy runs one filter per object; ours runs B filters per call. Throughput ratio
+= (filterpy µs per filter-step) / (ours µs per filter-step); target for the batched
+SRUKF over 1024 filters: ≥ 50× filterpy's UKF.
+
+Run: ``python benchmarks/bench_filters.py [--batch 1024] [--steps 200]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import estimators
+from estimators.models import leader_model
+
+
+def _data(batch: int, steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    mdl = leader_model("tuned")
+    x = np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)) + rng.normal(0.0, 0.05, (batch, 5))
+    fp = np.array([0.0, 0.0, 0.2])
+    zs = []
+    for _ in range(steps):
+        x = mdl.fx(x, 0.5)
+        zs.append(mdl.hx(x, fp) + rng.standard_normal((batch, 3)) * np.diag(mdl.R_sqrt))
+    return x, fp, np.stack(zs)
+
+
+def time_filterpy(name: str, steps: int) -> float:
+    """µs per predict + update of one filterpy filter."""
+    f = estimators.make_filter(name, backend="filterpy")
+    _, fp, zs = _data(1, steps)
+    b = f.initial_belief(np.array([0.3, 0.05, 3.0, 1.0, 0.4]), np.eye(5) * 0.01)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        b = f.update(f.predict(b), zs[k, 0], fp)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def time_filterpy_plain_ukf(steps: int) -> float:
+    """µs per predict + update of a bare filterpy UKF (no angle hooks, fixed Q).
+
+    The cheapest way to run filterpy's UKF on this model: the fair baseline for the
+    speed-up (our hooks make the hooked one above slower).
+    """
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    mdl = leader_model("tuned")
+    _, fp, zs = _data(1, steps)
+    ukf = UnscentedKalmanFilter(
+        dim_x=5, dim_z=3, dt=0.5, hx=lambda x: mdl.hx(x, fp), fx=mdl.fx,
+        points=MerweScaledSigmaPoints(5, alpha=1.0, beta=2.0, kappa=0.0),
+    )  # fmt: skip
+    ukf.x, ukf.P, ukf.R = np.array([0.3, 0.05, 3.0, 1.0, 0.4]), np.eye(5) * 0.01, mdl.R
+    ukf.Q = mdl.Q(ukf.x, 0.5)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        ukf.predict()
+        ukf.update(zs[k, 0])
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def time_batched(name: str, batch: int, steps: int) -> float:
+    """µs per predict + update per filter, for ``batch`` filters in one call."""
+    f = estimators.make_filter(name)
+    x, fp, zs = _data(batch, steps)
+    b = f.initial_belief(np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)), np.eye(5) * 0.01)
+    b = f.update(f.predict(b), zs[0], fp)  # warm-up
+    t0 = time.perf_counter()
+    for k in range(steps):
+        b = f.update(f.predict(b), zs[k], fp)
+    return (time.perf_counter() - t0) / steps / batch * 1e6
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--batch", type=int, default=1024)
+    p.add_argument("--steps", type=int, default=200)
+    args = p.parse_args()
+    fp_ukf = time_filterpy("ukf", args.steps)
+    fp_ekf = time_filterpy("ekf", args.steps)
+    fp_plain = time_filterpy_plain_ukf(args.steps)
+    print(f"filterpy UKF, bare (no hooks, fixed Q), 1 filter: {fp_plain:8.1f} µs / predict+update")
+    print(f"filterpy UKF, our angle hooks + Q(x),     1 filter: {fp_ukf:8.1f} µs / predict+update")
+    print(f"filterpy EKF, Q(x) and G(x) each step,    1 filter: {fp_ekf:8.1f} µs / predict+update")
+    print(f"ours, batched over {args.batch} filters (µs per filter-step, speed-up vs filterpy UKF / EKF):")
+    for name in ("ekf", "ukf", "cdkf", "ckf", "srukf", "srcdkf", "imm"):
+        t = time_batched(name, args.batch, max(args.steps // 4, 20))
+        print(f"  {name:7s} {t:8.2f} µs   {fp_ukf / t:7.1f}×   {fp_ekf / t:7.1f}×")
+    t_sppf = time_batched("sppf", max(args.batch // 16, 1), 10)
+    print(f"  sppf    {t_sppf:8.2f} µs   (100 particles, batch {max(args.batch // 16, 1)})")
+    t_sr = time_batched("srukf", args.batch, max(args.steps // 4, 20))
+    for label, ref in (("bare filterpy UKF", fp_plain), ("hooked filterpy UKF", fp_ukf)):
+        ratio = ref / t_sr
+        verdict = "meets" if ratio >= 50 else "MISSES"
+        print(f"SRUKF × {args.batch} throughput vs {label}: {ratio:.0f}× ({verdict} the ≥ 50× target)")
+
+
+if __name__ == "__main__":
+    main()
