@@ -46,6 +46,8 @@ __all__ = [
     "UKF",
     "Gaussian",
     "IMMBelief",
+    "LeaderStateEstimator",
+    "VectorLeaderStateEstimator",
     "Innovation",
     "LeaderNoise",
     "ParticleBelief",
@@ -152,3 +154,12 @@ def _make_imm(
     cls = _KALMAN[mode_filter]
     modes = [cls(leader_model(noise), dt, **params), cls(leader_model(manoeuvre), dt, **params)]
     return IMM(modes, transition, mu0)
+
+
+def __getattr__(name: str) -> Any:
+    # the wrappers import PettingZoo/Gymnasium: load them only when asked for
+    if name in ("LeaderStateEstimator", "VectorLeaderStateEstimator"):
+        from estimators import wrappers
+
+        return getattr(wrappers, name)
+    raise AttributeError(f"module 'estimators' has no attribute {name!r}")

@@ -1,0 +1,265 @@
+"""Observation wrappers that add a filtered leader state (issue 4, thesis Ch. 4).
+
+:class:`LeaderStateEstimator` wraps the PettingZoo parallel ``FormationEnv`` and
+:class:`VectorLeaderStateEstimator` the batched ``FormationVectorEnv``. Both run one
+filter per follower (one batched filter call per step for all of them), fed by the
+follower's ``leader_measurement`` (range, bearing, θ_l − θ_f), its ``leader_visible``
+flag (invisible: predict only) and its measured own ``pose``. They append two
+``obs_layout`` fields:
+
+| field | size | content | unit |
+|---|---|---|---|
+| ``leader_estimate`` | 5 | estimated x, y, θ, v, ω of own leader | m, m, rad, m/s, rad/s |
+| ``leader_estimate_var`` | 5 | their posterior variances | SI² |
+
+Agents without a leader (``leader_0`` when the leader learns) get zeros. The filter
+steps at the env's ``dt`` with the measurement noise of its ``sensor_noise`` and the
+tuned process noise unless ``noise="thesis"`` (or a :class:`LeaderNoise`) is given.
+``infos[agent]["estimator"]`` (parallel) or ``infos["estimator"]`` (vector, arrays
+(B, A, …)) hold ``estimate``, ``cov`` (5×5, same order), ``nis`` (NaN when not
+updated) and ``error`` = estimate − truth (θ wrapped).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.models import NOISE_PRESETS, LeaderNoise
+from formation_env.kinematics import wrap_angle
+
+__all__ = ["LeaderStateEstimator", "VectorLeaderStateEstimator"]
+
+#: filter state [v, ω, x, y, θ] -> published [x, y, θ, v, ω]
+_OUT = np.array([2, 3, 4, 0, 1])
+_BIG = 1.0e6
+#: Initial σ of [v, ω, x, y, θ] when the leader is seen at reset; unseen: x, y get _LOST_STD.
+_INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
+_LOST_STD = 10.0  # [m]
+
+
+def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
+    if isinstance(noise, LeaderNoise):
+        return noise
+    if noise not in NOISE_PRESETS:
+        raise ValueError(f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}")
+    base = NOISE_PRESETS[noise]
+    sn = getattr(env.config, "sensor_noise", True)
+    if sn is True or sn is False or sn is None:
+        return base
+    floor = 1e-3  # a noise-free sensor still needs R > 0
+    return dataclasses.replace(
+        base,
+        range_std=max(float(sn.range_std), floor),
+        bearing_std=max(float(sn.bearing_std), floor),
+        orientation_std=max(float(sn.orientation_std), floor),
+    )
+
+
+class _Tracker:
+    """Batched filtering of observation rows (B, A, D); holds the config, not the belief."""
+
+    def __init__(self, env: Any, agents: list[str], filter: str, noise: Any, params: Mapping[str, Any]) -> None:
+        from estimators import make_filter
+
+        self.layout = dict(env.obs_layout)
+        for key in ("leader_measurement", "leader_visible", "pose"):
+            if key not in self.layout:
+                raise ValueError(f"env.obs_layout lacks {key!r}; it has {sorted(self.layout)}")
+        for key in ("leader_estimate", "leader_estimate_var"):
+            if key in self.layout:
+                raise ValueError(f"env.obs_layout already has {key!r}: the env is wrapped twice")
+        self.filter = make_filter(filter, dt=float(env.config.dt), noise=_noise_for(env, noise), **params)
+        self.has_leader = np.array([not a.startswith("leader") for a in agents])
+        D = max(s.stop for s in self.layout.values())
+        self.out_layout = dict(self.layout)
+        self.out_layout["leader_estimate"] = slice(D, D + 5)
+        self.out_layout["leader_estimate_var"] = slice(D + 5, D + 10)
+
+    def _fields(self, rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        L = self.layout
+        z = rows[..., L["leader_measurement"]].astype(float)
+        seen = (rows[..., L["leader_visible"]][..., 0] > 0.5) & self.has_leader
+        pose = rows[..., L["pose"]].astype(float)
+        return z, seen, pose
+
+    def initial(self, rows: NDArray) -> Any:
+        """A belief per row from the first measurement (own pose if the leader is unseen)."""
+        z, seen, pose = self._fields(rows)
+        ang = pose[..., 2] + z[..., 1]
+        mean = np.zeros(rows.shape[:-1] + (5,))
+        mean[..., 2] = np.where(seen, pose[..., 0] + z[..., 0] * np.cos(ang), pose[..., 0])
+        mean[..., 3] = np.where(seen, pose[..., 1] + z[..., 0] * np.sin(ang), pose[..., 1])
+        mean[..., 4] = wrap_angle(np.where(seen, pose[..., 2] + z[..., 2], pose[..., 2]))
+        sd = np.broadcast_to(_INIT_STD, mean.shape).copy()
+        sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], _LOST_STD)
+        cov = sd[..., :, None] * np.eye(5) * sd[..., None, :]
+        return self.filter.initial_belief(mean, cov)
+
+    def step(self, belief: Any, rows: NDArray) -> tuple[Any, NDArray]:
+        """Predict, update the seen rows; returns the belief and NIS (NaN where unseen)."""
+        z, seen, pose = self._fields(rows)
+        belief = self.filter.predict(belief)
+        if not seen.any():
+            return belief, np.full(seen.shape, np.nan)
+        belief, inn = self.filter.update_with_innovation(belief, z, pose, mask=seen)
+        return belief, np.where(seen, inn.nis, np.nan)
+
+    def augment(self, rows: NDArray, belief: Any) -> NDArray[np.float32]:
+        est, var = self.estimate(belief)
+        est = np.where(self.has_leader[:, None], est, 0.0)
+        var = np.where(self.has_leader[:, None], var, 0.0)
+        return np.concatenate([rows, est, var], axis=-1).astype(np.float32)
+
+    def estimate(self, belief: Any) -> tuple[NDArray, NDArray]:
+        """(x, y, θ, v, ω) and their variances, shapes (..., 5)."""
+        return belief.mean[..., _OUT], belief.var[..., _OUT]
+
+    def report(self, belief: Any, nis: NDArray, truth: NDArray) -> dict[str, NDArray]:
+        est, _ = self.estimate(belief)
+        cov = belief.cov[..., _OUT[:, None], _OUT[None, :]]
+        err = est - truth
+        err[..., 2] = wrap_angle(err[..., 2])
+        return {"estimate": est, "cov": cov, "nis": nis, "error": err}
+
+    def space(self, base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
+        lo_e = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG], np.float32)
+        hi_e = np.array([_BIG, _BIG, np.pi, _BIG, _BIG], np.float32)
+        low = np.concatenate([base.low, lo_e, np.zeros(5, np.float32)])
+        high = np.concatenate([base.high, hi_e, np.full(5, _BIG, np.float32)])
+        return gymnasium.spaces.Box(low, high, dtype=np.float32)
+
+
+def _make_parallel_wrapper_base() -> type:
+    from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+    return BaseParallelWrapper
+
+
+class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
+    """PettingZoo parallel wrapper: per-follower leader-state filters on ``FormationEnv``.
+
+    Args:
+        env: A ``FormationEnv`` (``formation_v0.parallel_env(...)``).
+        filter: A name of :data:`estimators.FILTERS` (default ``"srukf"``).
+        noise: ``"tuned"`` (default), ``"thesis"`` or a :class:`LeaderNoise`
+            (its measurement σ override the env's).
+        **params: Filter options passed to :func:`estimators.make_filter`.
+    """
+
+    def __init__(self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any) -> None:
+        super().__init__(env)
+        agents = list(env.possible_agents)
+        self._tracker = _Tracker(env, agents, filter, noise, params)
+        self.obs_layout: dict[str, slice] = self._tracker.out_layout
+        self._space = self._tracker.space(env.observation_space(agents[0]))
+        self._belief: Any = None
+        self.possible_agents = agents
+        self.metadata = env.metadata
+
+    @property
+    def agents(self) -> list[str]:  # type: ignore[override]
+        return self.env.agents
+
+    @property
+    def belief(self) -> Any:
+        """The current batched belief over ``possible_agents`` (None before reset)."""
+        return self._belief
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        self.env.observation_space(agent)  # validates the name
+        return self._space
+
+    def _rows(self, obs: Mapping[str, NDArray]) -> NDArray:
+        return np.stack([obs[a] for a in self.possible_agents])
+
+    def _wrap(self, obs: Mapping[str, NDArray], infos: dict[str, dict[str, Any]], nis: NDArray) -> dict[str, NDArray]:
+        rows = self._rows(obs)
+        out = self._tracker.augment(rows, self._belief)
+        truth = np.stack([np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents])
+        rep = self._tracker.report(self._belief, nis, truth)
+        for i, a in enumerate(self.possible_agents):
+            if a in infos and self._tracker.has_leader[i]:
+                infos[a]["estimator"] = {k: np.array(v[i]) for k, v in rep.items()}
+        return {a: out[i] for i, a in enumerate(self.possible_agents) if a in obs}
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+        obs, infos = self.env.reset(seed=seed, options=options)
+        rows = self._rows(obs)
+        self._belief = self._tracker.initial(rows)
+        nis = np.full(len(self.possible_agents), np.nan)
+        return self._wrap(obs, infos, nis), infos
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if self._belief is None:
+            raise RuntimeError("call reset() before step()")
+        obs, rew, term, trunc, infos = self.env.step(actions)
+        self._belief, nis = self._tracker.step(self._belief, self._rows(obs))
+        return self._wrap(obs, infos, nis), rew, term, trunc, infos
+
+
+class VectorLeaderStateEstimator:
+    """The same for ``FormationVectorEnv``: obs (B, A, D) -> (B, A, D + 10).
+
+    Worlds that auto-reset (``infos["done"]``) restart their filters from the new
+    episode's first observation.
+
+    Args:
+        env: A ``FormationVectorEnv``.
+        filter: A name of :data:`estimators.FILTERS` (default ``"srukf"``).
+        noise: ``"tuned"`` (default), ``"thesis"`` or a :class:`LeaderNoise`.
+        **params: Filter options passed to :func:`estimators.make_filter`.
+    """
+
+    def __init__(self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any) -> None:
+        self.env = env
+        self._tracker = _Tracker(env, list(env.agents), filter, noise, params)
+        self.obs_layout: dict[str, slice] = self._tracker.out_layout
+        self.single_observation_space = self._tracker.space(env.single_observation_space)
+        self._belief: Any = None
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    def reset(self, seed: int | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, infos = self.env.reset(seed=seed)
+        self._belief = self._tracker.initial(obs)
+        nis = np.full(obs.shape[:2], np.nan)
+        infos["estimator"] = self._tracker.report(self._belief, nis, infos["leader_state"][..., :5])
+        return self._tracker.augment(obs, self._belief), infos
+
+    def step(self, actions: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray, dict[str, Any]]:
+        if self._belief is None:
+            raise RuntimeError("call reset() before step()")
+        obs, rew, term, trunc, infos = self.env.step(actions)
+        b, nis = self._tracker.step(self._belief, obs)
+        done = np.asarray(infos.get("done", np.zeros(obs.shape[0], bool)))
+        if done.any():
+            fresh = self._tracker.initial(obs)
+            b = _select(done, fresh, b)
+            nis = np.where(done[:, None], np.nan, nis)
+        self._belief = b
+        infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :5])
+        return self._tracker.augment(obs, b), rew, term, trunc, infos
+
+
+def _select(mask: NDArray, a: Any, b: Any) -> Any:
+    """Belief ``a`` where ``mask`` (B,) else ``b``, field by field (any frozen belief)."""
+    kw = {}
+    for f in dataclasses.fields(b):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(vb, np.ndarray):
+            m = mask.reshape(mask.shape + (1,) * (vb.ndim - mask.ndim))
+            kw[f.name] = np.where(m, va, vb)
+        elif dataclasses.is_dataclass(vb):
+            kw[f.name] = _select(mask, va, vb)
+        else:
+            kw[f.name] = vb
+    return type(b)(**kw)

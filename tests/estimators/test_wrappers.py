@@ -1,0 +1,61 @@
+"""The leader-state observation wrappers on the formation env."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import estimators
+from formation_env import formation_v0
+from formation_env.vector import FormationVectorEnv
+
+
+@pytest.mark.parametrize("filt", ["srukf", "ekf"])
+def test_parallel_api(filt):
+    parallel_api_test(estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wd"), filt), num_cycles=30)
+
+
+def test_layout_space_and_estimate_track_truth():
+    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wc", expert="hybrid"))
+    obs, infos = env.reset(seed=1)
+    L = env.obs_layout
+    assert L["leader_estimate"] == slice(30, 35) and L["leader_estimate_var"] == slice(35, 40)
+    space = env.observation_space("follower_0")
+    assert space is env.observation_space("follower_1") and space.shape == (40,)
+    errs = []
+    for k in range(300):
+        obs, _, _, _, infos = env.step({a: infos[a]["expert_action"] for a in env.agents})
+        assert all(space.contains(o) for o in obs.values())
+        errs.append([infos[a]["estimator"]["error"] for a in env.agents])
+    rms = np.sqrt(np.mean(np.square(errs)[100:], axis=(0, 1)))
+    assert np.all(rms < [0.1, 0.1, 0.06, 0.03, 0.03]), rms  # x, y, θ, v, ω
+    rep = infos["follower_2"]["estimator"]
+    np.testing.assert_allclose(obs["follower_2"][L["leader_estimate"]], rep["estimate"], rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(obs["follower_2"][L["leader_estimate_var"]], np.diag(rep["cov"]), rtol=1e-5, atol=1e-9)
+    assert np.isfinite(rep["nis"]) and rep["nis"] >= 0.0
+
+
+def test_thesis_noise_and_bad_filter():
+    with pytest.raises(ValueError, match="name must be one of"):
+        estimators.LeaderStateEstimator(formation_v0.parallel_env(), "kf")
+    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(), "ukf", noise="thesis")
+    assert env._tracker.filter.model.R_sqrt[0, 0] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="wrapped twice"):
+        estimators.LeaderStateEstimator(env)
+
+
+def test_vector_wrapper_matches_parallel_wrapper():
+    venv = estimators.VectorLeaderStateEstimator(FormationVectorEnv(2, leader="vd_wd", max_cycles=40))
+    penv = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vd_wd", max_cycles=40))
+    vobs, vinfo = venv.reset(seed=3)
+    pobs, _ = penv.reset(seed=3)
+    assert vobs.shape == (2, 5, 40) and venv.single_observation_space.shape == (40,)
+    zero = np.zeros((2, 5, 2), np.float32)
+    for k in range(45):  # past the auto-reset at 40 steps
+        vobs, _, _, trunc, vinfo = venv.step(zero)
+        if k < 39:
+            pobs, *_ = penv.step({a: zero[0, i] for i, a in enumerate(penv.agents)})
+            np.testing.assert_allclose(vobs[0], np.stack(list(pobs.values())), rtol=1e-5, atol=1e-5)
+    assert vinfo["estimator"]["estimate"].shape == (2, 5, 5)
+    assert np.all(np.isfinite(vobs))
