@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env.formations import SHAPES, formation_slots
-from formation_env.profiles import PROFILES
+from formation_env.profiles import leader_names
 from formation_env.world import MAPS, WorldMap, load_map
 
 __all__ = [
@@ -179,9 +179,10 @@ class FormationConfig:
         leader_ids: Leader of each follower for hierarchies (Sec. 2.2.4): 0 is the
             leader robot, k is ``follower_{k-1}``; None: everyone follows the leader.
         leader: A profile name (``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix``,
-            ``random``, ``route``, ``stop``), ``"agent"`` (the leader learns as
-            ``leader_0``), a batched callable ``(leader_state (B, 5), t (B,)) -> (v, omega)``,
-            or None for the map's default.
+            ``random``, ``route``, ``stop``), a registered leader name (see
+            :func:`formation_env.profiles.register_leader`), ``"agent"`` (the leader
+            learns as ``leader_0``), a batched callable
+            ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
             broadcast leader state, see :class:`CommConfig`).
         dt: Control period [s].
@@ -232,9 +233,9 @@ class FormationConfig:
             )
         leader = self.leader
         if isinstance(leader, str):
-            if leader not in (*PROFILES, "agent"):
+            if leader not in leader_names():
                 raise ValueError(
-                    f"FormationConfig.leader must be one of {(*PROFILES, 'agent')} or a callable, "
+                    f"FormationConfig.leader must be one of {leader_names()} or a callable, "
                     f"got {leader!r}"
                 )
         elif leader is not None and not callable(leader):

@@ -27,7 +27,7 @@ from formation_env import kernels
 from formation_env.config import FormationConfig
 from formation_env.geometry import formation_errors
 from formation_env.kinematics import limit_acceleration, scale_velocity, unicycle_step, wrap_angle
-from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
+from formation_env.profiles import LEADER_PLUGINS, WARMUP_COMMAND, LeaderDriver, load_leader_plugin
 
 __all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
 
@@ -89,9 +89,10 @@ class Simulator:
         self.motion, self.sensor = cfg.motion, cfg.sensor
         self.layout = self._make_layout()
         self.obs_dim = max(s.stop for s in self.layout.values())
-        self.driver = None if self.leader_learns else LeaderDriver(
-            cfg.leader_policy, B, route=world.route
-        )
+        policy = cfg.leader_policy
+        if isinstance(policy, str) and policy in LEADER_PLUGINS:
+            policy = load_leader_plugin(policy)(self)
+        self.driver = None if self.leader_learns else LeaderDriver(policy, B, route=world.route)
         # noise channels of one step: (name, width); all standard normal
         chans = [("motion", 2 * R), ("sonar", self.n_sonars * R), ("meas", 3 * N), ("pose", 3 * R)]
         if self.communicated:

@@ -1,0 +1,123 @@
+"""Env throughput: formation_env single and batched, against MPE2 and VMAS in the same run.
+
+    python benchmarks/bench_env.py            # full (about 2 minutes)
+    python benchmarks/bench_env.py --quick    # fewer steps, no VMAS at 1024 envs
+
+Targets (issue #2), 1 leader + 5 followers with 16 sonars each:
+single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
+B = 1024 ≥ 10× VMAS ``navigation`` (6 agents, 12-ray lidar, CPU) at 1024 envs;
+``office`` within 3× of ``open``. MPE2 and VMAS are measured when the ``bench`` extra is
+installed. Figures are env-steps/s (one step of one world with all its agents).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+import formation_env
+
+
+def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 5) -> float:
+    """Env-steps per second of ``step`` (which advances ``per_step`` worlds)."""
+    for _ in range(warmup):
+        step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * per_step / (time.perf_counter() - t0)
+
+
+def single(scenario: str, formation: str, steps: int) -> float:
+    env = formation_env.parallel_env(scenario=scenario, formation=formation, n_followers=5,
+                                     max_cycles=10**6)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents} for _ in range(64)]
+    k = iter(range(10**9))
+
+    def step() -> None:
+        _, _, term, trunc, _ = env.step(acts[next(k) % 64])
+        if term["follower_0"] or trunc["follower_0"]:  # the office leader reaches its goal
+            env.reset()
+
+    return rate(step, steps)
+
+
+def batched(scenario: str, formation: str, num_envs: int, steps: int) -> float:
+    venv = formation_env.vector_env(num_envs, scenario=scenario, formation=formation,
+                                    n_followers=5)
+    venv.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (num_envs, venv.num_agents, 2))
+    return rate(lambda: venv.step(acts), steps, num_envs)
+
+
+def mpe2(steps: int) -> float | None:
+    try:
+        from mpe2 import simple_spread_v4
+    except ImportError:
+        return None
+    env = simple_spread_v4.parallel_env(N=6, max_cycles=10**6)
+    env.reset(seed=0)
+    acts = {a: env.action_space(a).sample() for a in env.agents}
+    return rate(lambda: env.step(acts), steps)
+
+
+def vmas(num_envs: int, steps: int) -> float | None:
+    try:
+        import torch
+        import vmas
+    except ImportError:
+        return None
+    torch.set_num_threads(2)
+    env = vmas.make_env("navigation", num_envs=num_envs, device="cpu", n_agents=6,
+                        continuous_actions=True, max_steps=None, seed=0)
+    env.reset()
+    acts = [torch.zeros((num_envs, 2)) for _ in range(6)]
+    return rate(lambda: env.step(acts), steps, num_envs, warmup=3)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="formation_env throughput vs MPE2 and VMAS")
+    parser.add_argument("--quick", action="store_true", help="fewer steps, skip VMAS at 1024")
+    parser.add_argument("--num-envs", type=int, default=1024)
+    args = parser.parse_args(argv)
+    n1, nb = (500, 10) if args.quick else (4000, 60)
+    B = args.num_envs
+
+    fig: dict[str, float | None] = {}
+    fig["formation open, single"] = single("open", "table3_1", n1)
+    fig["formation office, single"] = single("office", "wedge", n1)
+    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb)
+    fig[f"formation office, B={B}"] = batched("office", "wedge", B, nb)
+    fig["MPE2 simple_spread_v4 (6 agents), single"] = mpe2(n1)
+    fig["VMAS navigation (6 agents), 1 env"] = vmas(1, max(n1 // 10, 50))
+    fig[f"VMAS navigation (6 agents), {B} envs"] = None if args.quick else vmas(B, 20)
+
+    print("| env | env-steps/s |")
+    print("|---|---|")
+    for name, value in fig.items():
+        print(f"| {name} | {'not installed / skipped' if value is None else f'{value:,.0f}'} |")
+
+    def ratio(a: str, b: str, target: float, better: str = "higher") -> None:
+        x, y = fig[a], fig[b]
+        if x is None or y is None:
+            return
+        r = x / y
+        ok = r >= target if better == "higher" else r <= target
+        print(f"- {a} / {b} = {r:.1f}x (target {'>=' if better == 'higher' else '<='} "
+              f"{target:g}x: {'met' if ok else 'NOT met'})")
+
+    print()
+    ratio("formation open, single", "MPE2 simple_spread_v4 (6 agents), single", 5)
+    ratio(f"formation open, B={B}", f"VMAS navigation (6 agents), {B} envs", 10)
+    ratio("formation open, single", "VMAS navigation (6 agents), 1 env", 5)
+    ratio(f"formation open, B={B}", f"formation office, B={B}", 3, better="lower")
+    ratio("formation open, single", "formation office, single", 3, better="lower")
+
+
+if __name__ == "__main__":
+    main()
