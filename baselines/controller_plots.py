@@ -75,7 +75,7 @@ def _errors(plt: Any, res: Results, name: str, out: Path) -> Path:
         axes[-1, p].set_xlabel("t [s] (shaded: warm-up)")
     axes[0, 0].legend(ncol=5, fontsize=7, loc="upper right")
     fig.suptitle(f"{name}: formation errors at the origin (seed {cfg.base_seed + _world(res, 0)})")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.22, hspace=0.12)
     path = out / f"errors_{name}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -86,8 +86,7 @@ def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
     cfg = res.config
     names = list(res.runs)
     C = len(names)
-    fig, axes = plt.subplots(2, C, figsize=(3.3 * C, 5.0), sharex=True, sharey="row",
-                             squeeze=False)
+    fig, axes = plt.subplots(2, C, figsize=(3.3 * C, 5.0), sharex=True, sharey="row", squeeze=False)
     w = _world(res, p)
     for c, name in enumerate(names):
         run = res.runs[name]
@@ -105,7 +104,7 @@ def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
         axes[1, c].set_xlabel("t [s]")
     axes[0, 0].legend(ncol=2, fontsize=7)
     fig.suptitle(f"follower velocities, profile {p + 1}: {cfg.profiles[p]}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.1, top=0.87, wspace=0.08, hspace=0.1)
     path = out / f"velocities_{cfg.profiles[p]}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -119,7 +118,7 @@ def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
     rows = -(-len(names) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 4.2 * rows), squeeze=False)
     w = _world(res, p)
-    for ax in axes.flat[len(names):]:
+    for ax in axes.flat[len(names) :]:
         ax.set_visible(False)
     for ax, name in zip(axes.flat, names):
         run = res.runs[name]
@@ -138,9 +137,11 @@ def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
         ax.set_ylabel("y [m]")
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle(f"trajectories (warm-up and profile {p + 1}: {cfg.profiles[p]}), "
-                 f"formation every {_SNAPSHOT:.0f} s")
-    fig.tight_layout()
+    fig.suptitle(
+        f"trajectories (warm-up and profile {p + 1}: {cfg.profiles[p]}), "
+        f"formation every {_SNAPSHOT:.0f} s"
+    )
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.91, wspace=0.3, hspace=0.3)
     path = out / f"trajectories_{cfg.profiles[p]}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)

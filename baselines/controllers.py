@@ -49,9 +49,9 @@ __all__ = [
     "ExperimentConfig",
     "ProfileSchedule",
     "Run",
+    "main",
     "markdown_table",
     "metrics",
-    "main",
     "run_controller",
     "run_experiment",
     "summarize",
@@ -314,7 +314,7 @@ def metrics(run: Run, cfg: ExperimentConfig, *, at_offset: bool = False) -> dict
         err = run.err[win]
     e_ach = achievable_orientation_error(lp, pose, lv, run.slots)
     e_p = np.linalg.norm(pose[..., :2] - slot_position(lp, run.slots), axis=-1)
-    acc = np.diff(run.vel[cfg.warmup_steps:], axis=0) / cfg.dt  # (steps, W, N, 2)
+    acc = np.diff(run.vel[cfg.warmup_steps :], axis=0) / cfg.dt  # (steps, W, N, 2)
 
     def rms(x: NDArray) -> NDArray:
         return np.sqrt(np.mean(np.square(x), axis=0))
@@ -377,8 +377,14 @@ def run_experiment(cfg: ExperimentConfig, *, progress: bool = True) -> Results:
     total = len(cfg.controllers) * (cfg.warmup_steps + cfg.steps)
     runs: dict[str, Run] = {}
     per_follower: dict[str, dict[str, NDArray]] = {}
-    with tqdm(total=total, desc="Table 3.2", unit="step", disable=not progress,
-              mininterval=0.5, file=sys.stderr) as bar:
+    with tqdm(
+        total=total,
+        desc="Table 3.2",
+        unit="step",
+        disable=not progress,
+        mininterval=0.5,
+        file=sys.stderr,
+    ) as bar:
         for name in cfg.controllers:
             bar.set_postfix_str(name)
             run = runs[name] = run_controller(name, cfg, bar)
@@ -406,21 +412,30 @@ def markdown_table(res: Results) -> str:
     """The table as Markdown: one section per profile and the average, thesis beside ours."""
     cfg = res.config
     rows = list(res.summary)
-    head = ["controller", *(h for _, h, _ in COLUMNS[:4]), "thesis e_d", "thesis e_β",
-            "thesis e_θ", "thesis f.e.", *(h for _, h, _ in COLUMNS[4:])]
+    head = [
+        "controller",
+        *(h for _, h, _ in COLUMNS[:4]),
+        "thesis e_d",
+        "thesis e_β",
+        "thesis e_θ",
+        "thesis f.e.",
+        *(h for _, h, _ in COLUMNS[4:]),
+    ]
     lines: list[str] = []
     sections = [("avg", "average of profiles " + ", ".join(cfg.profiles))] + [
         (str(p), f"profile {p + 1}: {name}") for p, name in enumerate(cfg.profiles)
     ]
     for key, title in sections:
         thesis_key = key if key == "avg" else cfg.profiles[int(key)]
-        lines += [f"#### {title}", "", "| " + " | ".join(head) + " |",
-                  "|" + "---|" * len(head)]
+        lines += [f"#### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for row in rows:
             s = res.summary[row][key]
             ours = [_cell(s[k], d, cfg.seeds) for k, _, d in COLUMNS]
-            lines.append("| " + " | ".join([row, *ours[:4], *_thesis_cells(row, thesis_key),
-                                            *ours[4:]]) + " |")
+            lines.append(
+                "| "
+                + " | ".join([row, *ours[:4], *_thesis_cells(row, thesis_key), *ours[4:]])
+                + " |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -438,20 +453,36 @@ def write_csv(res: Results, out: Path) -> tuple[Path, Path]:
             for p in range(P):
                 for k in range(S):
                     for f in range(N):
-                        w.writerow([row, cfg.profiles[p], cfg.base_seed + p * S + k, f,
-                                    *(f"{m[key][p, k, f]:.6g}" for key in keys)])
+                        w.writerow(
+                            [
+                                row,
+                                cfg.profiles[p],
+                                cfg.base_seed + p * S + k,
+                                f,
+                                *(f"{m[key][p, k, f]:.6g}" for key in keys),
+                            ]
+                        )
     summ = out / "table3_2.csv"
     with summ.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["controller", "profile", "seeds",
-                    *(f"{k}_{s}" for k in METRICS for s in ("mean", "std")),
-                    "thesis_e_d", "thesis_e_beta_deg", "thesis_e_theta_deg"])
+        w.writerow(
+            [
+                "controller",
+                "profile",
+                "seeds",
+                *(f"{k}_{s}" for k in METRICS for s in ("mean", "std")),
+                "thesis_e_d",
+                "thesis_e_beta_deg",
+                "thesis_e_theta_deg",
+            ]
+        )
         for row, by_profile in res.summary.items():
             for key, s in by_profile.items():
                 name = "avg" if key == "avg" else cfg.profiles[int(key)]
                 thesis = THESIS_TABLE3_2.get(name, {}).get(_THESIS_NAME.get(row, ""), ("",) * 3)
-                w.writerow([row, name, cfg.seeds,
-                            *(f"{v:.6g}" for k in METRICS for v in s[k]), *thesis])
+                w.writerow(
+                    [row, name, cfg.seeds, *(f"{v:.6g}" for k in METRICS for v in s[k]), *thesis]
+                )
     return summ, raw
 
 
@@ -465,23 +496,52 @@ def _parser() -> argparse.ArgumentParser:
             "and writes CSVs and PNG plots to --out."
         ),
     )
-    p.add_argument("--out", type=Path, default=Path("results/controllers"),
-                   help="output directory (default: %(default)s)")
-    p.add_argument("--quick", action="store_true",
-                   help="small run for demos and tests: 1 seed, 150 warm-up + 200 profile steps "
-                        "(--seeds/--steps/--warmup still override)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/controllers"),
+        help="output directory (default: %(default)s)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="small run for demos and tests: 1 seed, 150 warm-up + 200 profile steps "
+        "(--seeds/--steps/--warmup still override)",
+    )
     p.add_argument("--seeds", type=int, default=None, help="seeds per profile (default: 3)")
-    p.add_argument("--steps", type=int, default=None,
-                   help="steps of each profile after the warm-up (default: 600 = 60 s)")
-    p.add_argument("--warmup", type=int, default=None,
-                   help="warm-up steps at v=0.3 m/s, omega=0.05 rad/s (default: 400)")
-    p.add_argument("--base-seed", type=int, default=0,
-                   help="seed of world 0; world p*S+k gets base+p*S+k (default: %(default)s)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="steps of each profile after the warm-up (default: 600 = 60 s)",
+    )
+    p.add_argument(
+        "--warmup",
+        type=int,
+        default=None,
+        help="warm-up steps at v=0.3 m/s, omega=0.05 rad/s (default: 400)",
+    )
+    p.add_argument(
+        "--base-seed",
+        type=int,
+        default=0,
+        help="seed of world 0; world p*S+k gets base+p*S+k (default: %(default)s)",
+    )
     p.add_argument("--noise-off", action="store_true", help="switch motion and sensor noise off")
-    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), metavar="NAME",
-                   help=f"experts to compare (default: {' '.join(CONTROLLERS)})")
-    p.add_argument("--profiles", nargs="+", default=list(PROFILES), metavar="NAME",
-                   help=f"leader profiles after the warm-up (default: {' '.join(PROFILES)})")
+    p.add_argument(
+        "--controllers",
+        nargs="+",
+        default=list(CONTROLLERS),
+        metavar="NAME",
+        help=f"experts to compare (default: {' '.join(CONTROLLERS)})",
+    )
+    p.add_argument(
+        "--profiles",
+        nargs="+",
+        default=list(PROFILES),
+        metavar="NAME",
+        help=f"leader profiles after the warm-up (default: {' '.join(PROFILES)})",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
@@ -496,8 +556,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         cfg = ExperimentConfig(
-            controllers=tuple(args.controllers), profiles=tuple(args.profiles),
-            base_seed=args.base_seed, noise=not args.noise_off, **overrides,
+            controllers=tuple(args.controllers),
+            profiles=tuple(args.profiles),
+            base_seed=args.base_seed,
+            noise=not args.noise_off,
+            **overrides,
         )
     except ValueError as exc:
         _parser().error(str(exc))
@@ -526,9 +589,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     print(header)
     print(table)
-    print(f"wrote {summ}, {raw}, {out / 'table3_2.md'}" + (f" and {len(pngs)} PNGs" if pngs else ""))
-    print(f"elapsed {elapsed:.1f} s (runs + metrics {t_sim:.1f} s, plots {elapsed - t_sim:.1f} s; "
-          f"1-min load average {load:.2f} on {os.cpu_count()} CPUs)")
+    print(
+        f"wrote {summ}, {raw}, {out / 'table3_2.md'}" + (f" and {len(pngs)} PNGs" if pngs else "")
+    )
+    print(
+        f"elapsed {elapsed:.1f} s (runs + metrics {t_sim:.1f} s, plots {elapsed - t_sim:.1f} s; "
+        f"1-min load average {load:.2f} on {os.cpu_count()} CPUs)"
+    )
     return 0
 
 
