@@ -58,22 +58,20 @@ def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     x = np.broadcast_to(x, S.shape[:-1]).copy()
     sign = np.broadcast_to(sign, S.shape[:-2])
     n = S.shape[-1]
-    ok = True
-    for k in range(n):
-        Skk = S[..., k, k]
-        xk = x[..., k]
-        r2 = Skk * Skk + sign * xk * xk
-        ok = ok and bool(np.all(r2 > 0.0))
-        if not ok:
-            raise np.linalg.LinAlgError(
-                "cholupdate: the downdate would make the matrix not positive definite"
-            )
-        r = np.sqrt(r2)
-        c = (r / Skk)[..., None]
-        s = (xk / Skk)[..., None]
-        S[..., k, k] = r
-        if k + 1 < n:
-            col = (S[..., k + 1 :, k] + sign[..., None] * s * x[..., k + 1 :]) / c
-            x[..., k + 1 :] = c * x[..., k + 1 :] - s * col
-            S[..., k + 1 :, k] = col
+    with np.errstate(divide="ignore", invalid="ignore"):  # failures: checked below
+        for k in range(n):
+            Skk = S[..., k, k]
+            # a failed downdate gives r = 0 here; the final diagonal check reports it
+            r = np.sqrt(np.maximum(Skk**2 + sign * x[..., k] ** 2, 0.0))
+            c = r / Skk
+            s = x[..., k] / Skk
+            S[..., k, k] = r
+            if k + 1 < n:
+                col = (S[..., k + 1 :, k] + (sign * s)[..., None] * x[..., k + 1 :]) / c[..., None]
+                x[..., k + 1 :] = c[..., None] * x[..., k + 1 :] - s[..., None] * col
+                S[..., k + 1 :, k] = col
+    if not np.all(np.diagonal(S, axis1=-2, axis2=-1) > 0.0):
+        raise np.linalg.LinAlgError(
+            "cholupdate: the downdate would make the matrix not positive definite"
+        )
     return S

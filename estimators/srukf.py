@@ -120,8 +120,9 @@ class SRCDKF(_SquareRootBase):
 
     Predict: ``S⁻ = tria([A, B, L_Q])`` with the divided differences of
     :func:`estimators.cdkf.central_differences`. Update: ``S_z = tria([A_z, B_z, L_R])``,
-    ``P_xz = S⁻ A_z``, then as the SRUKF. Equal to :class:`estimators.cdkf.CDKF` to
-    rounding.
+    ``P_xz = S⁻ A_z``, ``K = P_xz (S_z S_zᵀ)⁻¹`` and
+    ``S = tria([S⁻ − K A_zᵀ, K B_zᵀ, K L_R])`` (van der Merwe's SR-CDKF: a QR instead
+    of the SRUKF's downdates). Equal to :class:`estimators.cdkf.CDKF` to rounding.
 
     Args:
         model: State-space model.
@@ -155,8 +156,17 @@ class SRCDKF(_SquareRootBase):
 
     def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
         mdl = self.model
-        assert b.chol is not None
-        Z = mdl.hx(points(b.mean, b.chol, self.sigma), aux[..., None, :])
+        S = b.chol
+        assert S is not None
+        Z = mdl.hx(points(b.mean, S, self.sigma), aux[..., None, :])
         zhat, Az, Bz = central_differences(Z, self.h, mdl.z_residual)
         Sz = self._compound(Az, Bz, mdl.R_sqrt)
-        return self._finish_update(b, z, zhat, b.chol @ Az, Sz)
+        Pzz = Sz @ _T(Sz)
+        K = self._gain(S @ Az, Pzz)  # P_xz = S⁻ A_z
+        nu = mdl.z_residual(z, zhat)
+        x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
+        # P = (S⁻ − K A_zᵀ)(…)ᵀ + K B_zᵀ B_z Kᵀ + K R Kᵀ = P⁻ − K P_zz Kᵀ: one QR, no downdate
+        KB = K @ _T(Bz)
+        KR = K @ mdl.R_sqrt
+        S_post = tria(np.concatenate([S - K @ _T(Az), KB, KR], axis=-1))
+        return _with_cov(x, S_post), nu, Pzz
