@@ -32,8 +32,9 @@ def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 
 
 
 def single(scenario: str, formation: str, steps: int) -> float:
-    env = formation_env.parallel_env(scenario=scenario, formation=formation, n_followers=5,
-                                     max_cycles=10**6)
+    env = formation_env.parallel_env(
+        scenario=scenario, formation=formation, n_followers=5, max_cycles=10**6
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents} for _ in range(64)]
@@ -48,8 +49,7 @@ def single(scenario: str, formation: str, steps: int) -> float:
 
 
 def batched(scenario: str, formation: str, num_envs: int, steps: int) -> float:
-    venv = formation_env.vector_env(num_envs, scenario=scenario, formation=formation,
-                                    n_followers=5)
+    venv = formation_env.vector_env(num_envs, scenario=scenario, formation=formation, n_followers=5)
     venv.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (num_envs, venv.num_agents, 2))
     return rate(lambda: venv.step(acts), steps, num_envs)
@@ -73,8 +73,15 @@ def vmas(num_envs: int, steps: int) -> float | None:
     except ImportError:
         return None
     torch.set_num_threads(2)
-    env = vmas.make_env("navigation", num_envs=num_envs, device="cpu", n_agents=6,
-                        continuous_actions=True, max_steps=None, seed=0)
+    env = vmas.make_env(
+        "navigation",
+        num_envs=num_envs,
+        device="cpu",
+        n_agents=6,
+        continuous_actions=True,
+        max_steps=None,
+        seed=0,
+    )
     env.reset()
     acts = [torch.zeros((num_envs, 2)) for _ in range(6)]
     return rate(lambda: env.step(acts), steps, num_envs, warmup=3)
@@ -108,8 +115,10 @@ def main(argv: list[str] | None = None) -> None:
             return
         r = x / y
         ok = r >= target if better == "higher" else r <= target
-        print(f"- {a} / {b} = {r:.1f}x (target {'>=' if better == 'higher' else '<='} "
-              f"{target:g}x: {'met' if ok else 'NOT met'})")
+        print(
+            f"- {a} / {b} = {r:.1f}x (target {'>=' if better == 'higher' else '<='} "
+            f"{target:g}x: {'met' if ok else 'NOT met'})"
+        )
 
     print()
     ratio("formation open, single", "MPE2 simple_spread_v4 (6 agents), single", 5)

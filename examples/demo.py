@@ -27,7 +27,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-followers", type=int, default=5)
     parser.add_argument("--leader", default="vd_wd", help="leader profile (default: vd_wd)")
     parser.add_argument("--expert", default="blended_hybrid", choices=sorted(EXPERTS))
-    parser.add_argument("--leader-info", default="communicated", choices=["measured", "communicated"])
+    parser.add_argument(
+        "--leader-info", default="communicated", choices=["measured", "communicated"]
+    )
     parser.add_argument("--steps", type=int, default=600, help="maximum steps (dt = 0.1 s)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=3, help="record every k-th frame")
@@ -35,8 +37,12 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     env = formation_env.parallel_env(
-        scenario=args.scenario, formation=args.formation, n_followers=args.n_followers,
-        leader=args.leader, leader_info=args.leader_info, max_cycles=args.steps,
+        scenario=args.scenario,
+        formation=args.formation,
+        n_followers=args.n_followers,
+        leader=args.leader,
+        leader_info=args.leader_info,
+        max_cycles=args.steps,
         render_mode="rgb_array",
     )
     expert = expert_policy(args.expert, env)
@@ -55,13 +61,17 @@ def main(argv: list[str] | None = None) -> None:
 
     err = np.array(errors)  # (T, N, 3)
     rms = np.sqrt(np.mean(err**2, axis=0))
-    print(f"\n{env.config.describe()}, expert {args.expert}, {len(err)} steps, "
-          f"goal reached: {infos['follower_0']['goal_reached']}")
+    print(
+        f"\n{env.config.describe()}, expert {args.expert}, {len(err)} steps, "
+        f"goal reached: {infos['follower_0']['goal_reached']}"
+    )
     print("| follower | RMS e_d [m] | RMS e_beta [deg] | RMS e_theta [deg] | collisions |")
     print("|---|---|---|---|---|")
     for i, a in enumerate(env.possible_agents):
-        print(f"| {a} | {rms[i, 0]:.3f} | {np.degrees(rms[i, 1]):.2f} | "
-              f"{np.degrees(rms[i, 2]):.2f} | {infos[a]['collisions']} |")
+        print(
+            f"| {a} | {rms[i, 0]:.3f} | {np.degrees(rms[i, 1]):.2f} | "
+            f"{np.degrees(rms[i, 2]):.2f} | {infos[a]['collisions']} |"
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     gif = save_gif(frames, args.out / f"{args.scenario}.gif", fps=15)
     import imageio.v3 as iio

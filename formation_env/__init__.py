@@ -54,7 +54,10 @@ def _register() -> None:
     if register is None:  # PettingZoo < 1.28 has no registry
         return
     registries = {"parallel": pettingzoo.parallel_registry, "aec": pettingzoo.aec_registry}
-    entry = {"parallel": "formation_env.formation_v0:parallel_env", "aec": "formation_env.formation_v0:env"}
+    entry = {
+        "parallel": "formation_env.formation_v0:parallel_env",
+        "aec": "formation_env.formation_v0:env",
+    }
     for kind, registry in registries.items():
         if REGISTRY_ID not in registry:
             register(kind, REGISTRY_ID, entry_point=entry[kind])

@@ -37,7 +37,9 @@ LEADER_INFO = ("measured", "communicated")
 def _positive(obj: object, *names: str, allow_zero: bool = False) -> None:
     for name in names:
         value = getattr(obj, name)
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = (
+            isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        )
         ok = ok and (value >= 0 if allow_zero else value > 0)
         if not ok:
             rel = ">= 0" if allow_zero else "> 0"
@@ -226,10 +228,13 @@ class FormationConfig:
 
     def __post_init__(self) -> None:
         if self.scenario not in MAPS:
-            raise ValueError(f"FormationConfig.scenario must be one of {MAPS}, got {self.scenario!r}")
+            raise ValueError(
+                f"FormationConfig.scenario must be one of {MAPS}, got {self.scenario!r}"
+            )
         if self.leader_info not in LEADER_INFO:
             raise ValueError(
-                f"FormationConfig.leader_info must be one of {LEADER_INFO}, got {self.leader_info!r}"
+                f"FormationConfig.leader_info must be one of {LEADER_INFO}, "
+                f"got {self.leader_info!r}"
             )
         leader = self.leader
         if isinstance(leader, str):
@@ -240,7 +245,8 @@ class FormationConfig:
                 )
         elif leader is not None and not callable(leader):
             raise ValueError(
-                f"FormationConfig.leader must be a profile name, 'agent' or a callable, got {leader!r}"
+                "FormationConfig.leader must be a profile name, 'agent' or a callable, "
+                f"got {leader!r}"
             )
         _positive(self, "dt", "spacing", "goal_radius")
         _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
@@ -260,14 +266,23 @@ class FormationConfig:
             raise ValueError(
                 f"FormationConfig.n_followers must be an int >= 1 or None, got {self.n_followers!r}"
             )
-        for name, cls in (("motion_noise", MotionNoise), ("sensor_noise", SensorNoise)):
+        noise: tuple[tuple[str, type], ...] = (
+            ("motion_noise", MotionNoise),
+            ("sensor_noise", SensorNoise),
+        )
+        for name, cls in noise:
             if not isinstance(getattr(self, name), (bool, cls)):
                 raise ValueError(
                     f"FormationConfig.{name} must be a bool or a {cls.__name__}, "
                     f"got {getattr(self, name)!r}"
                 )
-        for name, cls in (("robot", RobotConfig), ("sonar", SonarConfig), ("comm", CommConfig),
-                          ("reward", RewardConfig)):
+        subs: tuple[tuple[str, type], ...] = (
+            ("robot", RobotConfig),
+            ("sonar", SonarConfig),
+            ("comm", CommConfig),
+            ("reward", RewardConfig),
+        )
+        for name, cls in subs:
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(
                     f"FormationConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}"
@@ -333,15 +348,23 @@ class FormationConfig:
     def leader_index(self) -> NDArray[np.int64]:
         """Robot index (0 = leader) of each follower's leader, shape (N,)."""
         n = len(self.slots)
-        return np.zeros(n, dtype=np.int64) if self.leader_ids is None else np.asarray(
-            self.leader_ids, dtype=np.int64
+        return (
+            np.zeros(n, dtype=np.int64)
+            if self.leader_ids is None
+            else np.asarray(self.leader_ids, dtype=np.int64)
         )
 
     @property
     def motion(self) -> MotionNoise:
         """Motion noise in force (zeros when switched off)."""
         m = self.motion_noise
-        return m if isinstance(m, MotionNoise) else MotionNoise() if m else MotionNoise(v_std=0.0, w_std=0.0)
+        return (
+            m
+            if isinstance(m, MotionNoise)
+            else MotionNoise()
+            if m
+            else MotionNoise(v_std=0.0, w_std=0.0)
+        )
 
     @property
     def sensor(self) -> SensorNoise:
@@ -364,7 +387,8 @@ class FormationConfig:
     def _check_slots(self, slots: NDArray) -> None:
         if not np.all(np.isfinite(slots)) or np.any(slots[:, 0] <= 0):
             raise ValueError(
-                f"FormationConfig.formation slots need finite values and d > 0 [m], got {slots.tolist()}"
+                "FormationConfig.formation slots need finite values and d > 0 [m], "
+                f"got {slots.tolist()}"
             )
         if self.leader_ids is not None:
             return  # slots of a hierarchy are relative to different leaders
@@ -386,7 +410,8 @@ class FormationConfig:
         ids = list(self.leader_ids)
         if len(ids) != n or not all(isinstance(i, (int, np.integer)) for i in ids):
             raise ValueError(
-                f"FormationConfig.leader_ids must be {n} ints (one per follower), got {self.leader_ids!r}"
+                f"FormationConfig.leader_ids must be {n} ints (one per follower), "
+                f"got {self.leader_ids!r}"
             )
         for k, lid in enumerate(ids):
             # a follower's leader must come before it, so the hierarchy is a tree rooted at 0

@@ -49,7 +49,9 @@ def validate_actions(actions: NDArray, names: list[str]) -> NDArray:
     bad = ~np.isfinite(actions)
     if bad.any():
         a = int(np.argwhere(bad)[0][-2])
-        raise ValueError(f"action of agent {names[a]!r} is not finite: {actions[..., a, :].tolist()}")
+        raise ValueError(
+            f"action of agent {names[a]!r} is not finite: {actions[..., a, :].tolist()}"
+        )
     return np.clip(actions, -1.0, 1.0)
 
 
@@ -79,13 +81,13 @@ class FormationEnv(ParallelEnv):
     | field | size | content | unit |
     |---|---|---|---|
     | ``sonar`` | 16 | sonar ranges, [0.15, 7], 7 = no echo | m |
-    | ``leader_measurement`` | 3 | range, bearing in own frame, θ_l − θ_f (0 if not visible) | m, rad, rad |
+    | ``leader_measurement`` | 3 | range, bearing (own frame), θ_l − θ_f; 0 if unseen | m, rad |
     | ``leader_visible`` | 1 | 1 if the leader is within 7 m and not behind a wall | – |
     | ``pose`` | 3 | own measured x, y, θ | m, m, rad |
     | ``velocity`` | 2 | own applied v, ω | m/s, rad/s |
     | ``slot`` | 3 | own desired d^d, β^d, θ^d (zeros for ``leader_0``) | m, rad, rad |
     | ``goal`` | 2 | range and bearing to the map's goal (zeros if none) | m, rad |
-    | ``leader_state`` | 7 | (``leader_info="communicated"``) received x, y, θ, v, ω, a, α of own leader | SI |
+    | ``leader_state`` | 7 | received x, y, θ, v, ω, a, α of own leader (communicated) | SI |
 
     ## Rewards
     See :class:`formation_env.config.RewardConfig`: the negative weighted squared
@@ -112,7 +114,7 @@ class FormationEnv(ParallelEnv):
     * v0: initial release.
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "formation_v0",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 10,
@@ -172,7 +174,9 @@ class FormationEnv(ParallelEnv):
         obs = self._obs_dict(self.sim.observations()[0])
         return obs, self._infos(obs)
 
-    def step(self, actions: Mapping[str, Any]) -> tuple[
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
         dict[str, NDArray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict]
     ]:
         if self._done:
@@ -240,7 +244,11 @@ class FormationEnv(ParallelEnv):
             try:
                 from controllers import expert_policy
             except ImportError as exc:  # pragma: no cover - ships in the same distribution
-                raise ImportError("config.expert needs the 'controllers' package: pip install formation-env") from exc
+                raise ImportError(
+                    "config.expert needs the 'controllers' package: pip install formation-env"
+                ) from exc
+            if self.config.expert is None:
+                raise ValueError("config.expert is None: set expert=<name> to get expert actions")
             self._expert = expert_policy(self.config.expert, self)
         return self._expert
 
@@ -251,7 +259,9 @@ class FormationEnv(ParallelEnv):
     # ------------------------------------------------------------------ render
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode to the env")
+            gymnasium.logger.warn(
+                "render() called with render_mode=None; pass render_mode to the env"
+            )
             return None
         from formation_env.render import Renderer
 
@@ -273,7 +283,9 @@ class FormationEnv(ParallelEnv):
         return state
 
 
-def frame_arrays(sim: Simulator, b: int, trails: list[list[NDArray]] | None = None) -> dict[str, Any]:
+def frame_arrays(
+    sim: Simulator, b: int, trails: list[list[NDArray]] | None = None
+) -> dict[str, Any]:
     """What the renderer draws of world ``b``: robots, map, sonar cones and hits, slots."""
     from formation_env.geometry import slot_position
 

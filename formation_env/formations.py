@@ -91,7 +91,10 @@ def formation_slots(shape: str, n: int, spacing: float = 1.0) -> NDArray[np.floa
             )
         return TABLE3_1[:n].copy()
     if shape not in _OFFSETS:
-        raise ValueError(f"FormationConfig.formation must be one of {SHAPES} or a list of (d, beta) slots, got {shape!r}")
+        raise ValueError(
+            f"FormationConfig.formation must be one of {SHAPES} or a list of (d, beta) slots, "
+            f"got {shape!r}"
+        )
     off = np.array(_OFFSETS[shape](n), dtype=float).reshape(n, 2) * spacing
     d = np.hypot(off[:, 0], off[:, 1])
     beta = np.arctan2(off[:, 1], off[:, 0])

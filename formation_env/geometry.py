@@ -49,9 +49,7 @@ def formation_geometry(
     return d, beta, theta_ls, gamma
 
 
-def formation_errors(
-    leader_pose: ArrayLike, follower_pose: ArrayLike, slot: ArrayLike
-) -> NDArray:
+def formation_errors(leader_pose: ArrayLike, follower_pose: ArrayLike, slot: ArrayLike) -> NDArray:
     """Formation errors ``e_d = d^d − d``, ``e_β = wrap(β^d − β)``, ``e_θ = wrap(θ^d − θ_ls)``.
 
     Args:

@@ -16,7 +16,13 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["cast_sonar", "leader_occluded", "resolve_collisions", "sonar_rays", "write_observations"]
+__all__ = [
+    "cast_sonar",
+    "leader_occluded",
+    "resolve_collisions",
+    "sonar_rays",
+    "write_observations",
+]
 
 _EPS = 1e-12
 #: Below this many robots in a batch the serial compilation is used: thread start-up
@@ -25,7 +31,9 @@ PARALLEL_MIN_ROBOTS = 256
 
 
 @nb.njit(cache=True, inline="always")
-def _ray_circle(ox: float, oy: float, ux: float, uy: float, cx: float, cy: float, r: float) -> float:
+def _ray_circle(
+    ox: float, oy: float, ux: float, uy: float, cx: float, cy: float, r: float
+) -> float:
     """Distance along a unit ray to a circle; 0 from inside; inf on a miss."""
     fx, fy = ox - cx, oy - cy
     b = fx * ux + fy * uy
@@ -293,12 +301,17 @@ def _resolve_collisions(
 
 
 @nb.njit(cache=True)
-def _penetrates(pose: NDArray, b: int, i: int, circles: NDArray, segments: NDArray, radius: float) -> bool:
+def _penetrates(
+    pose: NDArray, b: int, i: int, circles: NDArray, segments: NDArray, radius: float
+) -> bool:
     """Whether robot i of world b overlaps anything by more than 1e-6 m."""
     tol = 1e-6
     px, py = pose[b, i, 0], pose[b, i, 1]
     for j in range(pose.shape[1]):
-        if j != i and (pose[b, j, 0] - px) ** 2 + (pose[b, j, 1] - py) ** 2 < (2 * radius - tol) ** 2:
+        if (
+            j != i
+            and (pose[b, j, 0] - px) ** 2 + (pose[b, j, 1] - py) ** 2 < (2 * radius - tol) ** 2
+        ):
             return True
     for k in range(circles.shape[1]):
         rr = radius + circles[b, k, 2] - tol
@@ -340,10 +353,22 @@ def sonar_rays(
 #: P3AT sonar ring (SPEC §2): x, y [mm] and heading [deg] in the robot frame.
 P3AT_SONARS_MM_DEG = np.array(
     [
-        [147, 136, 90], [193, 119, 50], [227, 79, 30], [245, 27, 10],
-        [245, -27, -10], [227, -79, -30], [193, -119, -50], [147, -136, -90],
-        [-144, -136, -90], [-189, -119, -130], [-223, -79, -150], [-241, -27, -170],
-        [-241, 27, 170], [-223, 79, 150], [-189, 119, 130], [-144, 136, 90],
+        [147, 136, 90],
+        [193, 119, 50],
+        [227, 79, 30],
+        [245, 27, 10],
+        [245, -27, -10],
+        [227, -79, -30],
+        [193, -119, -50],
+        [147, -136, -90],
+        [-144, -136, -90],
+        [-189, -119, -130],
+        [-223, -79, -150],
+        [-241, -27, -170],
+        [-241, 27, 170],
+        [-223, 79, 150],
+        [-189, 119, 130],
+        [-144, 136, 90],
     ],
     dtype=float,
 )
@@ -434,8 +459,12 @@ def _write_observations(
             if d <= max_range and not occluded[b, k]:
                 m = layout[1]
                 row[m] = max(d + std[2] * noise[q, mo + 3 * k], 0.0)
-                row[m + 1] = _wrap(math.atan2(dy, dx) - pose[b, i, 2] + std[3] * noise[q, mo + 3 * k + 1])
-                row[m + 2] = _wrap(pose[b, li, 2] - pose[b, i, 2] + std[4] * noise[q, mo + 3 * k + 2])
+                row[m + 1] = _wrap(
+                    math.atan2(dy, dx) - pose[b, i, 2] + std[3] * noise[q, mo + 3 * k + 1]
+                )
+                row[m + 2] = _wrap(
+                    pose[b, li, 2] - pose[b, i, 2] + std[4] * noise[q, mo + 3 * k + 2]
+                )
                 row[layout[2]] = 1.0
             for j in range(3):
                 row[layout[5] + j] = slots[k, j]
@@ -444,7 +473,7 @@ def _write_observations(
                     row[layout[7] + j] = received[b, k, j]
 
 
-def _dispatch(py_func):  # type: ignore[no-untyped-def]
+def _dispatch(py_func):
     """Compile one kernel twice, serial and thread-parallel; pick by batch size.
 
     One source, two compilations: ``prange`` is a plain ``range`` in the serial one.
@@ -453,14 +482,14 @@ def _dispatch(py_func):  # type: ignore[no-untyped-def]
     serial = nb.njit(cache=True)(py_func)
     parallel = nb.njit(cache=True, parallel=True)(py_func)
 
-    def kernel(*args):  # type: ignore[no-untyped-def]
+    def kernel(*args):
         pose = next(a for a in args if isinstance(a, np.ndarray) and a.ndim == 3)
         big = pose.shape[0] * pose.shape[1] >= PARALLEL_MIN_ROBOTS
         return (parallel if big else serial)(*args)
 
     kernel.__doc__ = py_func.__doc__
     kernel.__name__ = py_func.__name__.lstrip("_")
-    kernel.serial, kernel.parallel = serial, parallel  # type: ignore[attr-defined]
+    kernel.serial, kernel.parallel = serial, parallel
     return kernel
 
 

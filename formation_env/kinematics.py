@@ -52,7 +52,7 @@ def unicycle_step(pose: ArrayLike, v: ArrayLike, omega: ArrayLike, dt: float) ->
     # chord length v dt sinc(ω dt / 2) along the mid-arc heading θ + ω dt / 2
     chord = v * dt * np.sinc(half / np.pi)
     mid = theta + half
-    out = np.empty(np.broadcast_shapes(pose.shape, v.shape + (3,), omega.shape + (3,)))
+    out = np.empty(np.broadcast_shapes(pose.shape, (*v.shape, 3), (*omega.shape, 3)))
     out[..., 0] = pose[..., 0] + chord * np.cos(mid)
     out[..., 1] = pose[..., 1] + chord * np.sin(mid)
     out[..., 2] = wrap_angle(theta + omega * dt)

@@ -26,8 +26,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["LEADER_PLUGINS", "PROFILES", "LeaderDriver", "leader_names", "load_leader_plugin",
-           "profile_command", "register_leader"]
+__all__ = [
+    "LEADER_PLUGINS",
+    "PROFILES",
+    "LeaderDriver",
+    "leader_names",
+    "load_leader_plugin",
+    "profile_command",
+    "register_leader",
+]
 
 #: Names accepted by ``FormationConfig.leader`` besides ``"agent"`` and callables.
 PROFILES: tuple[str, ...] = ("vc_wc", "vd_wc", "vc_wd", "vd_wd", "mix", "random", "route", "stop")
@@ -62,7 +69,7 @@ def load_leader_plugin(name: str) -> Callable[..., Any]:
     import importlib
 
     module, attr = LEADER_PLUGINS[name].split(":")
-    return getattr(importlib.import_module(module), attr)  # type: ignore[no-any-return]
+    return getattr(importlib.import_module(module), attr)
 
 
 #: Constant warm-up command (the thesis's t_p phase) [m/s, rad/s].
@@ -137,7 +144,9 @@ class LeaderDriver:
         self.policy = policy
         self.route = np.zeros((0, 2)) if route is None else np.asarray(route, dtype=float)
         if policy == "route" and len(self.route) == 0:
-            raise ValueError("FormationConfig.leader 'route' needs a map with a route; this map has none")
+            raise ValueError(
+                "FormationConfig.leader 'route' needs a map with a route; this map has none"
+            )
         self.cruise, self.offset, self.switch_radius = cruise, offset, switch_radius
         self.waypoint = np.zeros(num_worlds, dtype=np.int64)
         # random profile: 3 sines each for v and ω: amplitude, period [s], phase
@@ -171,7 +180,7 @@ class LeaderDriver:
             return 0.275 + s[:, 0], s[:, 1]
         if self.policy == "route":
             return self._route(state)
-        return profile_command(self.policy, t)  # type: ignore[arg-type]
+        return profile_command(self.policy, t)
 
     def _route(self, state: NDArray) -> tuple[NDArray, NDArray]:
         """Static feedback linearization of the offset point toward the waypoint (Eq. 2.8-2.9)."""

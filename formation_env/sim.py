@@ -125,10 +125,27 @@ class Simulator:
         self.err = np.zeros((B, N, 3))
         self.visible = np.zeros((B, N), dtype=bool)
         sn, L, ns = self.sensor, self.layout, self._noise_slices
-        self._sensor_std = np.array([sn.sonar_std, sn.sonar_rel_std, sn.range_std, sn.bearing_std,
-                                     sn.orientation_std, sn.pose_xy_std, sn.pose_theta_std])
-        names = ("sonar", "leader_measurement", "leader_visible", "pose", "velocity", "slot",
-                 "goal", "leader_state")
+        self._sensor_std = np.array(
+            [
+                sn.sonar_std,
+                sn.sonar_rel_std,
+                sn.range_std,
+                sn.bearing_std,
+                sn.orientation_std,
+                sn.pose_xy_std,
+                sn.pose_theta_std,
+            ]
+        )
+        names = (
+            "sonar",
+            "leader_measurement",
+            "leader_visible",
+            "pose",
+            "velocity",
+            "slot",
+            "goal",
+            "leader_state",
+        )
         self._layout_at = np.array([L[n].start if n in L else -1 for n in names], dtype=np.int64)
         self._noise_at = np.array([ns["sonar"].start, ns["meas"].start, ns["pose"].start])
         goal = world.goal
@@ -171,7 +188,7 @@ class Simulator:
         for b, seed in zip(ids, seeds):  # reset only: one episode seed per world
             if seed is not None or self._meta[b] is None:
                 self._meta[b] = np.random.SeedSequence(seed)
-            episode = self._meta[b].spawn(1)[0]  # type: ignore[union-attr]
+            episode = self._meta[b].spawn(1)[0]
             spawn_ss, noise_ss, profile_ss = episode.spawn(3)
             spawn_rng = np.random.default_rng(spawn_ss)
             self._noise_rng[b] = np.random.default_rng(noise_ss)
@@ -279,7 +296,12 @@ class Simulator:
         self.pose = unicycle_step(prev, v_eff, w_eff, dt)
         was_contact = self.contact.copy()
         kernels.resolve_collisions(
-            self.pose, prev, self.circles, self.segments, rob.radius, _COLLISION_PASSES,
+            self.pose,
+            prev,
+            self.circles,
+            self.segments,
+            rob.radius,
+            _COLLISION_PASSES,
             self.contact,
         )
         self.collisions += self.contact & ~was_contact
@@ -295,7 +317,9 @@ class Simulator:
         rewards = -rw.w_collision * contact - rw.w_rate * rate
         err = self.err
         fol = slice(1, None) if self.leader_learns else slice(None)
-        rewards[:, fol] -= rw.w_d * err[..., 0] ** 2 + rw.w_beta * err[..., 1] ** 2 + rw.w_theta * err[..., 2] ** 2
+        rewards[:, fol] -= (
+            rw.w_d * err[..., 0] ** 2 + rw.w_beta * err[..., 1] ** 2 + rw.w_theta * err[..., 2] ** 2
+        )
         dist = self._distance_to_goal()
         reached = dist < cfg.goal_radius if self.world.goal is not None else np.zeros(self.B, bool)
         if self.leader_learns:
@@ -352,14 +376,35 @@ class Simulator:
         """Sonar, leader measurement, own pose: write the observations of worlds ``ids``."""
         cfg = self.config
         kernels.cast_sonar(
-            self.pose, self.ray_xy, self.ray_angle, cfg.sonar.rays_per_cone, self.circles,
-            self.segments, cfg.robot.radius, cfg.sonar.max_range, self.sonar,
+            self.pose,
+            self.ray_xy,
+            self.ray_angle,
+            cfg.sonar.rays_per_cone,
+            self.circles,
+            self.segments,
+            cfg.robot.radius,
+            cfg.sonar.max_range,
+            self.sonar,
         )
         kernels.leader_occluded(self.pose, self.leader_index, self.segments, self.occluded)
         kernels.write_observations(
-            ids, self.pose, self.vel, self.sonar, self.occluded, self.leader_index, self.slots,
-            self._goal, self.received, noise, self._noise_at, self._sensor_std, self._layout_at,
-            0 if self.leader_learns else 1, cfg.sonar.min_range, cfg.sonar.max_range, self._obs,
+            ids,
+            self.pose,
+            self.vel,
+            self.sonar,
+            self.occluded,
+            self.leader_index,
+            self.slots,
+            self._goal,
+            self.received,
+            noise,
+            self._noise_at,
+            self._sensor_std,
+            self._layout_at,
+            0 if self.leader_learns else 1,
+            cfg.sonar.min_range,
+            cfg.sonar.max_range,
+            self._obs,
         )
         self.err = formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
         self.visible = (self.slots[:, 0] - self.err[..., 0] <= cfg.sonar.max_range) & ~self.occluded

@@ -39,7 +39,11 @@ class FormationVectorEnv:
         config: Base config; keyword overrides apply on top (unknown keys raise).
     """
 
-    metadata = {"name": "formation_v0", "render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: dict[str, Any] = {
+        "name": "formation_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+    }
 
     def __init__(
         self,

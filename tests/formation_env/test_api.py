@@ -71,8 +71,15 @@ def test_metadata_and_names():
     assert env.observation_space("follower_0") is env.observation_space("leader_0")
     assert env.state_space.shape == (20,)
     layout = env.obs_layout
-    assert list(layout) == ["sonar", "leader_measurement", "leader_visible", "pose", "velocity",
-                            "slot", "goal"]
+    assert list(layout) == [
+        "sonar",
+        "leader_measurement",
+        "leader_visible",
+        "pose",
+        "velocity",
+        "slot",
+        "goal",
+    ]
     assert layout["sonar"].stop - layout["sonar"].start == 16
     comm = formation_env.parallel_env(leader_info="communicated").obs_layout
     assert comm["leader_state"].stop - comm["leader_state"].start == 7

@@ -41,7 +41,11 @@ def test_different_seeds_differ():
 @pytest.mark.parametrize("leader_info", ["measured", "communicated"])
 def test_vector_world_equals_single_env(leader_info):
     B, seed, steps = 4, 11, 650  # crosses one auto-reset (max_cycles = 300)
-    cfg = dict(CFG, leader_info=leader_info, comm=formation_env.CommConfig(delay=2, dropout=0.2, pos_std=0.05))
+    cfg = dict(
+        CFG,
+        leader_info=leader_info,
+        comm=formation_env.CommConfig(delay=2, dropout=0.2, pos_std=0.05),
+    )
     venv = formation_env.vector_env(B, **cfg)
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (steps, B, venv.num_agents, 2))

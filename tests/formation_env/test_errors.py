@@ -16,14 +16,20 @@ from formation_env import CommConfig, FormationConfig, RobotConfig, SonarConfig
         ({"formation": [(1.0, 0.0), (1.1, 0.0)]}, r"overlapping slots: robots 1 and 2"),
         ({"formation": [(0.2, np.pi)]}, r"overlapping slots: robots 0 and 1"),
         ({"formation": [(-1.0, np.pi)]}, r"d > 0"),
-        ({"formation": [(1.0, 0.0)], "n_followers": 2}, r"n_followers must equal the number of slots \(1\)"),
+        (
+            {"formation": [(1.0, 0.0)], "n_followers": 2},
+            r"n_followers must equal the number of slots \(1\)",
+        ),
         ({"formation": "table3_1", "n_followers": 6}, r"n_followers must be <= 5 .*got 6"),
         ({"n_followers": 0}, r"n_followers must be an int >= 1 or None, got 0"),
         ({"n_followers": -3}, r"n_followers must be an int >= 1 or None, got -3"),
         ({"n_followers": 2.5}, r"n_followers must be an int >= 1"),
         ({"leader": "zigzag"}, r"leader must be one of .*'vc_wc'.*got 'zigzag'"),
         ({"leader": 3}, r"leader must be a profile name, 'agent' or a callable, got 3"),
-        ({"leader_info": "telepathy"}, r"leader_info must be one of \('measured', 'communicated'\)"),
+        (
+            {"leader_info": "telepathy"},
+            r"leader_info must be one of \('measured', 'communicated'\)",
+        ),
         ({"dt": 0.0}, r"FormationConfig.dt must be a finite number > 0, got 0.0"),
         ({"dt": -0.1}, r"FormationConfig.dt must be a finite number > 0"),
         ({"dt": float("nan")}, r"FormationConfig.dt must be a finite number > 0, got nan"),
@@ -67,9 +73,12 @@ def test_misspelt_override_fails_loudly():
 
 
 def test_formation_that_does_not_fit_raises_instead_of_hanging():
-    with pytest.raises(ValueError, match=r"could not place follower_\d+ without overlap .*spawn_max_tries=20"):
-        formation_env.parallel_env(scenario="corridor", formation="line", n_followers=5,
-                                   spawn_max_tries=20).reset(seed=0)
+    with pytest.raises(
+        ValueError, match=r"could not place follower_\d+ without overlap .*spawn_max_tries=20"
+    ):
+        formation_env.parallel_env(
+            scenario="corridor", formation="line", n_followers=5, spawn_max_tries=20
+        ).reset(seed=0)
 
 
 def test_render_mode_checked():
@@ -99,7 +108,9 @@ def test_non_finite_action_names_the_agent(env, bad):
 def test_wrong_shape_and_unknown_agent(env):
     acts = zeros(env)
     acts["follower_0"] = np.zeros(3)
-    with pytest.raises(ValueError, match=r"action of agent 'follower_0' must have shape \(2,\), got shape \(3,\)"):
+    with pytest.raises(
+        ValueError, match=r"action of agent 'follower_0' must have shape \(2,\), got shape \(3,\)"
+    ):
         env.step(acts)
     acts = zeros(env)
     acts["follower_9"] = np.zeros(2)

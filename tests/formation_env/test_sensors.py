@@ -13,8 +13,17 @@ def cast(pose, circles=np.zeros((0, 3)), segments=np.zeros((0, 4)), rays=3, widt
     pose = np.asarray(pose, float).reshape(1, -1, 3)
     ray_xy, ray_angle = kernels.sonar_rays(SONARS, width, rays)
     out = np.zeros((1, pose.shape[1], 16))
-    kernels.cast_sonar(pose, ray_xy, ray_angle, rays, np.asarray(circles, float).reshape(1, -1, 3),
-                       np.asarray(segments, float).reshape(-1, 4), 0.3, 7.0, out)
+    kernels.cast_sonar(
+        pose,
+        ray_xy,
+        ray_angle,
+        rays,
+        np.asarray(circles, float).reshape(1, -1, 3),
+        np.asarray(segments, float).reshape(-1, 4),
+        0.3,
+        7.0,
+        out,
+    )
     return out[0]
 
 
@@ -63,8 +72,14 @@ def test_circle_hit_distance_is_exact():
 
 
 def test_leader_hidden_by_a_wall_is_not_visible():
-    env = formation_env.parallel_env(scenario="office", formation="line", n_followers=2,
-                                     sensor_noise=False, motion_noise=False, spawn_xy_std=0.0)
+    env = formation_env.parallel_env(
+        scenario="office",
+        formation="line",
+        n_followers=2,
+        sensor_noise=False,
+        motion_noise=False,
+        spawn_xy_std=0.0,
+    )
     env.reset(seed=0)
     sim = env.sim
     # put follower_0 in the room above, behind the wall at y = 10, leader in the hallway
@@ -82,8 +97,9 @@ def test_leader_hidden_by_a_wall_is_not_visible():
 
 
 def test_leader_beyond_range_is_not_visible():
-    env = formation_env.parallel_env(formation=[(7.5, np.pi)], sensor_noise=False,
-                                     motion_noise=False, spawn_xy_std=0.0)
+    env = formation_env.parallel_env(
+        formation=[(7.5, np.pi)], sensor_noise=False, motion_noise=False, spawn_xy_std=0.0
+    )
     obs, infos = env.reset(seed=0)
     assert obs["follower_0"][env.obs_layout["leader_visible"]][0] == 0.0
     assert infos["follower_0"]["leader_visible"] is False

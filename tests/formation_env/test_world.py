@@ -30,8 +30,9 @@ def penetration(sim):
 
 
 def test_driving_into_walls_never_penetrates_and_counts_collisions():
-    venv = formation_env.vector_env(8, scenario="office", formation="wedge", n_followers=3,
-                                    leader="agent", max_cycles=2000)
+    venv = formation_env.vector_env(
+        8, scenario="office", formation="wedge", n_followers=3, leader="agent", max_cycles=2000
+    )
     venv.reset(seed=0)
     full = np.tile([1.0, 0.0], (8, venv.num_agents, 1))  # straight ahead at full speed
     worst = 0.0
@@ -47,7 +48,15 @@ def test_driving_into_walls_never_penetrates_and_counts_collisions():
 def test_two_robots_pushed_apart_symmetrically():
     pose = np.array([[[0.0, 0.0, 0.0], [0.4, 0.0, np.pi]]])
     contact = np.zeros((1, 2), bool)
-    kernels.resolve_collisions(pose, np.array([[[-0.5, 0.0, 0.0], [0.9, 0.0, np.pi]]]), np.zeros((1, 0, 3)), np.zeros((0, 4)), 0.3, 4, contact)
+    kernels.resolve_collisions(
+        pose,
+        np.array([[[-0.5, 0.0, 0.0], [0.9, 0.0, np.pi]]]),
+        np.zeros((1, 0, 3)),
+        np.zeros((0, 4)),
+        0.3,
+        4,
+        contact,
+    )
     np.testing.assert_allclose(pose[0, :, 0], [-0.1, 0.5])
     assert contact.all()
 
@@ -79,8 +88,9 @@ def test_obstacles_map_is_seeded_per_episode():
 
 
 def test_route_leader_reaches_the_office_goal_and_terminates():
-    env = formation_env.parallel_env(scenario="office", formation="column", n_followers=1,
-                                     max_cycles=2000)
+    env = formation_env.parallel_env(
+        scenario="office", formation="column", n_followers=1, max_cycles=2000
+    )
     env.reset(seed=0)
     follow = {"follower_0": np.zeros(2, np.float32)}
     for step in range(2000):
@@ -139,8 +149,13 @@ def test_user_callable_leader_and_warmup():
 
 def test_communication_delay_dropout_and_noise():
     delay = 3
-    env = formation_env.parallel_env(leader_info="communicated", leader="vd_wd", n_followers=1,
-                                     motion_noise=False, comm=CommConfig(delay=delay))
+    env = formation_env.parallel_env(
+        leader_info="communicated",
+        leader="vd_wd",
+        n_followers=1,
+        motion_noise=False,
+        comm=CommConfig(delay=delay),
+    )
     env.reset(seed=0)
     L = env.obs_layout["leader_state"]
     truth = []
@@ -149,8 +164,9 @@ def test_communication_delay_dropout_and_noise():
         truth.append(infos["follower_0"]["leader_state"])
         if len(truth) > delay:
             np.testing.assert_allclose(obs["follower_0"][L][:5], truth[-1 - delay], atol=1e-5)
-    lossy = formation_env.parallel_env(leader_info="communicated", n_followers=1,
-                                       comm=CommConfig(dropout=0.5, pos_std=0.1))
+    lossy = formation_env.parallel_env(
+        leader_info="communicated", n_followers=1, comm=CommConfig(dropout=0.5, pos_std=0.1)
+    )
     lossy.reset(seed=0)
     msgs = [lossy.step({"follower_0": np.zeros(2)})[0]["follower_0"][L][0] for _ in range(400)]
     repeats = np.mean(np.diff(msgs) == 0.0)
@@ -166,8 +182,15 @@ def test_profile_names_are_documented():
 
 @pytest.mark.slow
 def test_long_random_soak_has_no_nan_or_error():
-    venv = formation_env.vector_env(100, scenario="office", formation="wedge", n_followers=5,
-                                    leader="agent", max_cycles=250, leader_info="communicated")
+    venv = formation_env.vector_env(
+        100,
+        scenario="office",
+        formation="wedge",
+        n_followers=5,
+        leader="agent",
+        max_cycles=250,
+        leader_info="communicated",
+    )
     obs, _ = venv.reset(seed=0)
     rng = np.random.default_rng(0)
     collisions = 0
