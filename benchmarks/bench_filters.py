@@ -68,7 +68,7 @@ def time_filterpy_plain_ukf(steps: int) -> float:
 def time_batched(name: str, batch: int, steps: int) -> float:
     """µs per predict + update per filter, for ``batch`` filters in one call."""
     f = estimators.make_filter(name)
-    x, fp, zs = _data(batch, steps)
+    _, fp, zs = _data(batch, steps)
     b = f.initial_belief(np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)), np.eye(5) * 0.01)
     b = f.update(f.predict(b), zs[0], fp)  # warm-up
     t0 = time.perf_counter()
@@ -82,23 +82,26 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=1024)
     p.add_argument("--steps", type=int, default=200)
     args = p.parse_args()
+    fp_plain = time_filterpy_plain_ukf(args.steps)
     fp_ukf = time_filterpy("ukf", args.steps)
     fp_ekf = time_filterpy("ekf", args.steps)
-    fp_plain = time_filterpy_plain_ukf(args.steps)
-    print(f"filterpy UKF, bare (no hooks, fixed Q), 1 filter: {fp_plain:8.1f} µs / predict+update")
-    print(f"filterpy UKF, our angle hooks + Q(x),     1 filter: {fp_ukf:8.1f} µs / predict+update")
-    print(f"filterpy EKF, Q(x) and G(x) each step,    1 filter: {fp_ekf:8.1f} µs / predict+update")
-    print(f"ours, batched over {args.batch} filters (µs per filter-step, speed-up vs filterpy UKF / EKF):")
+    print("filterpy, one filter, µs per predict + update:")
+    print(f"  UKF, bare (no angle hooks, fixed Q)    {fp_plain:8.1f}")
+    print(f"  UKF, our angle hooks and Q(x)          {fp_ukf:8.1f}")
+    print(f"  EKF, G(x) and Q(x) each step           {fp_ekf:8.1f}")
+    print(f"ours, {args.batch} filters per call, µs per filter-step; speed-up vs bare UKF, vs EKF:")
+    steps = max(args.steps // 4, 20)
+    t_sr = 0.0
     for name in ("ekf", "ukf", "cdkf", "ckf", "srukf", "srcdkf", "imm"):
-        t = time_batched(name, args.batch, max(args.steps // 4, 20))
-        print(f"  {name:7s} {t:8.2f} µs   {fp_ukf / t:7.1f}×   {fp_ekf / t:7.1f}×")
-    t_sppf = time_batched("sppf", max(args.batch // 16, 1), 10)
-    print(f"  sppf    {t_sppf:8.2f} µs   (100 particles, batch {max(args.batch // 16, 1)})")
-    t_sr = time_batched("srukf", args.batch, max(args.steps // 4, 20))
+        t = time_batched(name, args.batch, steps)
+        t_sr = t if name == "srukf" else t_sr
+        print(f"  {name:7s} {t:8.2f}   {fp_plain / t:7.1f}x   {fp_ekf / t:7.1f}x")
+    nb = max(args.batch // 16, 1)
+    print(f"  sppf    {time_batched('sppf', nb, 10):8.2f}   (100 particles, {nb} filters)")
     for label, ref in (("bare filterpy UKF", fp_plain), ("hooked filterpy UKF", fp_ukf)):
         ratio = ref / t_sr
         verdict = "meets" if ratio >= 50 else "MISSES"
-        print(f"SRUKF × {args.batch} throughput vs {label}: {ratio:.0f}× ({verdict} the ≥ 50× target)")
+        print(f"SRUKF x {args.batch} vs {label}: {ratio:.0f}x ({verdict} the >= 50x target)")
 
 
 if __name__ == "__main__":

@@ -46,12 +46,12 @@ __all__ = [
     "UKF",
     "Gaussian",
     "IMMBelief",
-    "LeaderStateEstimator",
-    "VectorLeaderStateEstimator",
     "Innovation",
     "LeaderNoise",
+    "LeaderStateEstimator",
     "ParticleBelief",
     "StateSpaceModel",
+    "VectorLeaderStateEstimator",
     "leader_model",
     "make_filter",
 ]
@@ -72,7 +72,9 @@ def _noise(noise: LeaderNoise | str) -> LeaderNoise:
     if isinstance(noise, LeaderNoise):
         return noise
     if noise not in NOISE_PRESETS:
-        raise ValueError(f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}")
+        raise ValueError(
+            f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}"
+        )
     return NOISE_PRESETS[noise]
 
 

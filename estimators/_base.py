@@ -57,9 +57,13 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
     arr = np.asarray(a, dtype=float)
     k = len(last)
     if arr.ndim < k or arr.shape[arr.ndim - k :] != last:
-        raise ValueError(f"{name} must have shape (..., {', '.join(map(str, last))}), got {arr.shape}")
+        raise ValueError(
+            f"{name} must have shape (..., {', '.join(map(str, last))}), got {arr.shape}"
+        )
     if np.isnan(arr).any():
-        raise ValueError(f"{name} contains NaN; pass z=None or mask=False for a missing measurement")
+        raise ValueError(
+            f"{name} contains NaN; pass z=None or mask=False for a missing measurement"
+        )
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got inf")
     return arr
@@ -112,7 +116,7 @@ class KalmanFilterBase(abc.ABC):
         n = self.model.dim_x
         mean = check_array("mean", mean, (n,))
         cov = check_array("cov", cov, (n, n))
-        cov = np.broadcast_to(cov, mean.shape + (n,)).copy()
+        cov = np.broadcast_to(cov, (*mean.shape, n)).copy()
         mean = self.model.x_wrap(mean)
         try:
             S = np.linalg.cholesky(cov)
@@ -184,9 +188,9 @@ class KalmanFilterBase(abc.ABC):
                 raise ValueError("follower_pose (..., 3) is required by this model's update")
             aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
         else:
-            aux = np.zeros(batch + (0,))
-        z = np.broadcast_to(z, batch + (mdl.dim_z,))
-        aux = np.broadcast_to(aux, batch + (mdl.dim_aux,))
+            aux = np.zeros((*batch, 0))
+        z = np.broadcast_to(z, (*batch, mdl.dim_z))
+        aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, nu, S = self._update(b, z, aux)
         if not m.all():
             post = Gaussian(
@@ -199,9 +203,13 @@ class KalmanFilterBase(abc.ABC):
     # -- helpers ------------------------------------------------------------------
     def _check_belief(self, b: Any) -> Gaussian:
         if not isinstance(b, Gaussian):
-            raise TypeError(f"belief must be a Gaussian from initial_belief/predict, got {type(b)!r}")
+            raise TypeError(
+                f"belief must be a Gaussian from initial_belief/predict, got {type(b)!r}"
+            )
         if b.mean.shape[-1] != self.model.dim_x:
-            raise ValueError(f"belief.mean must have shape (..., {self.model.dim_x}), got {b.mean.shape}")
+            raise ValueError(
+                f"belief.mean must have shape (..., {self.model.dim_x}), got {b.mean.shape}"
+            )
         if self.keeps_chol and b.chol is None:
             raise ValueError(f"{self.name} needs a belief with chol; start it with initial_belief")
         return b
@@ -215,7 +223,5 @@ class KalmanFilterBase(abc.ABC):
         """Time update of a checked belief."""
 
     @abc.abstractmethod
-    def _update(
-        self, b: Gaussian, z: NDArray, aux: NDArray
-    ) -> tuple[Gaussian, NDArray, NDArray]:
+    def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
         """Update of a checked belief; returns ``(posterior, nu (..., m), S (..., m, m))``."""

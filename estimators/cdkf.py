@@ -20,9 +20,7 @@ from estimators.sigma_points import cdkf_set, points
 __all__ = ["CDKF", "central_differences"]
 
 
-def central_differences(
-    Y: NDArray, h: float, residual: object
-) -> tuple[NDArray, NDArray, NDArray]:
+def central_differences(Y: NDArray, h: float, residual: object) -> tuple[NDArray, NDArray, NDArray]:
     """Mean and divided-difference factors of propagated CDKF points.
 
     With ``Y_0`` the centre, ``D±_i = wrap(Y_{i(+L)} − Y_0)``:
@@ -70,7 +68,9 @@ class CDKF(KalmanFilterBase):
 
     name = "cdkf"
 
-    def __init__(self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))) -> None:
+    def __init__(
+        self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))
+    ) -> None:
         super().__init__(model, dt)
         self.h = float(h)
         self.sigma = cdkf_set(model.dim_x, self.h)

@@ -51,7 +51,9 @@ class _FilterpyBase:
         return Gaussian(self.model.x_wrap(mean), cov.copy())
 
     def _out(self, x: NDArray, P: NDArray) -> Gaussian:
-        return Gaussian(self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float))
+        return Gaussian(
+            self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float)
+        )
 
     def update(
         self,

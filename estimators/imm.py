@@ -121,7 +121,7 @@ class IMM:
             np.repeat(g.mean[..., None, :], Mn, axis=-2),
             np.repeat(g.cov[..., None, :, :], Mn, axis=-3),
         )
-        mu = np.broadcast_to(self.mu0, g.mean.shape[:-1] + (Mn,)).copy()
+        mu = np.broadcast_to(self.mu0, (*g.mean.shape[:-1], Mn)).copy()
         return IMMBelief(modes, mu, self.model.x_angles)
 
     def predict(self, belief: IMMBelief) -> IMMBelief:

@@ -82,7 +82,7 @@ def process_jacobian(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     x = np.asarray(x, dtype=float)
     v, w, th = x[..., 0], x[..., 1], x[..., 4]
     c, s = np.cos(th), np.sin(th)
-    G = np.zeros(x.shape + (5,))
+    G = np.zeros((*x.shape, 5))
     G[..., 0, 0] = 1.0
     G[..., 1, 1] = 1.0
     G[..., 2, 0] = c * dt - 0.5 * w * s * dt**2
@@ -113,7 +113,7 @@ def noise_map(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     """
     x = np.asarray(x, dtype=float)
     th = x[..., 4]
-    W = np.zeros(x.shape[:-1] + (5, 2))
+    W = np.zeros((*x.shape[:-1], 5, 2))
     W[..., 0, 0] = dt
     W[..., 1, 1] = dt
     W[..., 2, 0] = 0.5 * np.cos(th) * dt**2
@@ -155,7 +155,7 @@ def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.floa
     fp = np.asarray(follower_pose, dtype=float)
     dx = x[..., 2] - fp[..., 0]
     dy = x[..., 3] - fp[..., 1]
-    shape = np.broadcast_shapes(x.shape[:-1], fp.shape[:-1]) + (3,)
+    shape = (*np.broadcast_shapes(x.shape[:-1], fp.shape[:-1]), 3)
     z = np.empty(shape)
     z[..., 0] = np.hypot(dx, dy)  # Eq. (4.2)
     z[..., 1] = wrap_angle(np.arctan2(dy, dx) - fp[..., 2])  # Eq. (4.2), follower frame
@@ -182,7 +182,7 @@ def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.f
     d2 = dx**2 + dy**2
     d = np.sqrt(d2)
     shape = np.broadcast_shapes(x.shape[:-1], fp.shape[:-1])
-    H = np.zeros(shape + (3, 5))
+    H = np.zeros((*shape, 3, 5))
     H[..., 0, 2] = dx / d
     H[..., 0, 3] = dy / d
     H[..., 1, 2] = -dy / d2

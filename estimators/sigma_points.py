@@ -58,7 +58,9 @@ def merwe_set(n: int, alpha: float, beta: float, kappa: float) -> SigmaSet:
     """
     lam = alpha**2 * (n + kappa) - n
     if not n + lam > 0:
-        raise ValueError(f"UKF needs alpha**2 * (n + kappa) > 0, got alpha={alpha!r}, kappa={kappa!r}")
+        raise ValueError(
+            f"UKF needs alpha**2 * (n + kappa) > 0, got alpha={alpha!r}, kappa={kappa!r}"
+        )
     Wm = np.full(2 * n + 1, 0.5 / (n + lam))
     Wc = Wm.copy()
     Wm[0] = lam / (n + lam)

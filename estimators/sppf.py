@@ -105,7 +105,7 @@ def systematic_resample(log_w: NDArray, rng: np.random.Generator) -> NDArray[np.
     cw[:, -1] = 1.0
     idx = np.searchsorted((cw + offs).ravel(), (u + offs).ravel(), side="right")
     idx = np.minimum(idx.reshape(B, N) - offs * N, N - 1)
-    return idx.reshape(batch + (N,))
+    return idx.reshape((*batch, N))
 
 
 def _log_normal(r: NDArray, P: NDArray) -> NDArray:
@@ -161,11 +161,11 @@ class SPPF:
         """Draw ``n_particles`` from ``N(mean (..., n), cov (..., n, n))``."""
         n, N = self.model.dim_x, self.n_particles
         mean = check_array("mean", mean, (n,))
-        cov = np.broadcast_to(check_array("cov", cov, (n, n)), mean.shape + (n,))
+        cov = np.broadcast_to(check_array("cov", cov, (n, n)), (*mean.shape, n))
         L = np.linalg.cholesky(cov)
-        eps = self.rng.standard_normal(mean.shape[:-1] + (N, n))
+        eps = self.rng.standard_normal((*mean.shape[:-1], N, n))
         parts = self.model.x_wrap(mean[..., None, :] + np.einsum("...ij,...kj->...ki", L, eps))
-        covs = np.broadcast_to(cov[..., None, :, :], parts.shape + (n,)).copy()
+        covs = np.broadcast_to(cov[..., None, :, :], (*parts.shape, n)).copy()
         log_w = np.full(parts.shape[:-1], -np.log(N))
         return ParticleBelief(parts, covs, log_w, None, self.model.x_angles)
 
@@ -218,8 +218,8 @@ class SPPF:
         if follower_pose is None:
             raise ValueError("follower_pose (..., 3) is required by the SPPF update")
         aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
-        z = np.broadcast_to(z, batch + (mdl.dim_z,))
-        aux = np.broadcast_to(aux, batch + (mdl.dim_aux,))
+        z = np.broadcast_to(z, (*batch, mdl.dim_z))
+        aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, innov = self._commit(belief, z, aux, m)
         return post, innov
 
@@ -246,7 +246,7 @@ class SPPF:
         log_q = _log_normal(step, prop.cov)
         log_p = _log_normal(mdl.x_residual(x, prior.mean), prior.cov)
         r = mdl.z_residual(zp, mdl.hx(x, ap))
-        log_lik = _log_normal(r, np.broadcast_to(mdl.R, r.shape + (r.shape[-1],)))
+        log_lik = _log_normal(r, np.broadcast_to(mdl.R, (*r.shape, r.shape[-1])))
         log_w = b.log_w + log_p - log_q + log_lik
         log_w = log_w - np.logaddexp.reduce(log_w, axis=-1, keepdims=True)
         idx = systematic_resample(log_w, self.rng)

@@ -82,7 +82,9 @@ class SRUKF(_SquareRootBase):
     def _params_repr(self) -> str:
         return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
 
-    def _sqrt_moments(self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray) -> NDArray:
+    def _sqrt_moments(
+        self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray
+    ) -> NDArray:
         """``S`` with ``S Sᵀ = Σ W^c_i ΔY_i ΔY_iᵀ + L Lᵀ``: QR of the compound matrix,
         the centre point inside it when ``W^c_0 ≥ 0``, else a Cholesky downdate."""
         sp = self.sigma
@@ -132,7 +134,9 @@ class SRCDKF(_SquareRootBase):
 
     name = "srcdkf"
 
-    def __init__(self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))) -> None:
+    def __init__(
+        self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))
+    ) -> None:
         super().__init__(model, dt)
         self.h = float(h)
         self.sigma = cdkf_set(model.dim_x, self.h)

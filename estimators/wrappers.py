@@ -47,7 +47,9 @@ def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
     if isinstance(noise, LeaderNoise):
         return noise
     if noise not in NOISE_PRESETS:
-        raise ValueError(f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}")
+        raise ValueError(
+            f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}"
+        )
     base = NOISE_PRESETS[noise]
     sn = getattr(env.config, "sensor_noise", True)
     if sn is True or sn is False or sn is None:
@@ -64,7 +66,9 @@ def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
 class _Tracker:
     """Batched filtering of observation rows (B, A, D); holds the config, not the belief."""
 
-    def __init__(self, env: Any, agents: list[str], filter: str, noise: Any, params: Mapping[str, Any]) -> None:
+    def __init__(
+        self, env: Any, agents: list[str], filter: str, noise: Any, params: Mapping[str, Any]
+    ) -> None:
         from estimators import make_filter
 
         self.layout = dict(env.obs_layout)
@@ -74,7 +78,9 @@ class _Tracker:
         for key in ("leader_estimate", "leader_estimate_var"):
             if key in self.layout:
                 raise ValueError(f"env.obs_layout already has {key!r}: the env is wrapped twice")
-        self.filter = make_filter(filter, dt=float(env.config.dt), noise=_noise_for(env, noise), **params)
+        self.filter = make_filter(
+            filter, dt=float(env.config.dt), noise=_noise_for(env, noise), **params
+        )
         self.has_leader = np.array([not a.startswith("leader") for a in agents])
         D = max(s.stop for s in self.layout.values())
         self.out_layout = dict(self.layout)
@@ -92,7 +98,7 @@ class _Tracker:
         """A belief per row from the first measurement (own pose if the leader is unseen)."""
         z, seen, pose = self._fields(rows)
         ang = pose[..., 2] + z[..., 1]
-        mean = np.zeros(rows.shape[:-1] + (5,))
+        mean = np.zeros((*rows.shape[:-1], 5))
         mean[..., 2] = np.where(seen, pose[..., 0] + z[..., 0] * np.cos(ang), pose[..., 0])
         mean[..., 3] = np.where(seen, pose[..., 1] + z[..., 0] * np.sin(ang), pose[..., 1])
         mean[..., 4] = wrap_angle(np.where(seen, pose[..., 2] + z[..., 2], pose[..., 2]))
@@ -152,7 +158,9 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         **params: Filter options passed to :func:`estimators.make_filter`.
     """
 
-    def __init__(self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any) -> None:
+    def __init__(
+        self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any
+    ) -> None:
         super().__init__(env)
         agents = list(env.possible_agents)
         self._tracker = _Tracker(env, agents, filter, noise, params)
@@ -178,17 +186,23 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
     def _rows(self, obs: Mapping[str, NDArray]) -> NDArray:
         return np.stack([obs[a] for a in self.possible_agents])
 
-    def _wrap(self, obs: Mapping[str, NDArray], infos: dict[str, dict[str, Any]], nis: NDArray) -> dict[str, NDArray]:
+    def _wrap(
+        self, obs: Mapping[str, NDArray], infos: dict[str, dict[str, Any]], nis: NDArray
+    ) -> dict[str, NDArray]:
         rows = self._rows(obs)
         out = self._tracker.augment(rows, self._belief)
-        truth = np.stack([np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents])
+        truth = np.stack(
+            [np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents]
+        )
         rep = self._tracker.report(self._belief, nis, truth)
         for i, a in enumerate(self.possible_agents):
             if a in infos and self._tracker.has_leader[i]:
                 infos[a]["estimator"] = {k: np.array(v[i]) for k, v in rep.items()}
         return {a: out[i] for i, a in enumerate(self.possible_agents) if a in obs}
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict, dict]:
         obs, infos = self.env.reset(seed=seed, options=options)
         rows = self._rows(obs)
         self._belief = self._tracker.initial(rows)
@@ -216,7 +230,9 @@ class VectorLeaderStateEstimator:
         **params: Filter options passed to :func:`estimators.make_filter`.
     """
 
-    def __init__(self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any) -> None:
+    def __init__(
+        self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any
+    ) -> None:
         self.env = env
         self._tracker = _Tracker(env, list(env.agents), filter, noise, params)
         self.obs_layout: dict[str, slice] = self._tracker.out_layout

@@ -27,7 +27,7 @@ def simulate_vc_wc(steps: int, batch: int, seed: int, theta0: float = 0.0):
         truth.append(np.column_stack([np.full(batch, V), np.full(batch, W), pose]))
     truth_a = np.stack(truth, 1)
     fp = np.stack(fposes, 1)
-    z = mdl.hx(truth_a, fp) + rng.standard_normal(truth_a.shape[:-1] + (3,)) * np.diag(mdl.R_sqrt)
+    z = mdl.hx(truth_a, fp) + rng.standard_normal((*truth_a.shape[:-1], 3)) * np.diag(mdl.R_sqrt)
     return truth_a, fp, z
 
 
@@ -51,5 +51,3 @@ def run(f, truth, fp, z, mask=None):
         means.append(b.mean)
         beliefs.append(b)
     return np.stack(means, 1), beliefs
-
-

@@ -56,7 +56,10 @@ def test_nees_inside_chi_square_interval(name):
     nees = []
     for k in range(K):
         if k:
-            p = rng.standard_normal((B, 2)) * [mdl.Q_sqrt(x, DT)[0, 0, 0] / DT, mdl.Q_sqrt(x, DT)[0, 1, 1] / DT]
+            p = rng.standard_normal((B, 2)) * [
+                mdl.Q_sqrt(x, DT)[0, 0, 0] / DT,
+                mdl.Q_sqrt(x, DT)[0, 1, 1] / DT,
+            ]
             x = mdl.fx(x, DT) + np.einsum("bij,bj->bi", noise_map(x, DT), p)
             b = f.predict(b)
         z = mdl.hx(x, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
@@ -90,7 +93,14 @@ def test_covariance_stays_symmetric_pd_over_1e5_filter_steps(name):
     rng = np.random.default_rng(7)
     mdl = leader_model("tuned")
     f = estimators.make_filter(name, dt=DT)
-    x = np.column_stack([rng.uniform(0.1, 0.5, B), rng.uniform(-0.15, 0.15, B), rng.uniform(-3, 3, (B, 2)), rng.uniform(-np.pi, np.pi, B)])
+    x = np.column_stack(
+        [
+            rng.uniform(0.1, 0.5, B),
+            rng.uniform(-0.15, 0.15, B),
+            rng.uniform(-3, 3, (B, 2)),
+            rng.uniform(-np.pi, np.pi, B),
+        ]
+    )
     fp = np.column_stack([rng.uniform(-3, 3, (B, 2)) + 4.0, rng.uniform(-np.pi, np.pi, B)])
     b = f.initial_belief(x, np.diag([0.1, 0.05, 0.3, 0.3, 0.2]) ** 2)
     for k in range(K):
@@ -164,7 +174,9 @@ def test_imm_favours_the_manoeuvre_model_when_the_leader_manoeuvres():
     pose = np.zeros((B, 3))
     fp = np.array([-2.0, -1.0, 0.0])
     f = estimators.make_filter("imm", noise="thesis")
-    b = f.initial_belief(np.tile([0.3, 0.05, 0.0, 0.0, 0.0], (B, 1)), np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2)
+    b = f.initial_belief(
+        np.tile([0.3, 0.05, 0.0, 0.0, 0.0], (B, 1)), np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2
+    )
     mu = []
     for k in range(K):
         v, w = (0.3, 0.05) if k < 30 else (0.5, 0.3)

@@ -74,7 +74,11 @@ def test_ckf_equals_filterpy(data):
     ckfs = []
     for i in range(len(mean0)):
         c = CubatureKalmanFilter(
-            dim_x=5, dim_z=3, dt=0.5, hx=mdl.hx, fx=mdl.fx,
+            dim_x=5,
+            dim_z=3,
+            dt=0.5,
+            hx=mdl.hx,
+            fx=mdl.fx,
             residual_z=lambda a, b: mdl.z_residual(a.ravel(), b.ravel())[:, None],
         )  # fmt: skip  (filterpy's CKF keeps x and z as columns)
         c.x, c.P, c.R = mean0[i].copy(), cov0.copy(), mdl.R
@@ -120,9 +124,7 @@ def test_imm_equals_filterpy_immestimator():
     T = np.array([[0.9, 0.1], [0.2, 0.8]])
     ours = estimators.make_filter("imm", transition=T, mu0=[0.6, 0.4], maneuver_scale=8.0)
     slow = mdl
-    fast = leader_model(
-        estimators.LeaderNoise(accel_std=0.16, alpha_std=float(np.deg2rad(16.0)))
-    )
+    fast = leader_model(estimators.LeaderNoise(accel_std=0.16, alpha_std=float(np.deg2rad(16.0))))
     mean0, cov0 = initial_guess(truth[:, 0], 0)
     fps = [_ModeUKF(slow, fp0), _ModeUKF(fast, fp0)]
     for f in fps:

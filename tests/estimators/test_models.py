@@ -27,7 +27,9 @@ STATES = np.column_stack(
         RNG.uniform(-3.0, 3.0, 20),
     ]
 )
-POSES = np.column_stack([RNG.uniform(-5, 5, 20) + 8.0, RNG.uniform(-5, 5, 20), RNG.uniform(-3, 3, 20)])
+POSES = np.column_stack(
+    [RNG.uniform(-5, 5, 20) + 8.0, RNG.uniform(-5, 5, 20), RNG.uniform(-3, 3, 20)]
+)
 
 
 def _fd_jacobian(fun, x, angles, eps=1e-6):
@@ -70,7 +72,9 @@ def test_process_covariance_is_w_sigma_wT():
     assert W[0, 2, 0] == pytest.approx(0.5 * np.cos(STATES[0, 4]) * 0.25)
     assert W[0, 3, 0] == pytest.approx(0.5 * np.sin(STATES[0, 4]) * 0.25)  # p_v, not p_ω
     mdl = leader_model("thesis")
-    np.testing.assert_allclose(mdl.Q(STATES, 0.5), process_covariance(STATES, 0.5, 0.003, np.deg2rad(0.1)))
+    np.testing.assert_allclose(
+        mdl.Q(STATES, 0.5), process_covariance(STATES, 0.5, 0.003, np.deg2rad(0.1))
+    )
 
 
 def test_measurement_is_in_follower_frame_and_wrapped():

@@ -55,7 +55,9 @@ def test_cholupdate_batched(weight):
     x = rng.standard_normal((3, 6))
     w = np.asarray(weight)[..., None, None]
     S1 = cholupdate(S, x, weight)
-    np.testing.assert_allclose(S1 @ S1.swapaxes(-1, -2), P + w * x[..., :, None] * x[..., None, :], atol=1e-12)
+    np.testing.assert_allclose(
+        S1 @ S1.swapaxes(-1, -2), P + w * x[..., :, None] * x[..., None, :], atol=1e-12
+    )
     assert np.allclose(np.triu(S1, 1), 0.0) and np.all(np.diagonal(S1, axis1=-2, axis2=-1) > 0)
 
 

@@ -13,11 +13,16 @@ from formation_env.vector import FormationVectorEnv
 
 @pytest.mark.parametrize("filt", ["srukf", "ekf"])
 def test_parallel_api(filt):
-    parallel_api_test(estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wd"), filt), num_cycles=30)
+    parallel_api_test(
+        estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wd"), filt),
+        num_cycles=30,
+    )
 
 
 def test_layout_space_and_estimate_track_truth():
-    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wc", expert="hybrid"))
+    env = estimators.LeaderStateEstimator(
+        formation_v0.parallel_env(leader="vc_wc", expert="hybrid")
+    )
     obs, infos = env.reset(seed=1)
     L = env.obs_layout
     assert L["leader_estimate"] == slice(30, 35) and L["leader_estimate_var"] == slice(35, 40)
@@ -31,8 +36,12 @@ def test_layout_space_and_estimate_track_truth():
     rms = np.sqrt(np.mean(np.square(errs)[100:], axis=(0, 1)))
     assert np.all(rms < [0.1, 0.1, 0.06, 0.03, 0.03]), rms  # x, y, θ, v, ω
     rep = infos["follower_2"]["estimator"]
-    np.testing.assert_allclose(obs["follower_2"][L["leader_estimate"]], rep["estimate"], rtol=1e-6, atol=1e-5)
-    np.testing.assert_allclose(obs["follower_2"][L["leader_estimate_var"]], np.diag(rep["cov"]), rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(
+        obs["follower_2"][L["leader_estimate"]], rep["estimate"], rtol=1e-6, atol=1e-5
+    )
+    np.testing.assert_allclose(
+        obs["follower_2"][L["leader_estimate_var"]], np.diag(rep["cov"]), rtol=1e-5, atol=1e-9
+    )
     assert np.isfinite(rep["nis"]) and rep["nis"] >= 0.0
 
 
@@ -46,7 +55,9 @@ def test_thesis_noise_and_bad_filter():
 
 
 def test_vector_wrapper_matches_parallel_wrapper():
-    venv = estimators.VectorLeaderStateEstimator(FormationVectorEnv(2, leader="vd_wd", max_cycles=40))
+    venv = estimators.VectorLeaderStateEstimator(
+        FormationVectorEnv(2, leader="vd_wd", max_cycles=40)
+    )
     penv = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vd_wd", max_cycles=40))
     vobs, vinfo = venv.reset(seed=3)
     pobs, _ = penv.reset(seed=3)
