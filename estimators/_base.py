@@ -119,7 +119,7 @@ class KalmanFilterBase(abc.ABC):
         cov = np.broadcast_to(cov, (*mean.shape, n)).copy()
         mean = self.model.x_wrap(mean)
         try:
-            S = np.linalg.cholesky(cov)
+            S = np.linalg.cholesky(cov).astype(np.float64)
         except np.linalg.LinAlgError as e:
             raise ValueError("cov must be symmetric positive definite") from e
         return Gaussian(mean, cov, S if self.keeps_chol else None)
@@ -193,10 +193,13 @@ class KalmanFilterBase(abc.ABC):
         aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, nu, S = self._update(b, z, aux)
         if not m.all():
+            chol = None
+            if post.chol is not None and b.chol is not None:
+                chol = np.where(m[..., None, None], post.chol, b.chol)
             post = Gaussian(
                 np.where(m[..., None], post.mean, b.mean),
                 np.where(m[..., None, None], post.cov, b.cov),
-                None if post.chol is None else np.where(m[..., None, None], post.chol, b.chol),
+                chol,
             )
         return post, innovation_stats(nu, S, m.copy())
 

@@ -10,6 +10,7 @@ the state-dependent Q of Eq. 4.1 is set before each predict.
 
 from __future__ import annotations
 
+import abc
 from typing import Any
 
 import numpy as np
@@ -31,8 +32,12 @@ def _require_filterpy() -> Any:
     return fk
 
 
-class _FilterpyBase:
+class _FilterpyBase(abc.ABC):
     name = "base"
+
+    @abc.abstractmethod
+    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        """Run the filterpy update on belief ``b``; returns ``(posterior, y, S)``."""
 
     def __init__(self, model: StateSpaceModel, dt: float) -> None:
         self.model = model
@@ -94,9 +99,9 @@ class FilterpyEKF(_FilterpyBase):
         fk = _require_filterpy()
         fx = model.fx
 
-        class _EKF(fk.ExtendedKalmanFilter):  # type: ignore[misc,name-defined]
+        class _EKF(fk.ExtendedKalmanFilter):  # type: ignore[name-defined]
             def predict_x(self, u: Any = 0) -> None:
-                self.x = fx(self.x, dt)
+                self.x = fx(self.x, dt)  # type: ignore[has-type]
 
         self._kf = _EKF(dim_x=model.dim_x, dim_z=model.dim_z)
         self._kf.R = model.R

@@ -177,7 +177,8 @@ class IMM:
         for j, f in enumerate(self.filters):
             g = Gaussian(belief.modes.mean[..., j, :], belief.modes.cov[..., j, :, :])
             post, inn = f.update_with_innovation(g, z, follower_pose, mask)
-            assert inn is not None
+            assert inn is not None  # z is not None here
+            measured = inn.mask
             means.append(post.mean)
             covs.append(post.cov)
             lls.append(inn.log_likelihood)
@@ -186,9 +187,8 @@ class IMM:
         ll = np.stack(lls, -1)
         logp = np.log(belief.mu) + ll
         mu = np.exp(logp - np.logaddexp.reduce(logp, axis=-1, keepdims=True))
-        m = inn.mask
-        mu = np.where(m[..., None], mu, belief.mu)
+        mu = np.where(measured[..., None], mu, belief.mu)
         nu = np.einsum("...j,...jm->...m", belief.mu, np.stack(nus, -2))
         S = np.einsum("...j,...jab->...ab", belief.mu, np.stack(Ss, -3))
         post_b = IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), mu, belief.angles)
-        return post_b, innovation_stats(nu, S, m)
+        return post_b, innovation_stats(nu, S, measured)

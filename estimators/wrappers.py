@@ -171,7 +171,7 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         self.metadata = env.metadata
 
     @property
-    def agents(self) -> list[str]:  # type: ignore[override]
+    def agents(self) -> list[str]:
         return self.env.agents
 
     @property
