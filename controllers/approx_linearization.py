@@ -91,8 +91,9 @@ class ApproxLinearization:
     def __init__(self, gains: ApproxLinearizationGains | None = None) -> None:
         self.gains = ApproxLinearizationGains() if gains is None else gains
 
-    def reset(self) -> None:
-        """Forget episode state (none for this controller)."""
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget episode state (none for this controller; ``mask`` is accepted for the
+        batched interface)."""
 
     def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
         """Command ``(v, omega)`` [m/s, rad/s], shape (...) each; ``dt`` [s] is unused."""

@@ -72,6 +72,30 @@ class DynamicFLGains:
             )
 
 
+def start_extension(xi: NDArray | None, state: PairState) -> NDArray:
+    """ξ for this call: the held one, with forgotten (NaN) or missing entries started
+    from the follower's applied speed.
+
+    Args:
+        xi: Held ξ, batch shape (...), or None.
+        state: The pair state; ``follower_vel[..., 0]`` is the applied speed [m/s].
+    """
+    batch = state.follower_pose.shape[:-1]
+    speed = np.broadcast_to(state.follower_vel[..., 0], batch).astype(float)
+    if xi is None or xi.shape != batch:
+        return speed
+    return np.where(np.isnan(xi), speed, xi)
+
+
+def forget_extension(xi: NDArray | None, mask: NDArray[np.bool_] | None) -> NDArray | None:
+    """ξ with the entries where ``mask`` is True forgotten (all when ``mask`` is None)."""
+    if mask is None or xi is None:
+        return None
+    out = np.array(xi, dtype=float)
+    out[np.broadcast_to(mask, out.shape)] = np.nan
+    return out
+
+
 def reset_singular(xi: ArrayLike, side: ArrayLike, v_lower: float) -> NDArray:
     """Thesis singularity reset: |ξ| < v_lower becomes ±v_lower on the side it came from.
 
@@ -179,9 +203,10 @@ class DynamicFL:
         self.gains = DynamicFLGains() if gains is None else gains
         self.xi: NDArray[np.float64] | None = None
 
-    def reset(self) -> None:
-        """Forget ξ; the next call starts it from the follower's applied speed."""
-        self.xi = None
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget ξ (where ``mask``, batch shape, is True); the next call restarts it
+        from the follower's applied speed."""
+        self.xi = forget_extension(self.xi, mask)
 
     def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
         """Command ``(v, omega)`` for one control step.
@@ -200,9 +225,7 @@ class DynamicFL:
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 [s], got {dt!r}")
         g, lim = self.gains, self.gains.limits
-        batch = state.follower_pose.shape[:-1]
-        if self.xi is None or self.xi.shape != batch:
-            self.xi = np.broadcast_to(state.follower_vel[..., 0], batch).astype(float)
+        self.xi = start_extension(self.xi, state)
         xi = reset_singular(self.xi, self.xi, g.v_lower)
         a_s, omega = dynamic_fl_accel(state, xi, g)
         a_s = np.clip(a_s, -lim.a_max, lim.a_max)

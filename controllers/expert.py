@@ -201,8 +201,9 @@ class ExpertPolicy:
             )
             lp, lv = self.tracker.update(z, visible)
             la = np.zeros_like(lv)
-        return pair_state(lp, lv, own, rows[..., L["slot"]], leader_acc=la,
-                          follower_vel=rows[..., L["velocity"]])
+        return pair_state(
+            lp, lv, own, rows[..., L["slot"]], leader_acc=la, follower_vel=rows[..., L["velocity"]]
+        )
 
     def _act(self, rows: NDArray) -> NDArray:
         lim = self.limits
@@ -239,12 +240,12 @@ class ExpertPolicy:
         """
         obs = np.asarray(obs)
         if obs.ndim != 3 or obs.shape[1] != len(self.agents):
-            raise ValueError(
-                f"obs must have shape (B, {len(self.agents)}, D), got {obs.shape}"
-            )
-        if done is not None and self.tracker.seen is not None:
-            mask = np.broadcast_to(np.asarray(done, bool)[:, None], self.tracker.seen.shape)
-            self.tracker.reset(mask)
+            raise ValueError(f"obs must have shape (B, {len(self.agents)}, D), got {obs.shape}")
+        if done is not None:
+            mask = np.broadcast_to(np.asarray(done, bool)[:, None], (obs.shape[0], len(self.rows)))
+            self.controller.reset(mask)  # ξ of the dynamic laws restarts in reset worlds
+            if self.tracker.seen is not None:
+                self.tracker.reset(mask)
         out = np.zeros((*obs.shape[:2], 2), dtype=np.float32)
         out[:, self.rows] = self._act(obs[:, self.rows])
         return out
@@ -271,8 +272,7 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
     cls, gains_cls = EXPERTS[name]
     cfg = env.config
     rob = cfg.robot
-    limits = RobotLimits(v_max=rob.v_max, w_max=rob.w_max, a_max=rob.a_max,
-                         alpha_max=rob.alpha_max)
+    limits = RobotLimits(v_max=rob.v_max, w_max=rob.w_max, a_max=rob.a_max, alpha_max=rob.alpha_max)
     fields = {f.name for f in dataclasses.fields(gains_cls)}
     if "limits" in fields:
         gains.setdefault("limits", limits)

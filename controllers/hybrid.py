@@ -30,7 +30,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.dynamic_fl import DynamicFLGains, dynamic_fl_accel, reset_singular
+from controllers.dynamic_fl import (
+    DynamicFLGains,
+    dynamic_fl_accel,
+    forget_extension,
+    reset_singular,
+    start_extension,
+)
 from controllers.state import PairState
 from controllers.static_fl import StaticFLGains, static_fl_command
 from formation_env.kinematics import scale_velocity
@@ -104,10 +110,11 @@ class _ExtendedState:
         self.xi: NDArray[np.float64] | None = None
 
     def current(self, state: PairState, v_lower: float) -> NDArray:
-        batch = state.follower_pose.shape[:-1]
-        if self.xi is None or self.xi.shape != batch:
-            self.xi = np.broadcast_to(state.follower_vel[..., 0], batch).astype(float)
+        self.xi = start_extension(self.xi, state)
         return reset_singular(self.xi, self.xi, v_lower)
+
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        self.xi = forget_extension(self.xi, mask)
 
 
 def _check_dt(dt: float) -> None:
@@ -133,9 +140,9 @@ class ThesisHybrid:
         """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
         return self._ext.xi
 
-    def reset(self) -> None:
-        """Forget ξ."""
-        self._ext.xi = None
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget ξ, everywhere or where ``mask`` (batch shape) is True."""
+        self._ext.reset(mask)
 
     def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
         """Command ``(v, omega)`` [m/s, rad/s], shape (...) each, inside the limits.
@@ -148,11 +155,13 @@ class ThesisHybrid:
         xi = self._ext.current(state, dyn.v_lower)
         a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
         xi_new = np.clip(xi + np.clip(a_s, -lim.a_max, lim.a_max) * dt, -lim.v_max, lim.v_max)
-        v_st, w_st = static_fl_command(state, self.gains.static)
+        w_dyn = np.clip(w_dyn, -lim.w_max, lim.w_max)  # as controller 4: clip, never scale ξ
+        v_st, w_st = scale_velocity(
+            *static_fl_command(state, self.gains.static), lim.v_max, lim.w_max
+        )
         use_static = np.abs(state.follower_vel[..., 0]) < self.gains.v_threshold  # Ch. 4
         v = np.where(use_static, v_st, xi_new)
         omega = np.where(use_static, w_st, w_dyn)
-        v, omega = scale_velocity(v, omega, lim.v_max, lim.w_max)
         self._ext.xi = reset_singular(v, xi, dyn.v_lower)
         return v, omega
 
@@ -175,9 +184,9 @@ class BlendedHybrid:
         """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
         return self._ext.xi
 
-    def reset(self) -> None:
-        """Forget ξ."""
-        self._ext.xi = None
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget ξ, everywhere or where ``mask`` (batch shape) is True."""
+        self._ext.reset(mask)
 
     def blend_weight(self, xi: NDArray, a_s: NDArray) -> NDArray:
         """Weight w ∈ [0, 1] of the dynamic law for speed ξ [m/s], acceleration a_s [m/s²]."""
@@ -198,10 +207,12 @@ class BlendedHybrid:
         a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
         a_s = np.clip(a_s, -lim.a_max, lim.a_max)
         xi_new = np.clip(xi + a_s * dt, -lim.v_max, lim.v_max)
-        v_st, w_st = static_fl_command(state, self.gains.static)
+        w_dyn = np.clip(w_dyn, -lim.w_max, lim.w_max)  # as controller 4: clip, never scale ξ
+        v_st, w_st = scale_velocity(
+            *static_fl_command(state, self.gains.static), lim.v_max, lim.w_max
+        )
         w = self.blend_weight(xi, a_s)
-        v = (1.0 - w) * v_st + w * xi_new
+        v = (1.0 - w) * v_st + w * xi_new  # both branches inside the limits: so is the blend
         omega = (1.0 - w) * w_st + w * w_dyn
-        v, omega = scale_velocity(v, omega, lim.v_max, lim.w_max)
         self._ext.xi = reset_singular(v, xi, dyn.v_lower)
         return v, omega

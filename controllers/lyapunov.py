@@ -88,8 +88,9 @@ class Lyapunov:
     def __init__(self, gains: LyapunovGains | None = None) -> None:
         self.gains = LyapunovGains() if gains is None else gains
 
-    def reset(self) -> None:
-        """Forget episode state (none for this controller)."""
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget episode state (none for this controller; ``mask`` is accepted for the
+        batched interface)."""
 
     def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
         """Command ``(v, omega)`` [m/s, rad/s], shape (...) each; ``dt`` [s] is unused."""

@@ -96,3 +96,21 @@ def test_bad_names_and_layouts_raise() -> None:
         expert_policy("lyapunov", bad)
     assert set(EXPERTS) >= {"approx_linearization", "lyapunov", "static_fl", "dynamic_fl",
                             "hybrid"}
+
+
+def test_act_batch_restarts_the_dynamic_extension_of_reset_worlds_only():
+    import formation_env
+    from controllers import expert_policy
+
+    venv = formation_env.vector_env(3, leader_info="communicated", n_followers=2)
+    obs, _ = venv.reset(seed=0)
+    expert = expert_policy("dynamic_fl", venv)
+    for _ in range(30):
+        obs, *_ = venv.step(expert.act_batch(obs))
+    held = expert.controller.xi.copy()
+    expert.controller.reset(np.array([[False, False], [True, True], [False, False]]))
+    assert np.isnan(expert.controller.xi[1]).all()
+    np.testing.assert_array_equal(expert.controller.xi[[0, 2]], held[[0, 2]])
+    done = np.array([False, True, False])
+    expert.act_batch(obs, done=done)
+    assert np.all(np.isfinite(expert.controller.xi))
