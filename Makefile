@@ -26,10 +26,8 @@ install: $(VENV)/.core
 install-all: $(VENV)/.all
 
 demo: $(VENV)/.core
-	@if $(PY) -c "import baselines.controllers" 2>/dev/null; then \
-		$(PY) -m baselines.controllers --quick; \
-	fi
-	$(PY) examples/demo.py
+	$(PY) -m baselines.controllers --quick --out results/controllers-quick
+	$(PY) examples/demo.py --out results/demo
 
 test: $(VENV)/.all
 	SDL_VIDEODRIVER=dummy $(PY) -m pytest
