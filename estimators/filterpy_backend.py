@@ -19,7 +19,6 @@ from numpy.typing import ArrayLike, NDArray
 from estimators._base import Innovation, check_array, innovation_stats
 from estimators.gaussian import Gaussian
 from estimators.models import StateSpaceModel
-from estimators.sigma_points import weighted_mean
 
 __all__ = ["FilterpyEKF", "FilterpyUKF"]
 
@@ -148,8 +147,8 @@ class FilterpyUKF(_FilterpyBase):
             hx=model.hx,
             fx=model.fx,
             points=pts,
-            x_mean_fn=lambda s, w: weighted_mean(s, w, model.x_angles),
-            z_mean_fn=lambda s, w: weighted_mean(s, w, model.z_angles),
+            x_mean_fn=model.x_mean,
+            z_mean_fn=model.z_mean,
             residual_x=model.x_residual,
             residual_z=model.z_residual,
         )

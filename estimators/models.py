@@ -23,6 +23,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from estimators.sigma_points import weighted_mean
 from formation_env.kinematics import wrap_angle
 
 __all__ = [
@@ -249,6 +250,10 @@ class StateSpaceModel:
         R_sqrt: Factor of the measurement covariance, shape (m, m).
         x_angles: Indices of angular state entries (wrapped residuals, circular means).
         z_angles: Indices of angular measurement entries.
+        residual_x_fn, residual_z_fn: Optional ``(a, b) -> a − b`` replacing the
+            angle-index residuals (filterpy's ``residual_x/residual_z`` hooks), batched.
+        x_mean_fn, z_mean_fn: Optional ``(points (..., k, n), weights (k,)) -> (..., n)``
+            replacing the angle-aware weighted mean (filterpy's ``x_mean_fn/z_mean_fn``).
     """
 
     dim_x: int
@@ -262,6 +267,10 @@ class StateSpaceModel:
     R_sqrt: NDArray
     x_angles: tuple[int, ...] = ()
     z_angles: tuple[int, ...] = ()
+    residual_x_fn: Callable[[NDArray, NDArray], NDArray] | None = None
+    residual_z_fn: Callable[[NDArray, NDArray], NDArray] | None = None
+    x_mean_fn: Callable[[NDArray, NDArray], NDArray] | None = None
+    z_mean_fn: Callable[[NDArray, NDArray], NDArray] | None = None
 
     def Q(self, x: NDArray, dt: float) -> NDArray:
         """Process covariance at ``x``, shape (..., n, n)."""
@@ -274,12 +283,28 @@ class StateSpaceModel:
         return self.R_sqrt @ self.R_sqrt.T
 
     def x_residual(self, a: NDArray, b: NDArray) -> NDArray:
-        """``a − b`` with angular entries wrapped to (-π, π]; shapes broadcast (..., n)."""
+        """``a − b`` with angular entries wrapped to [-π, π]; shapes broadcast (..., n)."""
+        if self.residual_x_fn is not None:
+            return self.residual_x_fn(a, b)
         return _wrapped_diff(a, b, self.x_angles)
 
     def z_residual(self, a: NDArray, b: NDArray) -> NDArray:
         """``a − b`` with angular measurement entries wrapped; shapes (..., m)."""
+        if self.residual_z_fn is not None:
+            return self.residual_z_fn(a, b)
         return _wrapped_diff(a, b, self.z_angles)
+
+    def x_mean(self, Y: NDArray, W: NDArray) -> NDArray:
+        """Weighted mean of state points Y (..., k, n), circular in the angles."""
+        if self.x_mean_fn is not None:
+            return self.x_mean_fn(Y, W)
+        return weighted_mean(Y, W, self.x_angles)
+
+    def z_mean(self, Y: NDArray, W: NDArray) -> NDArray:
+        """Weighted mean of measurement points Y (..., k, m), circular in the angles."""
+        if self.z_mean_fn is not None:
+            return self.z_mean_fn(Y, W)
+        return weighted_mean(Y, W, self.z_angles)
 
     def x_wrap(self, x: NDArray) -> NDArray:
         """Wrap the angular state entries of ``x`` (..., n) to (-π, π]."""

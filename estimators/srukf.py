@@ -17,7 +17,7 @@ from estimators.cdkf import central_differences
 from estimators.gaussian import Gaussian
 from estimators.linalg import cholupdate, tria
 from estimators.models import StateSpaceModel
-from estimators.sigma_points import cdkf_set, merwe_set, outer_sum, points, weighted_mean
+from estimators.sigma_points import cdkf_set, merwe_set, outer_sum, points
 
 __all__ = ["SRCDKF", "SRUKF"]
 
@@ -100,7 +100,7 @@ class SRUKF(_SquareRootBase):
         mdl, sp = self.model, self.sigma
         assert b.chol is not None
         Y = mdl.fx(points(b.mean, b.chol, sp), self.dt)
-        x = weighted_mean(Y, sp.Wm, mdl.x_angles)
+        x = mdl.x_mean(Y, sp.Wm)
         S = self._sqrt_moments(Y, x, mdl.x_residual, mdl.Q_sqrt(b.mean, self.dt))
         return _with_cov(x, S)
 
@@ -109,7 +109,7 @@ class SRUKF(_SquareRootBase):
         assert b.chol is not None
         X = points(b.mean, b.chol, sp)
         Z = mdl.hx(X, aux[..., None, :])
-        zhat = weighted_mean(Z, sp.Wm, mdl.z_angles)
+        zhat = mdl.z_mean(Z, sp.Wm)
         Sz = self._sqrt_moments(Z, zhat, mdl.z_residual, mdl.R_sqrt)
         Dx = mdl.x_residual(X, b.mean[..., None, :])
         Dz = mdl.z_residual(Z, zhat[..., None, :])

@@ -22,7 +22,6 @@ from estimators.sigma_points import (
     merwe_set,
     outer_sum,
     points,
-    weighted_mean,
 )
 
 __all__ = ["CKF", "UKF"]
@@ -66,7 +65,7 @@ class UKF(KalmanFilterBase):
         mdl, sp = self.model, self.sigma
         X = points(b.mean, np.linalg.cholesky(b.cov), sp)
         Y = mdl.fx(X, self.dt)
-        x = weighted_mean(Y, sp.Wm, mdl.x_angles)
+        x = mdl.x_mean(Y, sp.Wm)
         D = mdl.x_residual(Y, x[..., None, :])
         P = outer_sum(sp.Wc, D, D) + mdl.Q(b.mean, self.dt)
         return Gaussian(x, symmetrize(P))
@@ -75,7 +74,7 @@ class UKF(KalmanFilterBase):
         mdl, sp = self.model, self.sigma
         X = points(b.mean, np.linalg.cholesky(b.cov), sp)
         Z = mdl.hx(X, aux[..., None, :])
-        zhat = weighted_mean(Z, sp.Wm, mdl.z_angles)
+        zhat = mdl.z_mean(Z, sp.Wm)
         Dz = mdl.z_residual(Z, zhat[..., None, :])
         Dx = mdl.x_residual(X, b.mean[..., None, :])
         Pzz = outer_sum(sp.Wc, Dz, Dz) + mdl.R

@@ -147,3 +147,37 @@ def test_filterpy_backend_rejects_batches():
         f.initial_belief(np.zeros((2, 5)), np.eye(5))
     with pytest.raises(ValueError, match="supports 'ekf' and 'ukf'"):
         estimators.make_filter("srukf", backend="filterpy")
+
+
+def _atan2_mean(sigmas, w):
+    """filterpy's documented angle mean: plain sums, θ by atan2 of weighted sin/cos."""
+    m = np.einsum("k,...kn->...n", w, sigmas)
+    th = sigmas[..., 4]
+    m[..., 4] = np.arctan2(
+        np.einsum("k,...k->...", w, np.sin(th)), np.einsum("k,...k->...", w, np.cos(th))
+    )
+    return m
+
+
+def test_filterpy_style_hooks_are_used(data):
+    """A custom x_mean_fn hook in the model reaches our UKF and filterpy's alike."""
+    import dataclasses
+
+    truth, fp, z = data
+    mdl = dataclasses.replace(leader_model("tuned"), x_mean_fn=_atan2_mean)
+    ours = estimators.make_filter("ukf", model=mdl, alpha=0.5)
+    theirs = estimators.make_filter("ukf", model=mdl, alpha=0.5, backend="filterpy")
+    default = estimators.make_filter("ukf", alpha=0.5)
+    mean0, cov0 = initial_guess(truth[:1, 0], 0)
+    b, bt, bd = (
+        ours.initial_belief(mean0[0], cov0),
+        theirs.initial_belief(mean0[0], cov0),
+        default.initial_belief(mean0[0], cov0),
+    )
+    for k in range(z.shape[1]):
+        b = ours.update(ours.predict(b), z[0, k], fp[0, k])
+        bt = theirs.update(theirs.predict(bt), z[0, k], fp[0, k])
+        bd = default.update(default.predict(bd), z[0, k], fp[0, k])
+    np.testing.assert_allclose(b.mean, bt.mean, atol=1e-9)
+    np.testing.assert_allclose(b.cov, bt.cov, atol=1e-9)
+    assert not np.array_equal(b.mean, bd.mean)  # the hook changed something
