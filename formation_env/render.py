@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:
     import pygame
 
-__all__ = ["RENDER_MODES", "Palette", "Renderer", "save_gif"]
+__all__ = ["RENDER_MODES", "Palette", "Renderer", "record_episode", "save_gif"]
 
 #: Modes accepted by :class:`Renderer` (the Gymnasium/PettingZoo ``render_mode`` names).
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "human")
@@ -658,3 +658,57 @@ def save_gif(
         return out
     iio.imwrite(out, video, extension=".gif", duration=duration_ms, loop=0)
     return out
+
+
+def record_episode(
+    env: Any,
+    policy: Any = None,
+    path: str | os.PathLike[str] = "episode.gif",
+    *,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    every: int = 1,
+    fps: int = 10,
+) -> pathlib.Path:
+    """Run one episode of a ParallelEnv made with ``render_mode="rgb_array"``; save a GIF.
+
+    Args:
+        env: A :class:`formation_env.FormationEnv` (or any PettingZoo ParallelEnv
+            rendering RGB frames).
+        policy: ``obs dict -> action dict`` (e.g. an expert policy; its ``reset()`` is
+            called after the env's), or None for random actions.
+        path: Output GIF.
+        seed: Reset seed.
+        max_steps: Stop after this many steps (default: the episode's end).
+        every: Keep every k-th frame.
+        fps: Playback rate [1/s].
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: ``env.render_mode`` is not ``"rgb_array"`` or ``every`` < 1.
+    """
+    if getattr(env, "render_mode", None) != "rgb_array":
+        raise ValueError(
+            f"record_episode needs an env made with render_mode='rgb_array', "
+            f"got {getattr(env, 'render_mode', None)!r}"
+        )
+    if not isinstance(every, int) or every < 1:
+        raise ValueError(f"every must be an int >= 1, got {every!r}")
+    obs, _ = env.reset(seed=seed)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset()
+    frames = [env.render()]
+    step = 0
+    while env.agents and (max_steps is None or step < max_steps):
+        if policy is None:
+            actions = {a: env.action_space(a).sample() for a in env.agents}
+        else:
+            actions = policy(obs)
+        obs, *_ = env.step(actions)
+        step += 1
+        if step % every == 0 or not env.agents:
+            frames.append(env.render())
+    return save_gif(frames, path, fps=fps)

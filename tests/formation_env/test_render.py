@@ -216,3 +216,19 @@ def test_import_does_not_load_pygame() -> None:
         "assert 'pygame' not in sys.modules, 'pygame imported at module load'\n"
     )
     subprocess.run([sys.executable, "-c", probe], check=True, timeout=60)
+
+
+def test_record_episode_writes_a_gif_of_the_env(tmp_path):
+    import imageio.v3 as iio
+
+    import formation_env
+    from formation_env.render import record_episode
+
+    env = formation_env.parallel_env(
+        scenario="office", formation="wedge", n_followers=2, max_cycles=12, render_mode="rgb_array"
+    )
+    path = record_episode(env, None, tmp_path / "ep.gif", seed=0, every=3)
+    frames = iio.imread(path, index=None)
+    assert frames.shape[0] >= 3 and frames.shape[-1] in (3, 4)
+    with pytest.raises(ValueError, match="render_mode='rgb_array'"):
+        record_episode(formation_env.parallel_env(), None, tmp_path / "x.gif")
