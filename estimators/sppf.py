@@ -4,14 +4,20 @@ Written here: filterpy has no SPPF, and its ``systematic_resample`` draws from t
 global ``np.random``; this module takes a seeded ``np.random.Generator`` and resamples
 a whole batch at once.
 
-Each particle carries a Gaussian ``N(x_i, P_i)``. Predict runs one UKF prediction
-per particle (batched: the particle axis is a batch axis), giving ``N(x̄_i, P̄_i)``.
-Update runs the per-particle UKF update, samples each particle from that posterior
-(the proposal ``q_i = N(x̂_i, P̂_i)``), weighs it by
-``p(z|x_i) N(x_i; x̄_i, P̄_i) / q_i(x_i)`` and resamples systematically, particles
-keeping their ``P̂_i``. The prior density is each particle's predicted Gaussian
-rather than the point transition ``p(x | x_prev)``: the leader's process noise is
-rank 2 (it enters through ``W``), so the point transition density is singular.
+The belief is a Gaussian mixture: particle ``i`` is ``N(x_i, P_i)`` with weight
+``w_i``. Predict runs one UKF prediction per particle (batched: the particle axis is
+a batch axis), giving ``N(x̄_i, P̄_i)``. Update runs the per-particle UKF update,
+samples each particle from that posterior (the proposal ``q_i = N(x̂_i, P̂_i)``),
+weighs it by ``p(z|x_i) N(x_i; x̄_i, P̄_i) / q_i(x_i)`` and resamples systematically.
+
+Two departures from the textbook SPPF, both forced by the leader model: its process
+noise is rank 2 (it enters through ``W``), so the point transition density
+``p(x | x_prev)`` is singular and the weights use each particle's predicted Gaussian
+instead; and a particle therefore must not keep its own UKF covariance (the cloud
+would count the posterior spread twice). After resampling each particle gets the
+kernel covariance ``P_i = h² Σ`` of the cloud's covariance ``Σ`` and the locations
+shrink toward the mean by ``a = √(1 − h²)`` (Liu & West 2001), which keeps the
+mixture's mean and covariance equal to the cloud's.
 """
 
 from __future__ import annotations
@@ -27,28 +33,26 @@ from estimators.models import StateSpaceModel
 from estimators.ukf import UKF
 from formation_env.kinematics import wrap_angle
 
+#: σ floor of the particle kernels [state units], keeping P_i positive definite.
+_KERNEL_FLOOR = 1e-6
+
 __all__ = ["SPPF", "ParticleBelief", "systematic_resample"]
 
 
 @dataclasses.dataclass(frozen=True)
 class ParticleBelief:
-    """Weighted particles, each with its own Gaussian proposal state.
+    """A weighted Gaussian mixture of particles.
 
     Attributes:
-        particles: Particle states, shape (..., N, n) (after a predict: the
-            per-particle predicted means).
-        covs: Per-particle covariances, shape (..., N, n, n).
+        particles: Component means, shape (..., N, n).
+        covs: Component covariances, shape (..., N, n, n).
         log_w: Normalized log weights, shape (..., N).
-        q_acc: Process noise accumulated by predictions since the last update,
-            shape (..., n, n) (zero for a posterior): the particles are then the
-            noise-free propagated means and ``cov`` adds it.
         angles: Angular state indices (for the circular mean).
     """
 
     particles: NDArray[np.float64]
     covs: NDArray[np.float64]
     log_w: NDArray[np.float64]
-    q_acc: NDArray[np.float64] | None = None
     angles: tuple[int, ...] = ()
 
     @property
@@ -58,30 +62,38 @@ class ParticleBelief:
 
     @property
     def mean(self) -> NDArray[np.float64]:
-        """Weighted mean, circular for angles, shape (..., n)."""
-        w = self.weights
-        m = np.einsum("...k,...kn->...n", w, self.particles)
-        for i in self.angles:
-            a = self.particles[..., i]
-            m[..., i] = np.arctan2((w * np.sin(a)).sum(-1), (w * np.cos(a)).sum(-1))
-        return m
+        """Mixture mean, circular for angles, shape (..., n)."""
+        return _cloud_mean(self.particles, self.weights, self.angles)
 
     @property
     def cov(self) -> NDArray[np.float64]:
-        """Weighted spread of the particles plus ``q_acc``, shape (..., n, n)."""
+        """Mixture covariance ``Σ w_i (P_i + d_i d_iᵀ)``, shape (..., n, n)."""
         w = self.weights
-        d = self.particles - self.mean[..., None, :]
-        for i in self.angles:
-            d[..., i] = wrap_angle(d[..., i])
-        P = np.einsum("...k,...ki,...kj->...ij", w, d, d)
-        if self.q_acc is not None:
-            P = P + self.q_acc
-        return P
+        d = _resid(self.particles, self.mean[..., None, :], self.angles)
+        return np.einsum("...k,...ki,...kj->...ij", w, d, d) + np.einsum(
+            "...k,...kij->...ij", w, self.covs
+        )
 
     @property
     def var(self) -> NDArray[np.float64]:
         """Diagonal of :attr:`cov`, shape (..., n)."""
         return np.diagonal(self.cov, axis1=-2, axis2=-1).copy()
+
+
+def _resid(x: NDArray, m: NDArray, angles: tuple[int, ...]) -> NDArray:
+    d = x - m
+    for i in angles:
+        d[..., i] = wrap_angle(d[..., i])
+    return d
+
+
+def _cloud_mean(x: NDArray, w: NDArray, angles: tuple[int, ...]) -> NDArray:
+    """Weighted mean of x (..., N, n), angles by ``atan2(Σ w sin, Σ w cos)``."""
+    m = np.einsum("...k,...kn->...n", w, x)
+    for i in angles:
+        a = x[..., i]
+        m[..., i] = np.arctan2((w * np.sin(a)).sum(-1), (w * np.cos(a)).sum(-1))
+    return m
 
 
 def systematic_resample(log_w: NDArray, rng: np.random.Generator) -> NDArray[np.intp]:
@@ -130,6 +142,8 @@ class SPPF:
         dt: Sampling period [s].
         n_particles: Particles per filter.
         rng: Seed or ``np.random.Generator`` (consumed by sampling and resampling).
+        bandwidth: Kernel bandwidth h in (0, 1); None: the Gaussian-optimal
+            ``(4 / (N (n + 2)))^(1 / (n + 4))``.
         alpha, beta, kappa: Sigma points of the per-particle UKF.
     """
 
@@ -142,15 +156,21 @@ class SPPF:
         *,
         n_particles: int = 100,
         rng: int | np.random.Generator | None = 0,
+        bandwidth: float | None = None,
         alpha: float = 1.0,
         beta: float = 2.0,
         kappa: float = 0.0,
     ) -> None:
         if not (isinstance(n_particles, int) and n_particles >= 2):
             raise ValueError(f"n_particles must be an int >= 2, got {n_particles!r}")
+        n = model.dim_x
+        h = (4.0 / (n_particles * (n + 2))) ** (1.0 / (n + 4)) if bandwidth is None else bandwidth
+        if not (isinstance(h, (int, float)) and 0.0 < h < 1.0):
+            raise ValueError(f"bandwidth must be in (0, 1), got {bandwidth!r}")
         self.model = model
         self.dt = float(dt)
         self.n_particles = n_particles
+        self.bandwidth = float(h)
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self._ukf = UKF(self.model, dt, alpha=alpha, beta=beta, kappa=kappa)
 
@@ -158,27 +178,41 @@ class SPPF:
         return f"SPPF(dt={self.dt}, n_particles={self.n_particles})"
 
     def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> ParticleBelief:
-        """Draw ``n_particles`` from ``N(mean (..., n), cov (..., n, n))``."""
+        """Draw ``n_particles`` from ``N(mean (..., n), cov (..., n, n))``, kernel-smoothed."""
         n, N = self.model.dim_x, self.n_particles
         mean = check_array("mean", mean, (n,))
         cov = np.broadcast_to(check_array("cov", cov, (n, n)), (*mean.shape, n))
         L = np.linalg.cholesky(cov)
         eps = self.rng.standard_normal((*mean.shape[:-1], N, n))
         parts = self.model.x_wrap(mean[..., None, :] + np.einsum("...ij,...kj->...ki", L, eps))
-        covs = np.broadcast_to(cov[..., None, :, :], (*parts.shape, n)).copy()
-        log_w = np.full(parts.shape[:-1], -np.log(N))
-        return ParticleBelief(parts, covs, log_w, None, self.model.x_angles)
+        return self._regularize(parts)
 
     def predict(self, belief: ParticleBelief) -> ParticleBelief:
         """Per-particle UKF prediction ``N(x_i, P_i) -> N(x̄_i, P̄_i)``."""
-        mdl, dt = self.model, self.dt
         g = self._ukf.predict(Gaussian(belief.particles, belief.covs))
-        m = belief.mean
-        Q = mdl.Q(m, dt)
-        if belief.q_acc is not None:  # carry earlier predict-only noise forward (1st order)
-            G = mdl.F_jac(m, dt)
-            Q = Q + G @ belief.q_acc @ np.swapaxes(G, -1, -2)
-        return ParticleBelief(g.mean, g.cov, belief.log_w, Q, belief.angles)
+        return ParticleBelief(g.mean, g.cov, belief.log_w, belief.angles)
+
+    def _regularize(
+        self, x: NDArray, log_w: NDArray | None = None, idx: NDArray | None = None
+    ) -> ParticleBelief:
+        """Cloud x (..., N, n) with weights -> equal-weight Liu–West kernel mixture.
+
+        Mean and covariance Σ come from the weighted cloud (before resampling, which
+        only duplicates); the particles ``x[idx]`` shrink toward the mean by
+        ``√(1 − h²)`` and get kernels ``h² Σ``, so the mixture keeps (m, Σ).
+        """
+        mdl, N, h = self.model, self.n_particles, self.bandwidth
+        w = np.full(x.shape[:-1], 1.0 / N) if log_w is None else np.exp(log_w)
+        m = _cloud_mean(x, w, mdl.x_angles)
+        d = _resid(x, m[..., None, :], mdl.x_angles)
+        Sigma = np.einsum("...k,...ki,...kj->...ij", w, d, d)
+        P = h**2 * Sigma + _KERNEL_FLOOR**2 * np.eye(x.shape[-1])
+        if idx is not None:
+            d = _take(d, idx)
+        w = np.full(d.shape[:-1], 1.0 / N)
+        parts = mdl.x_wrap(m[..., None, :] + np.sqrt(1.0 - h**2) * d)
+        covs = np.broadcast_to(P[..., None, :, :], parts.shape + parts.shape[-1:]).copy()
+        return ParticleBelief(parts, covs, np.log(w), mdl.x_angles)
 
     def update(
         self,
@@ -226,19 +260,19 @@ class SPPF:
     def _commit(
         self, b: ParticleBelief, z: NDArray, aux: NDArray, mask: NDArray
     ) -> tuple[ParticleBelief, Innovation]:
-        """Proposal, sampling, weighing and resampling of one update."""
-        mdl, N = self.model, self.n_particles
+        """Proposal, sampling, weighing, resampling and regularization of one update."""
+        mdl = self.model
         prior = Gaussian(b.particles, b.covs)
         zp, ap = z[..., None, :], aux[..., None, :]
         prop = self._ukf.update(prior, zp, ap, mask[..., None])
-        # innovation of the particle cloud, for NIS
+        # innovation of the mixture (for NIS): spread of h(x̄_i) plus the mean H P̄ Hᵀ
+        w = b.weights
         zhat = mdl.hx(b.mean, aux)
         d = mdl.z_residual(mdl.hx(b.particles, ap), zhat[..., None, :])
-        S = np.einsum("...k,...ki,...kj->...ij", b.weights, d, d) + mdl.R
-        if b.q_acc is not None:
-            H = mdl.H_jac(b.mean, aux)
-            S = S + H @ b.q_acc @ np.swapaxes(H, -1, -2)
-        innov = innovation_stats(mdl.z_residual(z, zhat), S, mask.copy())
+        H = mdl.H_jac(b.mean, aux)
+        Pbar = np.einsum("...k,...kij->...ij", w, b.covs)
+        S = np.einsum("...k,...ki,...kj->...ij", w, d, d) + H @ Pbar @ np.swapaxes(H, -1, -2)
+        innov = innovation_stats(mdl.z_residual(z, zhat), S + mdl.R, mask.copy())
         # sample x_i ~ q_i and weigh
         L = np.linalg.cholesky(prop.cov)
         step = np.einsum("...ij,...j->...i", L, self.rng.standard_normal(prop.mean.shape))
@@ -249,17 +283,13 @@ class SPPF:
         log_lik = _log_normal(r, np.broadcast_to(mdl.R, (*r.shape, r.shape[-1])))
         log_w = b.log_w + log_p - log_q + log_lik
         log_w = log_w - np.logaddexp.reduce(log_w, axis=-1, keepdims=True)
-        idx = systematic_resample(log_w, self.rng)
-        post = ParticleBelief(
-            _take(x, idx), _take(prop.cov, idx), np.full(log_w.shape, -np.log(N)), None, b.angles
-        )
+        post = self._regularize(x, log_w, systematic_resample(log_w, self.rng))
         if not mask.all():  # unmeasured elements keep their prior
             keep = ~mask
             post = ParticleBelief(
                 np.where(keep[..., None, None], b.particles, post.particles),
                 np.where(keep[..., None, None, None], b.covs, post.covs),
                 np.where(keep[..., None], b.log_w, post.log_w),
-                None if b.q_acc is None else np.where(keep[..., None, None], b.q_acc, 0.0),
                 b.angles,
             )
         return post, innov

@@ -1,0 +1,58 @@
+"""SPPF pieces: batched systematic resampling and the moment-preserving kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import estimators
+from estimators.sppf import systematic_resample
+
+
+def test_systematic_resample_counts_and_shapes():
+    rng = np.random.default_rng(0)
+    w = rng.dirichlet(np.ones(50), size=(3, 4))  # (3, 4, 50)
+    idx = systematic_resample(np.log(w), rng)
+    assert idx.shape == (3, 4, 50) and idx.min() >= 0 and idx.max() < 50
+    counts = np.apply_along_axis(np.bincount, -1, idx, minlength=50)
+    assert np.all(np.abs(counts - 50 * w) < 1.0 + 1e-9)  # systematic: within one of N w
+    one = np.full(50, -np.inf)
+    one[7] = 0.0
+    assert np.all(systematic_resample(one[None], rng) == 7)
+    uniform = systematic_resample(np.full((2, 50), -np.log(50)), rng)
+    assert np.array_equal(uniform, np.tile(np.arange(50), (2, 1)))
+
+
+def test_systematic_resample_uses_the_given_generator():
+    lw = np.log(np.random.default_rng(1).dirichlet(np.ones(20), size=8))
+    a = systematic_resample(lw, np.random.default_rng(5))
+    b = systematic_resample(lw, np.random.default_rng(5))
+    np.random.seed(0)  # the global RNG plays no part
+    c = systematic_resample(lw, np.random.default_rng(5))
+    assert np.array_equal(a, b) and np.array_equal(a, c)
+
+
+def test_regularized_mixture_keeps_the_cloud_moments():
+    f = estimators.make_filter("sppf", n_particles=400, rng=3)
+    rng = np.random.default_rng(2)
+    x = rng.normal([0.3, 0.05, 1.0, 2.0, 0.4], [0.05, 0.02, 0.3, 0.2, 0.1], size=(2, 400, 5))
+    lw = np.log(rng.dirichlet(np.ones(400) * 5, size=2))
+    w = np.exp(lw)
+    m = np.einsum("bk,bkn->bn", w, x)
+    d = x - m[:, None]
+    cov = np.einsum("bk,bki,bkj->bij", w, d, d)
+    b = f._regularize(x, lw, systematic_resample(lw, rng))
+    np.testing.assert_allclose(b.weights, 1 / 400)
+    np.testing.assert_allclose(b.mean, m, atol=0.03)  # resampling noise only
+    var, var0 = np.diagonal(b.cov, 0, 1, 2), np.diagonal(cov, 0, 1, 2)
+    np.testing.assert_allclose(var, var0, rtol=0.25)
+    corr = b.cov / np.sqrt(var[:, :, None] * var[:, None, :])
+    corr0 = cov / np.sqrt(var0[:, :, None] * var0[:, None, :])
+    np.testing.assert_allclose(corr, corr0, atol=0.15)
+
+
+def test_bandwidth_and_particle_count_are_checked():
+    with pytest.raises(ValueError, match=r"bandwidth must be in \(0, 1\)"):
+        estimators.make_filter("sppf", bandwidth=1.5)
+    with pytest.raises(ValueError, match="n_particles must be an int >= 2"):
+        estimators.make_filter("sppf", n_particles=1)
