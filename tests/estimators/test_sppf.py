@@ -25,11 +25,11 @@ def test_systematic_resample_counts_and_shapes():
 
 def test_systematic_resample_uses_the_given_generator():
     lw = np.log(np.random.default_rng(1).dirichlet(np.ones(20), size=8))
+    before = np.random.get_state()[1].copy()  # noqa: NPY002 - checking the legacy global RNG
     a = systematic_resample(lw, np.random.default_rng(5))
     b = systematic_resample(lw, np.random.default_rng(5))
-    np.random.seed(0)  # the global RNG plays no part
-    c = systematic_resample(lw, np.random.default_rng(5))
-    assert np.array_equal(a, b) and np.array_equal(a, c)
+    assert np.array_equal(a, b)
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002 - untouched
 
 
 def test_regularized_mixture_keeps_the_cloud_moments():
