@@ -78,9 +78,12 @@ def _cast_sonar(
 ) -> None:
     """Nearest echo of every sonar cone of every robot of every world.
 
-    Per robot, the shapes within reach (``max_range`` plus the sonar's offset) are
-    gathered once; every ray then tests only those. Ray directions are rotated from
-    precomputed cosines, so a robot costs two trigonometric calls, not two per ray.
+    Per robot, the shapes within reach (``max_range`` plus the sonars' offset) are
+    gathered once, each with the angular window (as a cosine bound on the direction
+    seen from the robot's centre) outside which no ray of a cone can hit it. A cone
+    then casts its rays only against the shapes whose window it overlaps: the same
+    ranges as testing every ray against every shape, bit for bit, at about half the
+    cost. Ray directions are rotated from precomputed cosines (no trigonometry per ray).
 
     Args:
         pose: Robot poses, shape (B, R, 3) [m, m, rad].
@@ -96,31 +99,61 @@ def _cast_sonar(
     """
     B, R = pose.shape[0], pose.shape[1]
     M = ray_xy.shape[0]
+    P = rays_per_cone
+    C = M // P
     K = circles.shape[1]
     S = segments.shape[0]
     reach = max_range + 0.5  # sonars sit < 0.3 m from the centre
     ca = np.cos(ray_angle)
     sa = np.sin(ray_angle)
+    cone_c = np.empty(C)
+    cone_s = np.empty(C)
+    half = 0.0
+    mount = 0.0
+    for k in range(C):
+        lo = ray_angle[k * P]
+        hi = ray_angle[k * P]
+        for p in range(k * P, (k + 1) * P):
+            lo = min(lo, ray_angle[p])
+            hi = max(hi, ray_angle[p])
+            mount = max(mount, math.sqrt(ray_xy[p, 0] ** 2 + ray_xy[p, 1] ** 2))
+        mid = 0.5 * (lo + hi)
+        cone_c[k] = math.cos(mid)
+        cone_s[k] = math.sin(mid)
+        half = max(half, 0.5 * (hi - lo))
+    ch, sh = math.cos(half), math.sin(half)
     for flat in nb.prange(B * R):
         b = flat // R
         i = flat % R
         x, y, th = pose[b, i, 0], pose[b, i, 1], pose[b, i, 2]
         c, s = math.cos(th), math.sin(th)
-        # shapes within reach: discs (circles and other robots) and segments
-        disc = np.empty((K + R, 3))
+        disc = np.empty((K + R, 6))  # x, y, r, unit direction (robot frame) x, y, cos window
         nd = 0
-        for k in range(K):
-            cx, cy, cr = circles[b, k, 0], circles[b, k, 1], circles[b, k, 2]
-            if (cx - x) ** 2 + (cy - y) ** 2 < (reach + cr) ** 2:
-                disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, cr
-                nd += 1
-        for j in range(R):
-            if j != i:
-                cx, cy = pose[b, j, 0], pose[b, j, 1]
-                if (cx - x) ** 2 + (cy - y) ** 2 < (reach + robot_radius) ** 2:
-                    disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, robot_radius
-                    nd += 1
-        segi = np.empty(S, np.int64)
+        for j in range(K + R):
+            if j < K:
+                cx, cy, cr = circles[b, j, 0], circles[b, j, 1], circles[b, j, 2]
+            elif j - K != i:
+                cx, cy, cr = pose[b, j - K, 0], pose[b, j - K, 1], robot_radius
+            else:
+                continue
+            dx, dy = cx - x, cy - y
+            d2 = dx * dx + dy * dy
+            if d2 >= (reach + cr) ** 2:
+                continue
+            dist = math.sqrt(d2)
+            disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, cr
+            if dist > (cr + mount) * 1.4142135623730951 + mount:
+                # rays from within `mount` of the centre reach the disc only inside
+                # asin((r + mount) / dist) of its bearing, widened by the cone's half-width
+                s1 = (cr + mount) / dist
+                c1 = math.sqrt(1.0 - s1 * s1)
+                disc[nd, 3] = (c * dx + s * dy) / dist
+                disc[nd, 4] = (-s * dx + c * dy) / dist
+                disc[nd, 5] = c1 * ch - s1 * sh
+            else:
+                disc[nd, 3], disc[nd, 4], disc[nd, 5] = 1.0, 0.0, -2.0  # always tested
+            nd += 1
+        segw = np.empty((S, 4))  # index, bisector direction (robot frame) x, y, cos window
         ns = 0
         for k in range(S):
             x1, y1 = segments[k, 0], segments[k, 1]
@@ -128,31 +161,74 @@ def _cast_sonar(
             ll = ex * ex + ey * ey
             u = ((x - x1) * ex + (y - y1) * ey) / ll if ll > _EPS else 0.0
             u = min(1.0, max(0.0, u))
-            if (x1 + u * ex - x) ** 2 + (y1 + u * ey - y) ** 2 < reach * reach:
-                segi[ns] = k
-                ns += 1
-        for m in range(0, M, rays_per_cone):
-            out[b, i, m // rays_per_cone] = max_range
-        for m in range(M):
-            ox = x + c * ray_xy[m, 0] - s * ray_xy[m, 1]
-            oy = y + s * ray_xy[m, 0] + c * ray_xy[m, 1]
-            ux = c * ca[m] - s * sa[m]
-            uy = s * ca[m] + c * sa[m]
-            best = max_range
+            dmin = math.sqrt((x1 + u * ex - x) ** 2 + (y1 + u * ey - y) ** 2)
+            if dmin >= reach:
+                continue
+            segw[ns, 0] = k
+            segw[ns, 1], segw[ns, 2], segw[ns, 3] = 1.0, 0.0, -2.0  # always tested
+            if dmin > 2.0 * mount:
+                # the wall spans the angle between its end points seen from the centre;
+                # a sonar within `mount` of the centre sees it at most asin(mount / dmin)
+                # off that span, plus the cone's half-width
+                ax, ay = x1 - x, y1 - y
+                bx, by = segments[k, 2] - x, segments[k, 3] - y
+                na, nb_ = math.sqrt(ax * ax + ay * ay), math.sqrt(bx * bx + by * by)
+                ax, ay, bx, by = ax / na, ay / na, bx / nb_, by / nb_
+                mx, my = ax + bx, ay + by
+                cos_h = 0.5 * math.sqrt(mx * mx + my * my)  # half the span: cos, sin
+                sin_h = 0.5 * math.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
+                sw = mount / dmin
+                cw = math.sqrt(1.0 - sw * sw)
+                cos_w, sin_w = cw * ch - sw * sh, sw * ch + cw * sh  # widen + half cone
+                cos_tot = cos_h * cos_w - sin_h * sin_w
+                if cos_h > 1e-9 and cos_h * sin_w + sin_h * cos_w > 0.0:  # total < π
+                    nm = 2.0 * cos_h
+                    segw[ns, 1] = (c * mx + s * my) / nm
+                    segw[ns, 2] = (-s * mx + c * my) / nm
+                    segw[ns, 3] = cos_tot
+            ns += 1
+        ssel = np.empty(ns, np.int64)
+        sel = np.empty(nd, np.int64)
+        for k in range(C):
+            nsel = 0
             for q in range(nd):
-                d = _ray_circle(ox, oy, ux, uy, disc[q, 0], disc[q, 1], disc[q, 2])
-                if d < best:
-                    best = d
+                if cone_c[k] * disc[q, 3] + cone_s[k] * disc[q, 4] >= disc[q, 5]:
+                    sel[nsel] = q
+                    nsel += 1
+            nss = 0
             for q in range(ns):
-                k = segi[q]
-                d = _ray_segment(
-                    ox, oy, ux, uy, segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3]
-                )
-                if d < best:
-                    best = d
-            cone = m // rays_per_cone
-            if best < out[b, i, cone]:
-                out[b, i, cone] = best
+                if cone_c[k] * segw[q, 1] + cone_s[k] * segw[q, 2] >= segw[q, 3]:
+                    ssel[nss] = int(segw[q, 0])
+                    nss += 1
+            best = max_range
+            if nsel == 0 and nss == 0:
+                out[b, i, k] = best
+                continue
+            for m in range(k * P, (k + 1) * P):
+                ox = x + c * ray_xy[m, 0] - s * ray_xy[m, 1]
+                oy = y + s * ray_xy[m, 0] + c * ray_xy[m, 1]
+                ux = c * ca[m] - s * sa[m]
+                uy = s * ca[m] + c * sa[m]
+                for t in range(nsel):
+                    q = sel[t]
+                    d = _ray_circle(ox, oy, ux, uy, disc[q, 0], disc[q, 1], disc[q, 2])
+                    if d < best:
+                        best = d
+                for t in range(nss):
+                    q = ssel[t]
+                    d = _ray_segment(
+                        ox,
+                        oy,
+                        ux,
+                        uy,
+                        segments[q, 0],
+                        segments[q, 1],
+                        segments[q, 2],
+                        segments[q, 3],
+                    )
+                    if d < best:
+                        best = d
+            out[b, i, k] = best
 
 
 @nb.njit(cache=True, inline="always")

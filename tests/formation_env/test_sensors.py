@@ -116,3 +116,49 @@ def test_noise_free_measurement_matches_truth():
         assert m[0] == pytest.approx(np.hypot(lx - x, ly - y), abs=1e-5)
         assert np.cos(m[1] - (np.arctan2(ly - y, lx - x) - t)) == pytest.approx(1.0, abs=1e-9)
         np.testing.assert_allclose(obs[a][L["pose"]], [x, y, t], atol=1e-5)
+
+
+def brute_force_sonar(pose, circles, segments, rays=3, width=np.radians(15), radius=0.3, rmax=7.0):
+    """Every ray against every shape, in plain numpy: the oracle of the culled kernel."""
+    ray_xy, ray_angle = kernels.sonar_rays(SONARS, width, rays)
+    out = np.full((len(pose), 16), rmax)
+    for i, (x, y, th) in enumerate(pose):
+        c, s = np.cos(th), np.sin(th)
+        o = np.array([x, y]) + ray_xy @ np.array([[c, s], [-s, c]])
+        u = np.stack([np.cos(th + ray_angle), np.sin(th + ray_angle)], -1)
+        discs = [tuple(cc) for cc in circles] + [
+            (*pose[j, :2], radius) for j in range(len(pose)) if j != i
+        ]
+        best = np.full(len(o), rmax)
+        for cx, cy, r in discs:
+            f = o - [cx, cy]
+            b = np.sum(f * u, 1)
+            cc = np.sum(f * f, 1) - r * r
+            disc = b * b - cc
+            t = np.where(
+                cc <= 0,
+                0.0,
+                np.where((b <= 0) & (disc >= 0), -b - np.sqrt(np.maximum(disc, 0)), np.inf),
+            )
+            best = np.minimum(best, t)
+        for x1, y1, x2, y2 in segments:
+            e = np.array([x2 - x1, y2 - y1])
+            den = u[:, 0] * e[1] - u[:, 1] * e[0]
+            w = np.array([x1, y1]) - o
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (w[:, 0] * e[1] - w[:, 1] * e[0]) / den
+                sg = (w[:, 0] * u[:, 1] - w[:, 1] * u[:, 0]) / den
+            ok = (np.abs(den) >= 1e-12) & (t >= 0) & (sg >= 0) & (sg <= 1)
+            best = np.minimum(best, np.where(ok, t, np.inf))
+        out[i] = best.reshape(16, rays).min(1)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_culled_kernel_equals_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    pose = np.column_stack([rng.uniform(-4, 4, (6, 2)), rng.uniform(-np.pi, np.pi, 6)])
+    circles = np.column_stack([rng.uniform(-6, 6, (10, 2)), rng.uniform(0.1, 0.8, 10)])
+    ends = rng.uniform(-8, 8, (12, 4))
+    got = cast(pose, circles=circles, segments=ends)
+    np.testing.assert_allclose(got, brute_force_sonar(pose, circles, ends), atol=1e-9)
