@@ -199,3 +199,6 @@ class LeaderDriver:
         v = ux * np.cos(th) + uy * np.sin(th)  # Eq. (2.9): [v, ω] = A(θ)⁻¹ u
         w = (-ux * np.sin(th) + uy * np.cos(th)) / o
         return v, w
+
+
+register_leader("des", "controllers.navigation.leader:make_des_leader")
