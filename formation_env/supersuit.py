@@ -1,0 +1,225 @@
+"""The SuperSuit path to SB3, made correct: an adapter over ``concat_vec_envs_v1``.
+
+The usual recipe for PettingZoo + SB3 is::
+
+    venv = ss.pettingzoo_env_to_vec_env_v1(formation_env.parallel_env())
+    venv = ss.concat_vec_envs_v1(venv, 8, num_cpus=0, base_class="stable_baselines3")
+
+Tested with SuperSuit 3.11.0, Stable-Baselines3 2.9.2, PettingZoo 1.28.0 and Gymnasium
+1.2–1.4, where that recipe trains but has three defects:
+
+1. ``PPO(seed=…)`` and ``venv.seed()`` raise: SuperSuit's ``SB3VecEnvWrapper`` forwards
+   ``seed`` to ``ConcatVecEnv``, which has none, and its ``reset()`` ignores SB3's seeds.
+2. The copies are ``cloudpickle`` clones of one env, so an env reset before the copy
+   (or any RNG state it carries) is duplicated: every copy replays the same episode.
+3. Truncations arrive without ``infos[i]["TimeLimit.truncated"]``, so SB3 treats the time
+   limit as a terminal state and never bootstraps the value there.
+
+:class:`SuperSuitVecEnv` wraps the ``ConcatVecEnv`` (or SuperSuit's SB3 wrapper around
+one) as an SB3 ``VecEnv`` and fixes all three: ``seed(s)`` seeds the next reset, copy
+``k`` is always reset with seed ``s + k`` (a fresh base seed from OS entropy when none
+was given), so copies differ and copy ``k`` equals world ``k`` of
+``vector_env(...).reset(seed=s)``; and ended sub-envs get ``TimeLimit.truncated`` (and
+``episode`` statistics). The same observation transforms as the native bridge apply.
+
+Only ``num_cpus=0`` is supported: with worker processes, SuperSuit 3.11.0 seeds worker
+``i`` with ``s + i`` and its copies ``j`` again with ``+ j``, so copies of neighbouring
+workers share seeds. The native :mod:`formation_env.sb3` VecEnv is faster anyway
+(``benchmarks/bench_sb3.py``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from numpy.typing import NDArray
+
+try:
+    import supersuit
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        "formation_env.supersuit needs supersuit and stable-baselines3: "
+        "pip install torch==2.13.0 && pip install 'formation-env[rl]'"
+    ) from exc
+
+from formation_env.config import FormationConfig
+from formation_env.features import ObsTransform
+
+__all__ = ["SuperSuitVecEnv", "supersuit_vec_env"]
+
+
+def _fresh_seed() -> int:
+    """A base seed from OS entropy (no global RNG), for ``seed(None)``."""
+    return int(np.random.SeedSequence().generate_state(1)[0])
+
+
+class SuperSuitVecEnv(VecEnv):
+    """SuperSuit's concatenated vector env as a correct SB3 ``VecEnv``.
+
+    Args:
+        venv: The result of ``supersuit.concat_vec_envs_v1(...)`` with ``num_cpus=0``
+            (``base_class`` ``"gymnasium"`` or ``"stable_baselines3"``).
+        par_env: The PettingZoo env that was converted (for its layout and config).
+        features: ``"raw"`` or ``"tracking"`` (see :mod:`formation_env.features`).
+
+    Raises:
+        ValueError: ``venv`` is not a single-process ``ConcatVecEnv``.
+    """
+
+    def __init__(self, venv: Any, par_env: Any, features: str = "raw") -> None:
+        from supersuit.vector.concat_vec_env import ConcatVecEnv
+
+        inner = getattr(venv, "venv", venv)  # unwrap SuperSuit's SB3VecEnvWrapper
+        if not isinstance(inner, ConcatVecEnv):
+            raise ValueError(
+                "venv must be supersuit.concat_vec_envs_v1(..., num_cpus=0) (a ConcatVecEnv); "
+                f"got {type(inner).__name__}. Worker processes (num_cpus > 0) give copies of "
+                "neighbouring workers the same seeds in SuperSuit 3.11.0"
+            )
+        self.concat = inner
+        self.copies = len(inner.vec_envs)
+        self.A = inner.vec_envs[0].num_envs
+        self.transform = ObsTransform.for_env(features, par_env)
+        self.features = features
+        self.render_mode = inner.render_mode
+        super().__init__(inner.num_envs, self.transform.space, inner.action_space)
+        self._next_seed: int | None = None
+        self._actions: NDArray | None = None
+        self._ep_return = np.zeros(self.num_envs)
+        self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
+        self._t0 = time.perf_counter()
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next ``reset()``: copy k gets ``seed + k``; returns per-sub-env seeds."""
+        if seed is None:
+            seed = _fresh_seed()
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        self._next_seed = int(seed)
+        return [int(seed) + i // self.A for i in range(self.num_envs)]
+
+    def reset(self) -> NDArray[np.float32]:
+        """Reset every copy with distinct seeds → obs (copies·A, F)."""
+        seed = self._next_seed
+        if seed is None:  # never leave the copies to their (possibly cloned) RNG state
+            seed = _fresh_seed()
+        self._next_seed = None
+        obs, infos = self.concat.reset(seed=seed)  # ConcatVecEnv: copy k gets seed + k
+        self.reset_infos = list(infos)
+        self._reset_seeds()
+        self._reset_options()
+        self._ep_return[:] = 0.0
+        self._ep_len[:] = 0
+        return self.transform(obs)
+
+    def step_async(self, actions: NDArray) -> None:
+        """Store actions, shape (copies·A, 2)."""
+        arr = np.asarray(actions, dtype=np.float32)
+        if arr.size != self.num_envs * 2:
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {arr.shape}")
+        self._actions = arr.reshape(self.num_envs, 2)
+
+    def step_wait(self) -> tuple[NDArray, NDArray, NDArray, list[dict[str, Any]]]:
+        """Step every copy → (obs, rewards, dones, infos) with SB3's info keys."""
+        if self._actions is None:
+            raise RuntimeError("call step_async() (or step()) before step_wait()")
+        obs, rew, term, trunc, infos = self.concat.step(self._actions)
+        self._actions = None
+        term = np.asarray(term, dtype=bool)
+        trunc = np.asarray(trunc, dtype=bool)
+        dones = term | trunc
+        rewards = np.asarray(rew, dtype=np.float32)
+        self._ep_return += rewards
+        self._ep_len += 1
+        out: list[dict[str, Any]] = []
+        now = round(time.perf_counter() - self._t0, 6)
+        for i, info in enumerate(infos):
+            if not dones[i]:
+                out.append(info)
+                continue
+            info = dict(info)
+            if "terminal_observation" in info:
+                info["terminal_observation"] = self.transform(info["terminal_observation"])
+            info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            info["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]), "t": now}
+            out.append(info)
+        self._ep_return[dones] = 0.0
+        self._ep_len[dones] = 0
+        return self.transform(obs), rewards, dones, out
+
+    def close(self) -> None:
+        """Close every copy."""
+        self.concat.close()
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+    def _par(self, i: int) -> Any:
+        return self.concat.vec_envs[i // self.A].par_env
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """An attribute of the PettingZoo copy holding each sub-env."""
+        if attr_name == "render_mode":
+            return [self.render_mode for _ in self._indices(indices)]
+        return [getattr(self._par(i), attr_name) for i in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute on the PettingZoo copies holding the sub-envs."""
+        for k in sorted({i // self.A for i in self._indices(indices)}):
+            setattr(self.concat.vec_envs[k].par_env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+    ) -> list[Any]:
+        """Call a method of the PettingZoo copy of each sub-env (once per copy)."""
+        done: dict[int, Any] = {}
+        for i in self._indices(indices):
+            k = i // self.A
+            if k not in done:
+                par = self.concat.vec_envs[k].par_env
+                done[k] = getattr(par, method_name)(*method_args, **method_kwargs)
+        return [done[i // self.A] for i in self._indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gymnasium.Wrapper], indices: Any = None
+    ) -> list[bool]:
+        """PettingZoo copies are not gymnasium envs: never wrapped."""
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[NDArray | None]:
+        """One frame per copy when ``render_mode="rgb_array"``."""
+        return [v.par_env.render() for v in self.concat.vec_envs]
+
+
+def supersuit_vec_env(
+    num_copies: int = 8,
+    config: FormationConfig | None = None,
+    *,
+    features: str = "raw",
+    **overrides: Any,
+) -> SuperSuitVecEnv:
+    """``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``, wrapped by the adapter.
+
+    Args:
+        num_copies: Copies of the PettingZoo env (SB3 sees ``num_copies × A`` sub-envs).
+        config: Base scenario; ``overrides`` (FormationConfig fields) apply on top.
+        features: ``"raw"`` or ``"tracking"``.
+        **overrides: FormationConfig fields.
+    """
+    from formation_env.env import FormationEnv
+
+    if not isinstance(num_copies, int) or isinstance(num_copies, bool) or num_copies < 1:
+        raise ValueError(f"num_copies must be an int >= 1, got {num_copies!r}")
+    par = FormationEnv(config, **overrides)
+    vec = supersuit.pettingzoo_env_to_vec_env_v1(par)
+    concat = supersuit.concat_vec_envs_v1(vec, num_copies, num_cpus=0, base_class="gymnasium")
+    return SuperSuitVecEnv(concat, par, features=features)
