@@ -8,16 +8,19 @@ The belief is a Gaussian mixture: particle ``i`` is ``N(x_i, P_i)`` with weight
 ``w_i``. Predict runs one UKF prediction per particle (batched: the particle axis is
 a batch axis), giving ``N(x̄_i, P̄_i)``. Update runs the per-particle UKF update,
 samples each particle from that posterior (the proposal ``q_i = N(x̂_i, P̂_i)``),
-weighs it by ``p(z|x_i) N(x_i; x̄_i, P̄_i) / q_i(x_i)`` and resamples systematically.
+weighs it by ``p(z|x_i) N(x_i; x̄_i, P̄_i) / q_i(x_i)`` and resamples systematically;
+each particle keeps its UKF covariance ``P̂_i`` (van der Merwe's SPPF). The leader's
+process noise is rank 2 (it enters through ``W``), so the point transition density
+``p(x | x_prev)`` is singular; the weights use each particle's predicted Gaussian
+instead. The reported ``cov`` is the mixture's, ``Σ w_i (P_i + d_i d_iᵀ)``: it counts
+the posterior spread in both terms and is conservative (NEES below n), which also
+keeps the filter alive when the model's process noise is far too small (the thesis's
+noise on a manoeuvring leader).
 
-Two departures from the textbook SPPF, both forced by the leader model: its process
-noise is rank 2 (it enters through ``W``), so the point transition density
-``p(x | x_prev)`` is singular and the weights use each particle's predicted Gaussian
-instead; and a particle therefore must not keep its own UKF covariance (the cloud
-would count the posterior spread twice). After resampling each particle gets the
-kernel covariance ``P_i = h² Σ`` of the cloud's covariance ``Σ`` and the locations
-shrink toward the mean by ``a = √(1 − h²)`` (Liu & West 2001), which keeps the
-mixture's mean and covariance equal to the cloud's.
+``regularization="liu_west"`` instead gives every particle the kernel ``h² Σ`` of the
+weighted proposal mixture's covariance Σ and shrinks the particles toward its mean by
+``√(1 − h²)`` (Liu & West 2001): a consistent mixture (NEES ≈ n with well-tuned
+noise) that collapses, like any particle filter, when the noise is badly mis-tuned.
 """
 
 from __future__ import annotations
@@ -142,7 +145,9 @@ class SPPF:
         dt: Sampling period [s].
         n_particles: Particles per filter.
         rng: Seed or ``np.random.Generator`` (consumed by sampling and resampling).
-        bandwidth: Kernel bandwidth h in (0, 1); None: the Gaussian-optimal
+        regularization: ``"none"`` (particles keep their UKF covariance) or
+            ``"liu_west"`` (kernel-smoothed mixture).
+        bandwidth: Liu–West kernel bandwidth h in (0, 1); None: the Gaussian-optimal
             ``(4 / (N (n + 2)))^(1 / (n + 4))``.
         alpha, beta, kappa: Sigma points of the per-particle UKF.
     """
@@ -156,6 +161,7 @@ class SPPF:
         *,
         n_particles: int = 100,
         rng: int | np.random.Generator | None = 0,
+        regularization: str = "none",
         bandwidth: float | None = None,
         alpha: float = 1.0,
         beta: float = 2.0,
@@ -167,9 +173,12 @@ class SPPF:
         h = (4.0 / (n_particles * (n + 2))) ** (1.0 / (n + 4)) if bandwidth is None else bandwidth
         if not (isinstance(h, (int, float)) and 0.0 < h < 1.0):
             raise ValueError(f"bandwidth must be in (0, 1), got {bandwidth!r}")
+        if regularization not in ("none", "liu_west"):
+            raise ValueError(f"regularization must be 'none' or 'liu_west', got {regularization!r}")
         self.model = model
         self.dt = float(dt)
         self.n_particles = n_particles
+        self.regularization = regularization
         self.bandwidth = float(h)
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self._ukf = UKF(self.model, dt, alpha=alpha, beta=beta, kappa=kappa)
@@ -185,7 +194,12 @@ class SPPF:
         L = np.linalg.cholesky(cov)
         eps = self.rng.standard_normal((*mean.shape[:-1], N, n))
         parts = self.model.x_wrap(mean[..., None, :] + np.einsum("...ij,...kj->...ki", L, eps))
-        return self._regularize(parts)
+        if self.regularization == "liu_west":
+            return self._regularize(parts)
+        covs = np.broadcast_to(cov[..., None, :, :], (*parts.shape, n)).copy()
+        return ParticleBelief(
+            parts, covs, np.full(parts.shape[:-1], -np.log(N)), self.model.x_angles
+        )
 
     def predict(self, belief: ParticleBelief) -> ParticleBelief:
         """Per-particle UKF prediction ``N(x_i, P_i) -> N(x̄_i, P̄_i)``."""
@@ -193,26 +207,39 @@ class SPPF:
         return ParticleBelief(g.mean, g.cov, belief.log_w, belief.angles)
 
     def _regularize(
-        self, x: NDArray, log_w: NDArray | None = None, idx: NDArray | None = None
+        self,
+        x: NDArray,
+        log_w: NDArray | None = None,
+        idx: NDArray | None = None,
+        prop: Gaussian | None = None,
     ) -> ParticleBelief:
-        """Cloud x (..., N, n) with weights -> equal-weight Liu–West kernel mixture.
+        """Weighted cloud -> equal-weight Liu–West kernel mixture with the cloud's moments.
 
-        Mean and covariance Σ come from the weighted cloud (before resampling, which
-        only duplicates); the particles ``x[idx]`` shrink toward the mean by
-        ``√(1 − h²)`` and get kernels ``h² Σ``, so the mixture keeps (m, Σ).
+        The moments (m, Σ) are those of the weighted proposal mixture
+        ``Σ w_i N(x̂_i, P̂_i)`` when ``prop`` is given (Rao–Blackwellized: less noisy
+        than the samples, and never collapsing below a UKF posterior when the weights
+        degenerate), else of the samples ``x``. The resampled particles ``x[idx]``
+        shrink toward m by ``√(1 − h²)`` and get kernels ``h² Σ``.
+
+        Args:
+            x: Samples, shape (..., N, n).
+            log_w: Their normalized log weights (..., N); None: equal.
+            idx: Resampling indices (..., N); None: keep x.
+            prop: Proposals the samples came from, mean (..., N, n).
         """
         mdl, N, h = self.model, self.n_particles, self.bandwidth
         w = np.full(x.shape[:-1], 1.0 / N) if log_w is None else np.exp(log_w)
-        m = _cloud_mean(x, w, mdl.x_angles)
-        d = _resid(x, m[..., None, :], mdl.x_angles)
-        Sigma = np.einsum("...k,...ki,...kj->...ij", w, d, d)
+        centres = x if prop is None else prop.mean
+        m = _cloud_mean(centres, w, mdl.x_angles)
+        dc = _resid(centres, m[..., None, :], mdl.x_angles)
+        Sigma = np.einsum("...k,...ki,...kj->...ij", w, dc, dc)
+        if prop is not None:
+            Sigma = Sigma + np.einsum("...k,...kij->...ij", w, prop.cov)
         P = h**2 * Sigma + _KERNEL_FLOOR**2 * np.eye(x.shape[-1])
-        if idx is not None:
-            d = _take(d, idx)
-        w = np.full(d.shape[:-1], 1.0 / N)
+        d = _resid(x if idx is None else _take(x, idx), m[..., None, :], mdl.x_angles)
         parts = mdl.x_wrap(m[..., None, :] + np.sqrt(1.0 - h**2) * d)
         covs = np.broadcast_to(P[..., None, :, :], parts.shape + parts.shape[-1:]).copy()
-        return ParticleBelief(parts, covs, np.log(w), mdl.x_angles)
+        return ParticleBelief(parts, covs, np.full(parts.shape[:-1], -np.log(N)), mdl.x_angles)
 
     def update(
         self,
@@ -249,9 +276,12 @@ class SPPF:
         z = np.asarray(z, dtype=float)
         m = np.ones(batch, bool) if mask is None else np.broadcast_to(np.asarray(mask, bool), batch)
         z = check_array("z", np.where(m[..., None], z, 0.0), (mdl.dim_z,))
-        if follower_pose is None:
-            raise ValueError("follower_pose (..., 3) is required by the SPPF update")
-        aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
+        if mdl.dim_aux:
+            if follower_pose is None:
+                raise ValueError("follower_pose (..., 3) is required by this model's update")
+            aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
+        else:
+            aux = np.zeros((*batch, 0))
         z = np.broadcast_to(z, (*batch, mdl.dim_z))
         aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, innov = self._commit(belief, z, aux, m)
@@ -261,7 +291,7 @@ class SPPF:
         self, b: ParticleBelief, z: NDArray, aux: NDArray, mask: NDArray
     ) -> tuple[ParticleBelief, Innovation]:
         """Proposal, sampling, weighing, resampling and regularization of one update."""
-        mdl = self.model
+        mdl, N = self.model, self.n_particles
         prior = Gaussian(b.particles, b.covs)
         zp, ap = z[..., None, :], aux[..., None, :]
         prop = self._ukf.update(prior, zp, ap, mask[..., None])
@@ -283,7 +313,13 @@ class SPPF:
         log_lik = _log_normal(r, np.broadcast_to(mdl.R, (*r.shape, r.shape[-1])))
         log_w = b.log_w + log_p - log_q + log_lik
         log_w = log_w - np.logaddexp.reduce(log_w, axis=-1, keepdims=True)
-        post = self._regularize(x, log_w, systematic_resample(log_w, self.rng))
+        idx = systematic_resample(log_w, self.rng)
+        if self.regularization == "liu_west":
+            post = self._regularize(x, log_w, idx, prop)
+        else:
+            post = ParticleBelief(
+                _take(x, idx), _take(prop.cov, idx), np.full(log_w.shape, -np.log(N)), b.angles
+            )
         if not mask.all():  # unmeasured elements keep their prior
             keep = ~mask
             post = ParticleBelief(

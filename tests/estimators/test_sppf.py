@@ -33,7 +33,7 @@ def test_systematic_resample_uses_the_given_generator():
 
 
 def test_regularized_mixture_keeps_the_cloud_moments():
-    f = estimators.make_filter("sppf", n_particles=400, rng=3)
+    f = estimators.make_filter("sppf", n_particles=400, rng=3, regularization="liu_west")
     rng = np.random.default_rng(2)
     x = rng.normal([0.3, 0.05, 1.0, 2.0, 0.4], [0.05, 0.02, 0.3, 0.2, 0.1], size=(2, 400, 5))
     lw = np.log(rng.dirichlet(np.ones(400) * 5, size=2))
@@ -54,5 +54,54 @@ def test_regularized_mixture_keeps_the_cloud_moments():
 def test_bandwidth_and_particle_count_are_checked():
     with pytest.raises(ValueError, match=r"bandwidth must be in \(0, 1\)"):
         estimators.make_filter("sppf", bandwidth=1.5)
+    with pytest.raises(ValueError, match="regularization must be 'none' or 'liu_west'"):
+        estimators.make_filter("sppf", regularization="roughen")
     with pytest.raises(ValueError, match="n_particles must be an int >= 2"):
         estimators.make_filter("sppf", n_particles=1)
+
+
+def test_liu_west_sppf_matches_the_kalman_filter_on_a_linear_model():
+    from test_linear_gaussian import LINEAR, _data
+
+    zs = _data(steps=30, batch=24, seed=1)
+    P0 = np.diag([0.5, 0.5, 0.3, 0.3]) ** 2
+    m0 = np.tile([0.1, 0.9, 0.4, 0.0], (24, 1))
+    kf = estimators.make_filter("ekf", model=LINEAR)
+    pf = estimators.make_filter("sppf", model=LINEAR, n_particles=200, regularization="liu_west")
+    bk, bp = kf.initial_belief(m0, P0), pf.initial_belief(m0, P0)
+    for k in range(30):
+        bk = kf.update(kf.predict(bk), zs[:, k])
+        bp = pf.update(pf.predict(bp), zs[:, k])
+    ratio = (bp.var / bk.var).mean(0)
+    assert np.all((ratio > 0.85) & (ratio < 1.15)), ratio
+    assert np.mean(np.abs(bp.mean - bk.mean) / np.sqrt(bk.var)) < 0.3
+
+
+def test_default_sppf_survives_the_thesis_noise_on_a_manoeuvring_leader():
+    """vd_wd at σ 0.003 m/s², 0.1°/s²: the model is ~15σ overconfident about v."""
+    from estimators.models import leader_model
+    from formation_env.kinematics import unicycle_step
+
+    B, K, dt = 4, 200, 0.5
+    rng = np.random.default_rng(0)
+    mdl = leader_model("thesis")
+    pose, truth, fps = np.zeros((B, 3)), [], []
+    for k in range(K):
+        t = k * dt
+        v = 0.3 + 0.1 * np.sin(2 * np.pi * t / 45)
+        w = 0.08 * np.sin(2 * np.pi * t / 60) + 0.03 * np.sin(2 * np.pi * t / 23)
+        pose = unicycle_step(pose, v, w, dt)
+        th = pose[:, 2]
+        off = np.stack([-1.5 * np.cos(th) + np.sin(th), -1.5 * np.sin(th) - np.cos(th)], -1)
+        fps.append(np.column_stack([pose[:, :2] + off, th - 0.1]))
+        truth.append(np.column_stack([np.full(B, v), np.full(B, w), pose]))
+    truth, fp = np.stack(truth, 1), np.stack(fps, 1)
+    z = mdl.hx(truth, fp) + rng.standard_normal((B, K, 3)) * np.diag(mdl.R_sqrt)
+    f = estimators.make_filter("sppf", noise="thesis")
+    b = f.initial_belief(truth[:, 0], np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2)
+    errs = []
+    for k in range(K):
+        b = f.update(f.predict(b) if k else b, z[:, k], fp[:, k])
+        errs.append(mdl.x_residual(b.mean, truth[:, k]))
+    e = np.array(errs)[40:]
+    assert np.sqrt(np.mean(e[..., 2] ** 2 + e[..., 3] ** 2)) < 0.25
