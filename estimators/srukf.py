@@ -62,6 +62,10 @@ class SRUKF(_SquareRootBase):
         model: State-space model.
         dt: Sampling period [s].
         alpha, beta, kappa: Scaling of the sigma points.
+        posterior: ``"downdate"`` (van der Merwe & Wan: m rank-1 downdates of S⁻ by
+            the columns of ``K S_z``) or ``"qr"``: one QR of
+            ``[√W^c_i (ΔX_i − K ΔZ_i), K L_R]``, the square-root Joseph form (same P,
+            cannot fail on a downdate, and cheaper for small batches).
     """
 
     name = "srukf"
@@ -74,13 +78,18 @@ class SRUKF(_SquareRootBase):
         alpha: float = 1.0,
         beta: float = 2.0,
         kappa: float = 0.0,
+        posterior: str = "downdate",
     ) -> None:
         super().__init__(model, dt)
+        if posterior not in ("downdate", "qr"):
+            raise ValueError(f"posterior must be 'downdate' or 'qr', got {posterior!r}")
         self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        self.posterior = posterior
         self.sigma = merwe_set(model.dim_x, self.alpha, self.beta, self.kappa)
 
     def _params_repr(self) -> str:
-        return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
+        a, b, k = self.alpha, self.beta, self.kappa
+        return f"alpha={a}, beta={b}, kappa={k}, posterior={self.posterior!r}"
 
     def _sqrt_moments(
         self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray
@@ -114,7 +123,20 @@ class SRUKF(_SquareRootBase):
         Dx = mdl.x_residual(X, b.mean[..., None, :])
         Dz = mdl.z_residual(Z, zhat[..., None, :])
         Pxz = outer_sum(sp.Wc, Dx, Dz)
-        return self._finish_update(b, z, zhat, Pxz, Sz)
+        if self.posterior == "downdate":
+            return self._finish_update(b, z, zhat, Pxz, Sz)
+        Pzz = Sz @ _T(Sz)
+        K = self._gain(Pxz, Pzz)
+        nu = mdl.z_residual(z, zhat)
+        x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
+        E = Dx - np.einsum("...ij,...kj->...ki", K, Dz)  # ΔX_i − K ΔZ_i, (..., k, n)
+        w0 = sp.Wc[0]
+        first = 0 if w0 >= 0.0 else 1
+        cols = _T(E[..., first:, :]) * np.sqrt(np.abs(sp.Wc[first:]))
+        S = tria(np.concatenate([cols, K @ mdl.R_sqrt], axis=-1))
+        if first:
+            S = cholupdate(S, E[..., 0, :], w0)
+        return _with_cov(x, S), nu, Pzz
 
 
 class SRCDKF(_SquareRootBase):

@@ -17,6 +17,8 @@ from estimators.linalg import cholupdate, tria
         ("srukf", "ukf", {}),
         ("srukf", "ukf", {"alpha": 0.5}),  # W_0^c < 0: downdates in the predict too
         ("srukf", "ukf", {"alpha": 0.2, "beta": 2.0, "kappa": 1.0}),
+        ("srukf", "ukf", {"posterior": "qr"}),
+        ("srukf", "ukf", {"posterior": "qr", "alpha": 0.5}),
         ("srcdkf", "cdkf", {}),
         ("srcdkf", "cdkf", {"h": 2.0}),
     ],
@@ -25,7 +27,8 @@ def test_square_root_equals_full_form(sr, full, params):
     truth, fp, z = simulate_vc_wc(steps=120, batch=4, seed=21, theta0=2.5)  # crosses ±π
     mask = np.random.default_rng(0).random(z.shape[:2]) > 0.2
     m_sr, b_sr = run(estimators.make_filter(sr, **params), truth, fp, z, mask)
-    m_full, b_full = run(estimators.make_filter(full, **params), truth, fp, z, mask)
+    full_params = {k: v for k, v in params.items() if k != "posterior"}
+    m_full, b_full = run(estimators.make_filter(full, **full_params), truth, fp, z, mask)
     np.testing.assert_allclose(m_sr, m_full, rtol=0, atol=1e-9)
     for a, b in zip(b_sr, b_full):
         np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12)
