@@ -11,6 +11,7 @@ them for a single env (B = 1) and for 1024 worlds alike.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numba as nb
 import numpy as np
@@ -18,6 +19,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "cast_sonar",
+    "compiled",
     "leader_occluded",
     "resolve_collisions",
     "sonar_rays",
@@ -573,3 +575,14 @@ cast_sonar = _dispatch(_cast_sonar)
 leader_occluded = _dispatch(_leader_occluded)
 resolve_collisions = _dispatch(_resolve_collisions)
 write_observations = _dispatch(_write_observations)
+
+
+def compiled(n_robots: int) -> SimpleNamespace:
+    """The kernels compiled for a batch of ``n_robots`` robots (B·R), chosen once.
+
+    The simulator picks serial or parallel at construction instead of per call, which
+    saves the dispatcher's few microseconds on every call of a single env's step.
+    """
+    kind = "parallel" if n_robots >= PARALLEL_MIN_ROBOTS else "serial"
+    kernels = (cast_sonar, leader_occluded, resolve_collisions, write_observations)
+    return SimpleNamespace(**{k.__name__: getattr(k, kind) for k in kernels})

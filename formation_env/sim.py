@@ -85,6 +85,7 @@ class Simulator:
             kernels.P3AT_SONARS, cfg.sonar.cone_width, cfg.sonar.rays_per_cone
         )
         self.n_sonars = len(kernels.P3AT_SONARS)
+        self._kernels = kernels.compiled(B * R)
         self.communicated = cfg.leader_info == "communicated"
         self.motion, self.sensor = cfg.motion, cfg.sensor
         self.layout = self._make_layout()
@@ -295,7 +296,7 @@ class Simulator:
         prev = self.pose
         self.pose = unicycle_step(prev, v_eff, w_eff, dt)
         was_contact = self.contact.copy()
-        kernels.resolve_collisions(
+        self._kernels.resolve_collisions(
             self.pose,
             prev,
             self.circles,
@@ -375,7 +376,7 @@ class Simulator:
     def _sense(self, ids: NDArray, noise: NDArray) -> None:
         """Sonar, leader measurement, own pose: write the observations of worlds ``ids``."""
         cfg = self.config
-        kernels.cast_sonar(
+        self._kernels.cast_sonar(
             self.pose,
             self.ray_xy,
             self.ray_angle,
@@ -386,8 +387,8 @@ class Simulator:
             cfg.sonar.max_range,
             self.sonar,
         )
-        kernels.leader_occluded(self.pose, self.leader_index, self.segments, self.occluded)
-        kernels.write_observations(
+        self._kernels.leader_occluded(self.pose, self.leader_index, self.segments, self.occluded)
+        self._kernels.write_observations(
             ids,
             self.pose,
             self.vel,

@@ -68,7 +68,7 @@ class SingleAgentEnv(gymnasium.Env):
         a = self.agent
         return self._obs[a], rew[a], term[a], trunc[a], infos[a]
 
-    def render(self) -> NDArray[np.uint8] | None:
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         return self.par.render()
 
     def close(self) -> None:
