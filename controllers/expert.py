@@ -267,6 +267,10 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
     Raises:
         ValueError: If ``name`` is unknown.
     """
+    if name == "des":  # Chapter 5: DES-supervised followers (controllers.navigation.follower)
+        from controllers.navigation.follower import des_expert
+
+        return des_expert(env, **gains)  # type: ignore[return-value]
     if name not in EXPERTS:
         raise ValueError(f"expert name must be one of {sorted(EXPERTS)}, got {name!r}")
     cls, gains_cls = EXPERTS[name]

@@ -42,7 +42,7 @@ from controllers.navigation.perception import (
     perceive_wall,
     sonar_hits,
 )
-from controllers.planner import PlannerConfig, plan_path, world_walls
+from controllers.planner import PlannerConfig, clearance, plan_path, world_walls
 
 __all__ = ["DESLeader", "LeaderConfig", "make_des_leader"]
 
@@ -151,18 +151,43 @@ class DESLeader:
         self.wall: list[_WallMem | None] = [None] * self.B
         self.behaviour_trace = ["stationary"] * self.B
         self.goal_radius = sim.config.goal_radius
+        self._plans: dict[tuple[bytes, bytes], NDArray] = {}
+        self.home = np.zeros((self.B, 2))
 
     # ------------------------------------------------------------------ episode
-    def goal(self) -> NDArray:
-        """The goal: the map's, or the start mirrored through the arena's centre."""
+    def goal(self, b: int = 0) -> NDArray:
+        """World b's goal: the map's, else the start mirrored through the arena's centre.
+
+        Without a map goal the leader patrols: on reaching the goal it plans back to
+        its start (α1 then α2 of the G automaton). A mirrored point inside an obstacle
+        moves to the nearest free point of rings around it.
+        """
         w = self.sim.world
         if w.goal is not None:
             return np.asarray(w.goal, float)
+        start = np.asarray(w.start[:2], float)
         if w.bounds is None:
-            return np.asarray(w.start[:2], float) + 10.0 * np.array(
-                [np.cos(w.start[2]), np.sin(w.start[2])])
-        x0, x1, y0, y1 = w.bounds
-        return 2.0 * np.array([(x0 + x1) / 2, (y0 + y1) / 2]) - np.asarray(w.start[:2], float)
+            nominal = start + 10.0 * np.array([np.cos(w.start[2]), np.sin(w.start[2])])
+        else:
+            x0, x1, y0, y1 = w.bounds
+            nominal = np.array([x0 + x1, y0 + y1]) - start
+        walls, circ, need = self.walls, self.sim.circles[b], self.config.planner.clearance + 0.1
+        for ring in np.arange(0.0, 5.0, 0.25):  # nearest free point, 20 rings at most
+            ang = np.linspace(0, 2 * np.pi, max(1, int(8 * ring / 0.25)), endpoint=False)
+            cand = nominal + ring * np.stack([np.cos(ang), np.sin(ang)], -1)
+            ok = clearance(cand, walls, circ) >= need
+            if ok.any():
+                return cand[np.flatnonzero(ok)[0]]
+        raise ValueError(f"map {w.name!r}: no free goal near {nominal.tolist()}")
+
+    def _plan(self, b: int, start: NDArray, goal: NDArray) -> NDArray:
+        """Plan world b (cached by its circles, start and goal: the office's are fixed)."""
+        circles = self.sim.circles[b]
+        key = (circles.round(6).tobytes(), np.concatenate([start, goal]).round(3).tobytes())
+        if key not in self._plans:
+            self._plans[key] = plan_path(self.sim.world, start, goal,
+                                         circles=circles, config=self.config.planner)
+        return self._plans[key]
 
     def reset(self, ids: NDArray) -> None:
         """Plan each world's waypoints (its own circles) and reset its automaton.
@@ -170,10 +195,10 @@ class DESLeader:
         Raises:
             ValueError: no path exists in a world (from the planner).
         """
-        goal = self.goal()
         for b in np.asarray(ids, dtype=np.int64):  # at episode start only
-            self.waypoints[b] = plan_path(self.sim.world, self.sim.pose[b, 0, :2], goal,
-                                          circles=self.sim.circles[b], config=self.config.planner)
+            goal = self.goal(int(b))
+            self.home[b] = self.sim.pose[b, 0, :2].copy()
+            self.waypoints[b] = self._plan(int(b), self.sim.pose[b, 0, :2], goal)
             self.index[b] = 0
             self.avoid[b] = None
             self.wall[b] = None
@@ -273,6 +298,12 @@ class DESLeader:
                 events.append("beta3")
         for e in events:
             self.des.fire(b, e, now)
+        if "alpha1" in events and self.sim.world.goal is None and self.des.state[b].endswith("G1"):
+            # patrol a goal-less map: the next goal is where this leg started
+            nxt = self.home[b].copy()
+            self.home[b] = goal.copy()
+            self.waypoints[b] = self._plan(b, pose[:2].copy(), nxt)
+            self.index[b] = 0
         for e in ("alpha3", "beta4", "beta5"):  # the moves the supervisor enables
             self.des.fire(b, e, now)
         beh = self.des.behaviour(b)

@@ -60,6 +60,8 @@ class PerceptionConfig:
         default_radius: Radius assumed for an obstacle seen by fewer than 3 sonars [m].
         max_radius: A fitted circle larger than this is not an obstacle [m].
         line_tol: RMS residual below which side echoes are a wall [m].
+        parallel_tol: The two 90° sonars of a side differ by less than this along a
+            wall [m].
         lost_after: The leader invisible this long fires "leader lost" (γ1) [s].
         max_range: Sonar range meaning "no echo" [m].
         geometry: ``"sonar"`` (fitted from echoes) or ``"map"`` (map-aided ablation).
@@ -73,13 +75,14 @@ class PerceptionConfig:
     default_radius: float = 0.6  # [m]
     max_radius: float = 1.2  # [m]
     line_tol: float = 0.05  # [m]
+    parallel_tol: float = 0.4  # [m]
     lost_after: float = 1.5  # [s]
     max_range: float = 7.0  # [m]
     geometry: str = "sonar"
 
     def __post_init__(self) -> None:
         for name in ("obstacle_range", "wall_range", "ahead_angle", "cluster_gap",
-                     "default_radius", "max_radius", "line_tol", "max_range"):
+                     "default_radius", "max_radius", "line_tol", "parallel_tol", "max_range"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"PerceptionConfig.{name} must be finite and > 0, got {value!r}")
@@ -261,8 +264,9 @@ def perceive_wall(
     found: list[Wall] = []
     for side, group in ((1, _LEFT), (-1, _RIGHT)):
         g = list(group)
-        if not (valid[g[0]] and valid[g[1]]) or min(ranges[g[0]], ranges[g[1]]) >= threshold:
-            continue
+        both = valid[g[0]] and valid[g[1]] and max(ranges[g[0]], ranges[g[1]]) < threshold
+        if not both or abs(ranges[g[0]] - ranges[g[1]]) > cfg.parallel_tol:
+            continue  # a wall alongside: both 90° sonars of the side echo at similar ranges
         if cfg.geometry == "map" and segments is not None and len(segments):
             q = pts[g[1]]
             ds, foot = _nearest_on_segments(q, segments)
