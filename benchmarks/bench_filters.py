@@ -77,6 +77,23 @@ def time_batched(name: str, batch: int, steps: int) -> float:
     return (time.perf_counter() - t0) / steps / batch * 1e6
 
 
+def time_env(filt: str | None, steps: int, **params: object) -> float:
+    """Env-steps/s of one ``formation_v0`` env (5 followers, ``vc_wc``), optionally wrapped."""
+    from formation_env import formation_v0
+
+    env = formation_v0.parallel_env(leader="vc_wc")
+    if filt is not None:
+        env = estimators.LeaderStateEstimator(env, filt, **params)
+    env.reset(seed=0)
+    acts = {a: np.zeros(2, np.float32) for a in env.agents}
+    for _ in range(10):
+        env.step(acts)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(acts)
+    return steps / (time.perf_counter() - t0)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=1024)
@@ -102,6 +119,16 @@ def main() -> None:
         ratio = ref / t_sr
         verdict = "meets" if ratio >= 50 else "MISSES"
         print(f"SRUKF x {args.batch} vs {label}: {ratio:.0f}x ({verdict} the >= 50x target)")
+    print("single env, 5 followers, env-steps/s (target with the SRUKF wrapper: >= 1000):")
+    cases: list[tuple[str, str | None, dict[str, object]]] = [
+        ("bare env", None, {}),
+        ("srukf", "srukf", {}),
+        ("srukf posterior='qr'", "srukf", {"posterior": "qr"}),
+        ("srcdkf", "srcdkf", {}),
+        ("ekf", "ekf", {}),
+    ]
+    for label, filt, params in cases:
+        print(f"  {label:22s} {time_env(filt, 300, **params):8.0f}")
 
 
 if __name__ == "__main__":

@@ -187,9 +187,12 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         return np.stack([obs[a] for a in self.possible_agents])
 
     def _wrap(
-        self, obs: Mapping[str, NDArray], infos: dict[str, dict[str, Any]], nis: NDArray
+        self,
+        obs: Mapping[str, NDArray],
+        rows: NDArray,
+        infos: dict[str, dict[str, Any]],
+        nis: NDArray,
     ) -> dict[str, NDArray]:
-        rows = self._rows(obs)
         out = self._tracker.augment(rows, self._belief)
         truth = np.stack(
             [np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents]
@@ -207,14 +210,15 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         rows = self._rows(obs)
         self._belief = self._tracker.initial(rows)
         nis = np.full(len(self.possible_agents), np.nan)
-        return self._wrap(obs, infos, nis), infos
+        return self._wrap(obs, rows, infos, nis), infos
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if self._belief is None:
             raise RuntimeError("call reset() before step()")
         obs, rew, term, trunc, infos = self.env.step(actions)
-        self._belief, nis = self._tracker.step(self._belief, self._rows(obs))
-        return self._wrap(obs, infos, nis), rew, term, trunc, infos
+        rows = self._rows(obs)
+        self._belief, nis = self._tracker.step(self._belief, rows)
+        return self._wrap(obs, rows, infos, nis), rew, term, trunc, infos
 
 
 class VectorLeaderStateEstimator:
