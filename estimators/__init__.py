@@ -14,6 +14,11 @@ What is ours and what is filterpy's: filterpy's EKF, UKF, CKF and IMM run one fi
 per object, so the batched EKF, UKF, CKF and IMM here are ours, tested equal to
 filterpy's; filterpy has no CDKF, square-root filters or SPPF, so those are written
 here too. ``backend="filterpy"`` selects filterpy's own EKF or UKF for one filter.
+
+Observation wrappers (imported on first use): :class:`LeaderStateEstimator` for the
+PettingZoo parallel env and :class:`VectorLeaderStateEstimator` for the vector env add
+the ``leader_estimate`` and ``leader_estimate_var`` fields (see
+:mod:`estimators.wrappers`).
 """
 
 from __future__ import annotations
@@ -98,8 +103,9 @@ def make_filter(
             (``noise`` is then ignored); not for ``"imm"``.
         backend: ``"numpy"`` (batched, ours) or ``"filterpy"`` (one filterpy EKF/UKF).
         **params: Filter options: ``alpha, beta, kappa`` (ukf, srukf, sppf, imm),
-            ``h`` (cdkf, srcdkf), ``n_particles, rng, jitter_std`` (sppf);
-            ``mode_filter`` (``"ukf"`` or ``"ekf"``), ``maneuver_scale``,
+            ``posterior`` (srukf: ``"downdate"`` or ``"qr"``), ``h`` (cdkf, srcdkf),
+            ``n_particles, rng, regularization, bandwidth`` (sppf); ``mode_filter``
+            (``"ukf"``, ``"ekf"``, ``"cdkf"``, ``"ckf"``), ``maneuver_scale``,
             ``transition``, ``mu0`` (imm).
 
     Returns:

@@ -138,7 +138,7 @@ class IMM:
             w = omega[..., :, j]
             x0 = _mix_mean(x, w, ang)
             P0 = _mix_cov(x, P, w, x0, ang)
-            g = f.predict(f._check_belief(Gaussian(x0, P0)))
+            g = f.predict(Gaussian(x0, P0))
             means.append(g.mean)
             covs.append(g.cov)
         return IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), cbar, ang)
