@@ -231,6 +231,13 @@ class DESFollowerExpert:
                                circles=circ, robot_radius=self.robot.radius)
         if ob is not None and np.linalg.norm(ob.centre - lp[:2]) < cfg.leader_margin + ob.radius:
             ob = None  # the leader itself: formation control keeps that distance
+        wall = perceive_wall(pose, pts, valid, ranges, pc,
+                             pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
+                             segments=self.walls)
+        if ob is not None and wall is not None:
+            n = np.array([-wall.direction[1], wall.direction[0]])
+            if abs((ob.centre - wall.point) @ n) < 0.25 + (ob.radius if ob.kind == "circle" else 0.0):
+                ob = None  # an echo of the wall alongside, not an obstacle
         if ob is not None:
             prev = self.obstacle[u]
             # only a robot's echo moves as a body: a fitted centre drifts with the viewpoint
@@ -246,9 +253,6 @@ class DESFollowerExpert:
         elif ob is not None:
             events.append("beta1")
         else:
-            wall = perceive_wall(pose, pts, valid, ranges, pc,
-                                 pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
-                                 segments=self.walls)
             if q.startswith("O1") and wall is not None:
                 events.append("beta2")
                 self.wall[u] = (wall.point.copy(), wall.direction.copy(), wall.side)

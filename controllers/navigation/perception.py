@@ -8,9 +8,10 @@ cone. A reading below ``max_range`` is an echo at the cone's axis::
 with mount m_i and heading h_i. From the hits:
 
 * **obstacle** (the nearest echo ahead): with ≥ 3 neighbouring echoes a Kåsa circle fit,
-  else a circle of ``default_radius`` behind the echo along the ray. A circle of the
-  assumed radius through the echo contains every smaller circle tangent there, so an
-  over-estimated radius is the safe side. ``geometry="map"`` (ablation) snaps the echo
+  else a circle of ``default_radius`` behind the echo along the ray. Where the ray meets
+  the surface along its normal, that circle contains every smaller one tangent there, so
+  an over-estimated radius is the safe side; an oblique echo shifts the centre sideways
+  (by up to ~0.3 m in the tests), which the avoidance margin must absorb. ``geometry="map"`` (ablation) snaps the echo
   to the map: the circle it lies on, a wall's contact point, or else another robot.
 * **wall** (at a side): the two 90° sonars of that side and the 50° one, fitted with a
   line (PCA); a wall when the fit's residual is below ``line_tol``. With

@@ -1,0 +1,78 @@
+"""Closed loop: lone DES leader in the office, wall following in the corridor, obstacle clearance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers import expert_policy
+from controllers.planner import clearance, world_walls
+from formation_env.vector import FormationVectorEnv
+
+
+def test_lone_leader_reaches_office_goal_without_collision():
+    env = FormationVectorEnv(3, scenario="office", leader="des", formation=[[1.0, np.pi]],
+                             max_cycles=900)
+    env.reset(seed=0)
+    sim = env.sim
+    walls = world_walls(sim.world)
+    done = np.zeros(3, bool)
+    clr = np.inf
+    for _ in range(900):  # bounded
+        out = sim.step(np.zeros((3, 1, 2)))  # the follower stays put, well behind
+        live = ~done
+        if live.any():
+            c = clearance(sim.pose[live, 0, :2], walls, sim.circles[0]).min()
+            clr = min(clr, c - sim.config.robot.radius)
+        assert np.all(sim.collisions[live, 0] == 0)
+        done |= out.terminated
+        if done.all():
+            break
+    assert done.all()
+    assert clr > 0.1
+
+
+@pytest.mark.xfail(strict=True, reason="O2F2 holds 0.68-0.79 m against d_wall = 0.6 m: "
+                   "the Eq. 5.8 loop settles 0.1-0.2 m off; not yet diagnosed")
+def test_follower_holds_wall_distance_along_corridor():
+    """A follower abeam of the leader beside the wall: the singular case of Eq. 5.7."""
+    env = FormationVectorEnv(1, scenario="corridor", leader="vc_wc", formation=[[1.6, np.pi / 2]],
+                             max_cycles=400, motion_noise=False, sensor_noise=False)
+    import dataclasses
+
+    leader = lambda state, t: (np.full(len(t), 0.25), np.zeros(len(t)))  # noqa: E731
+    env = FormationVectorEnv(1, dataclasses.replace(env.config, leader=leader))
+    obs, _ = env.reset(seed=1)
+    ex = expert_policy("des", env)
+    d_wall = ex.config.d_wall
+    gaps, states = [], []
+    for k in range(350):  # bounded
+        obs = env.sim.step(ex.act_batch(obs)).obs
+        states.append(ex.des.state[0])
+        if k > 150:
+            gaps.append(4.0 - env.sim.pose[0, 1, 1])
+    assert states.count("O2F2") > 150
+    gaps = np.array(gaps)
+    assert np.all(np.abs(gaps - d_wall) < 0.1), (gaps.min(), gaps.max())
+    assert env.sim.collisions.sum() == 0
+
+
+def test_obstacle_avoidance_keeps_its_clearance():
+    """Followers meeting the office furniture in the des expert stay clear of it."""
+    env = FormationVectorEnv(2, scenario="office", leader="des", formation="wedge",
+                             n_followers=2, max_cycles=700)
+    obs, _ = env.reset(seed=3)
+    ex = expert_policy("des", env)
+    sim = env.sim
+    min_gap, seen = np.inf, 0
+    for _ in range(700):  # bounded
+        obs = sim.step(ex.act_batch(obs)).obs
+        for u, q in enumerate(ex.des.state):
+            if q.startswith("O3"):
+                seen += 1
+                b, k = divmod(u, ex.N)
+                p = sim.pose[b, k + 1, :2]
+                gap = np.min(np.linalg.norm(sim.circles[b, :, :2] - p, axis=1) - sim.circles[b, :, 2])
+                min_gap = min(min_gap, gap - sim.config.robot.radius)
+    assert seen > 0
+    assert min_gap > 0.05

@@ -1,0 +1,118 @@
+"""Events from synthetic sonar readings; geometry fits; the Voronoi planner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.navigation.perception import (
+    PerceptionConfig,
+    fit_circle,
+    perceive_obstacle,
+    perceive_wall,
+    sonar_hits,
+)
+from controllers.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
+from formation_env.kernels import P3AT_SONARS
+from formation_env.world import load_map
+
+CFG = PerceptionConfig()
+
+
+def _ranges_to(pose, circles=(), walls=()):
+    """Exact central-ray sonar ranges against circles and segments (synthetic readings)."""
+    out = np.full(16, 7.0)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    for i, (mx, my, h) in enumerate(P3AT_SONARS):
+        o = pose[:2] + np.array([c * mx - s * my, s * mx + c * my])
+        d = np.array([np.cos(pose[2] + h), np.sin(pose[2] + h)])
+        for cx, cy, r in circles:
+            f = o - (cx, cy)
+            b = f @ d
+            disc = b * b - (f @ f - r * r)
+            if disc >= 0 and -b - np.sqrt(disc) > 0:
+                out[i] = min(out[i], -b - np.sqrt(disc))
+        for x1, y1, x2, y2 in walls:
+            e = np.array([x2 - x1, y2 - y1])
+            m = np.array([[d[0], -e[0]], [d[1], -e[1]]])
+            if abs(np.linalg.det(m)) < 1e-12:
+                continue
+            t, u = np.linalg.solve(m, np.array([x1, y1]) - o)
+            if t > 0 and 0 <= u <= 1:
+                out[i] = min(out[i], t)
+    return out
+
+
+def test_obstacle_ahead_fires_and_far_one_does_not():
+    pose = np.array([0.0, 0.0, 0.0])
+    near = _ranges_to(pose, circles=[(1.2, 0.0, 0.4)])
+    pts, valid = sonar_hits(pose, near, 7.0)
+    ob = perceive_obstacle(pose, pts, valid, near, CFG, CFG.obstacle_range)
+    assert ob is not None
+    # the assumed circle is on the right body and not smaller than it
+    assert np.linalg.norm(ob.centre - [1.2, 0.0]) < ob.radius and ob.radius >= 0.4
+    far = _ranges_to(pose, circles=[(3.0, 0.0, 0.4)])
+    pts, valid = sonar_hits(pose, far, 7.0)
+    assert perceive_obstacle(pose, pts, valid, far, CFG, CFG.obstacle_range) is None
+
+
+def test_wall_alongside_fires_on_the_right_side():
+    pose = np.array([0.0, 0.0, 0.1])
+    r = _ranges_to(pose, walls=[(-5.0, 0.7, 5.0, 0.7)])
+    pts, valid = sonar_hits(pose, r, 7.0)
+    wall = perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range)
+    assert wall is not None and wall.side == 1
+    assert abs(wall.distance - 0.7) < 0.03
+    assert abs(abs(wall.direction[0]) - 1.0) < 1e-3
+    r = _ranges_to(pose, walls=[(-5.0, -0.7, 5.0, -0.7)])
+    pts, valid = sonar_hits(pose, r, 7.0)
+    assert perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range).side == -1
+    r = _ranges_to(pose, walls=[(-5.0, 2.0, 5.0, 2.0)])
+    pts, valid = sonar_hits(pose, r, 7.0)
+    assert perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range) is None
+
+
+def test_map_aided_obstacle_is_exact():
+    pose = np.array([0.0, 0.0, 0.0])
+    circles = np.array([[1.2, 0.1, 0.4]])
+    r = _ranges_to(pose, circles=circles)
+    pts, valid = sonar_hits(pose, r, 7.0)
+    cfg = PerceptionConfig(geometry="map")
+    ob = perceive_obstacle(pose, pts, valid, r, cfg, cfg.obstacle_range, circles=circles,
+                           segments=np.zeros((0, 4)))
+    assert ob.kind == "circle" and np.allclose(ob.centre, [1.2, 0.1]) and ob.radius == 0.4
+
+
+def test_fit_circle_exact_points():
+    a = np.linspace(0, 1.0, 5)
+    c, r, rms = fit_circle(np.stack([2 + 0.5 * np.cos(a), -1 + 0.5 * np.sin(a)], -1))
+    np.testing.assert_allclose(c, [2, -1], atol=1e-9)
+    assert abs(r - 0.5) < 1e-9 and rms < 1e-9
+
+
+def test_perception_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="geometry"):
+        PerceptionConfig(geometry="lidar")
+    with pytest.raises(ValueError, match="obstacle_range"):
+        PerceptionConfig(obstacle_range=-1.0)
+
+
+def test_office_path_keeps_clearance():
+    world = load_map("office")
+    cfg = PlannerConfig()
+    wps = plan_path(world, world.start, world.goal, config=cfg)
+    assert np.allclose(wps[-1], world.goal)
+    pts = np.concatenate([world.start[None, :2], wps])
+    line = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:])])
+    assert clearance(line, world_walls(world), world.circles).min() >= cfg.clearance - 1e-9
+
+
+def test_unreachable_goal_raises():
+    box = np.array([[0, 0, 10, 0], [10, 0, 10, 10], [10, 10, 0, 10], [0, 10, 0, 0],
+                    [5, 0, 5, 10]], dtype=float)  # a wall splits the box in two
+    planner = VoronoiPlanner(box, np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="no path"):
+        planner.plan([2.0, 5.0], [8.0, 5.0])
+    with pytest.raises(ValueError, match="closer than"):
+        planner.plan([2.0, 5.0], [5.1, 5.0])
+    assert len(planner.plan([2.0, 2.0], [2.0, 8.0])) >= 1
