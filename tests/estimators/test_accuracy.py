@@ -158,10 +158,10 @@ def test_factory_rejects_bad_names():
 
 
 def test_sppf_is_reproducible_with_a_seed(vc_wc):
-    truth, fp, z = vc_wc
-    a, _ = run(estimators.make_filter("sppf", rng=4), truth[:, :20], fp[:, :20], z[:, :20])
-    b, _ = run(estimators.make_filter("sppf", rng=4), truth[:, :20], fp[:, :20], z[:, :20])
-    c, _ = run(estimators.make_filter("sppf", rng=5), truth[:, :20], fp[:, :20], z[:, :20])
+    data = tuple(a[:2, :20] for a in vc_wc)
+    a, _ = run(estimators.make_filter("sppf", rng=4), *data)
+    b, _ = run(estimators.make_filter("sppf", rng=4), *data)
+    c, _ = run(estimators.make_filter("sppf", rng=5), *data)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
 
