@@ -54,6 +54,19 @@ class _FilterpyBase(abc.ABC):
             )
         return Gaussian(self.model.x_wrap(mean), cov.copy())
 
+    @abc.abstractmethod
+    def _build(self) -> Any:
+        """The filterpy filter object (a work area, rebuilt after unpickling)."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_kf"]  # filterpy objects hold local classes and lambdas
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kf = self._build()
+
     def _out(self, x: NDArray, P: NDArray) -> Gaussian:
         return Gaussian(
             self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float)
@@ -95,15 +108,19 @@ class FilterpyEKF(_FilterpyBase):
 
     def __init__(self, model: StateSpaceModel, dt: float) -> None:
         super().__init__(model, dt)
+        self._kf = self._build()
+
+    def _build(self) -> Any:
         fk = _require_filterpy()
-        fx = model.fx
+        fx, dt, mdl = self.model.fx, self.dt, self.model
 
         class _EKF(fk.ExtendedKalmanFilter):  # type: ignore[name-defined]
             def predict_x(self, u: Any = 0) -> None:
                 self.x = fx(self.x, dt)  # type: ignore[has-type]
 
-        self._kf = _EKF(dim_x=model.dim_x, dim_z=model.dim_z)
-        self._kf.R = model.R
+        kf = _EKF(dim_x=mdl.dim_x, dim_z=mdl.dim_z)
+        kf.R = mdl.R
+        return kf
 
     def predict(self, belief: Gaussian) -> Gaussian:
         """filterpy ``predict`` with ``F = G(x)``, ``Q = Q(x)``."""
@@ -136,23 +153,29 @@ class FilterpyUKF(_FilterpyBase):
         kappa: float = 0.0,
     ) -> None:
         super().__init__(model, dt)
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        self._kf = self._build()
+
+    def _build(self) -> Any:
         fk = _require_filterpy()
+        mdl = self.model
         pts = fk.MerweScaledSigmaPoints(
-            model.dim_x, alpha=alpha, beta=beta, kappa=kappa, subtract=model.x_residual
+            mdl.dim_x, alpha=self.alpha, beta=self.beta, kappa=self.kappa, subtract=mdl.x_residual
         )
-        self._kf = fk.UnscentedKalmanFilter(
-            dim_x=model.dim_x,
-            dim_z=model.dim_z,
-            dt=dt,
-            hx=model.hx,
-            fx=model.fx,
+        kf = fk.UnscentedKalmanFilter(
+            dim_x=mdl.dim_x,
+            dim_z=mdl.dim_z,
+            dt=self.dt,
+            hx=mdl.hx,
+            fx=mdl.fx,
             points=pts,
-            x_mean_fn=model.x_mean,
-            z_mean_fn=model.z_mean,
-            residual_x=model.x_residual,
-            residual_z=model.z_residual,
+            x_mean_fn=mdl.x_mean,
+            z_mean_fn=mdl.z_mean,
+            residual_x=mdl.x_residual,
+            residual_z=mdl.z_residual,
         )
-        self._kf.R = model.R
+        kf.R = mdl.R
+        return kf
 
     def predict(self, belief: Gaussian) -> Gaussian:
         """filterpy ``predict`` with ``Q = Q(x)``."""

@@ -29,6 +29,7 @@ from formation_env.kinematics import wrap_angle
 __all__ = [
     "NOISE_PRESETS",
     "LeaderNoise",
+    "NoiseFactor",
     "StateSpaceModel",
     "leader_model",
     "measurement_jacobian",
@@ -327,6 +328,24 @@ def _wrap_idx(a: NDArray, idx: tuple[int, ...]) -> NDArray:
     return a
 
 
+@dataclasses.dataclass(frozen=True)
+class NoiseFactor:
+    """``L_Q(x, dt) = W(x, dt) diag(σ_a, σ_α)``, a factor of ``Q = W Σp Wᵀ`` (Eq. 4.1).
+
+    A picklable callable (a closure would not be), shape (..., 5, 2).
+
+    Attributes:
+        accel_std: σ of p_v [m/s²].
+        alpha_std: σ of p_ω [rad/s²].
+    """
+
+    accel_std: float
+    alpha_std: float
+
+    def __call__(self, x: NDArray, dt: float) -> NDArray:
+        return noise_map(x, dt) * np.array([self.accel_std, self.alpha_std])  # W Σp^½
+
+
 def leader_model(noise: LeaderNoise | Literal["thesis", "tuned"] = "tuned") -> StateSpaceModel:
     """The leader model of Eqs. 4.1–4.2 as a :class:`StateSpaceModel`.
 
@@ -346,11 +365,7 @@ def leader_model(noise: LeaderNoise | Literal["thesis", "tuned"] = "tuned") -> S
         noise = NOISE_PRESETS[noise]
     if not isinstance(noise, LeaderNoise):
         raise TypeError(f"noise must be a LeaderNoise or a preset name, got {type(noise)!r}")
-    sig_p = np.array([noise.accel_std, noise.alpha_std])
-
-    def q_sqrt(x: NDArray, dt: float) -> NDArray:
-        return noise_map(x, dt) * sig_p  # W Σp^½ (Eq. 4.1)
-
+    q_sqrt = NoiseFactor(noise.accel_std, noise.alpha_std)
     return StateSpaceModel(
         dim_x=5,
         dim_z=3,

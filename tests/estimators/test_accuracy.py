@@ -189,3 +189,34 @@ def test_imm_favours_the_manoeuvre_model_when_the_leader_manoeuvres():
     assert mu[25:30].mean() < 0.4  # quiet leader: mostly the constant-turn-rate mode
     assert mu[32:45].mean() > 0.7  # manoeuvre: the high-noise mode takes over
     assert np.abs(mdl.x_residual(b.mean, truth)[:, 1]).max() < 0.1  # and tracks the new ω
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_filters_and_beliefs_pickle(name):
+    import pickle
+
+    f = estimators.make_filter(name)
+    b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
+    f2, b2 = pickle.loads(pickle.dumps((f, b)))
+    z, fp = np.array([2.2, 0.4, 0.2]), np.zeros(3)
+    if name == "sppf":  # same generator state on both sides
+        np.testing.assert_array_equal(
+            f.update(f.predict(b), z, fp).mean, f2.update(f2.predict(b2), z, fp).mean
+        )
+    else:
+        np.testing.assert_array_equal(
+            f.update(f.predict(b), z, fp).cov, f2.update(f2.predict(b2), z, fp).cov
+        )
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_filterpy_backend_pickles(name):
+    import pickle
+
+    f = estimators.make_filter(name, backend="filterpy")
+    f2 = pickle.loads(pickle.dumps(f))
+    b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
+    z, fp = np.array([2.2, 0.4, 0.2]), np.zeros(3)
+    np.testing.assert_allclose(
+        f.update(f.predict(b), z, fp).mean, f2.update(f2.predict(b), z, fp).mean
+    )

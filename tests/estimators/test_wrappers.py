@@ -70,3 +70,20 @@ def test_vector_wrapper_matches_parallel_wrapper():
             np.testing.assert_allclose(vobs[0], np.stack(list(pobs.values())), rtol=1e-5, atol=1e-5)
     assert vinfo["estimator"]["estimate"].shape == (2, 5, 5)
     assert np.all(np.isfinite(vobs))
+
+
+def test_wrappers_pickle_mid_episode():
+    import pickle
+
+    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wc"))
+    env.reset(seed=0)
+    acts = {a: np.zeros(2, np.float32) for a in env.agents}
+    env.step(acts)
+    clone = pickle.loads(pickle.dumps(env))
+    o1, o2 = env.step(acts)[0], clone.step(acts)[0]
+    assert all(np.array_equal(o1[a], o2[a]) for a in o1)
+    venv = estimators.VectorLeaderStateEstimator(FormationVectorEnv(2, leader="vc_wc"))
+    venv.reset(seed=0)
+    vclone = pickle.loads(pickle.dumps(venv))
+    zero = np.zeros((2, 5, 2), np.float32)
+    np.testing.assert_array_equal(venv.step(zero)[0], vclone.step(zero)[0])
