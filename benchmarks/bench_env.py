@@ -20,6 +20,11 @@ import numpy as np
 
 import formation_env
 
+#: The simulator is measured with scripted leaders: the open map's default profile, the
+#: office's waypoint route. The office's default DES leader plans and steps per world in
+#: Python (controllers/navigation); that is the expert's cost, not the simulator's.
+LEADERS = {"open": "vc_wc", "office": "route"}
+
 
 def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 5) -> float:
     """Env-steps per second of ``step`` (which advances ``per_step`` worlds)."""
@@ -33,7 +38,11 @@ def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 
 
 def single(scenario: str, formation: str, steps: int) -> float:
     env = formation_env.parallel_env(
-        scenario=scenario, formation=formation, n_followers=5, max_cycles=10**6
+        scenario=scenario,
+        formation=formation,
+        n_followers=5,
+        max_cycles=10**6,
+        leader=LEADERS[scenario],
     )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -49,7 +58,9 @@ def single(scenario: str, formation: str, steps: int) -> float:
 
 
 def batched(scenario: str, formation: str, num_envs: int, steps: int) -> float:
-    venv = formation_env.vector_env(num_envs, scenario=scenario, formation=formation, n_followers=5)
+    venv = formation_env.vector_env(
+        num_envs, scenario=scenario, formation=formation, n_followers=5, leader=LEADERS[scenario]
+    )
     venv.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (num_envs, venv.num_agents, 2))
     return rate(lambda: venv.step(acts), steps, num_envs)

@@ -89,7 +89,7 @@ def test_obstacles_map_is_seeded_per_episode():
 
 def test_route_leader_reaches_the_office_goal_and_terminates():
     env = formation_env.parallel_env(
-        scenario="office", formation="column", n_followers=1, max_cycles=2000
+        scenario="office", formation="column", n_followers=1, max_cycles=2000, leader="route"
     )
     env.reset(seed=0)
     follow = {"follower_0": np.zeros(2, np.float32)}
