@@ -37,12 +37,8 @@ def tria(A: NDArray) -> NDArray:
 def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     """Rank-1 update of a lower Cholesky factor: ``S' S'ᵀ = S Sᵀ + weight · x xᵀ``.
 
-    A negative ``weight`` is a downdate. Product form (Gill, Golub, Murray & Saunders
-    1974): with ``p = S⁻¹ x`` and ``β_j = 1 + weight Σ_{i≤j} p_i²``,
-    ``S Sᵀ + w x xᵀ = S (I + w p pᵀ) Sᵀ`` and ``I + w p pᵀ = L Lᵀ`` in closed form,
-    ``L_jj = √(β_j / β_{j−1})``, ``L_ij = w p_i p_j / √(β_j β_{j−1})`` (i > j), so
-    ``S' = S L``: a triangular solve, a cumulative sum and a product, vectorized over
-    the batch with no loop over the dimension.
+    A negative ``weight`` is a downdate. Classic column-by-column Givens form
+    (Golub & Van Loan §6.5.4), vectorized over the batch.
 
     Args:
         S: Lower Cholesky factors, shape (..., n, n), positive diagonal.
@@ -55,19 +51,27 @@ def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     Raises:
         numpy.linalg.LinAlgError: If a downdate would leave the matrix indefinite.
     """
-    S = np.asarray(S, dtype=float)
-    w = np.asarray(weight, dtype=float)[..., None]
+    S = np.array(S, dtype=float, copy=True)
+    w = np.asarray(weight, dtype=float)
+    sign = np.sign(w)
+    x = np.array(x, dtype=float, copy=True) * np.sqrt(np.abs(w))[..., None]
+    x = np.broadcast_to(x, S.shape[:-1]).copy()
+    sign = np.broadcast_to(sign, S.shape[:-2])
     n = S.shape[-1]
-    x = np.broadcast_to(np.asarray(x, dtype=float), S.shape[:-1])
-    p = np.linalg.solve(S, x[..., None])[..., 0]  # S p = x
-    beta = 1.0 + w * np.cumsum(p * p, axis=-1)  # β_1 … β_n
-    if not np.all(beta > 0.0):
+    with np.errstate(divide="ignore", invalid="ignore"):  # failures: checked below
+        for k in range(n):
+            Skk = S[..., k, k]
+            # a failed downdate gives r = 0 here; the final diagonal check reports it
+            r = np.sqrt(np.maximum(Skk**2 + sign * x[..., k] ** 2, 0.0))
+            c = r / Skk
+            s = x[..., k] / Skk
+            S[..., k, k] = r
+            if k + 1 < n:
+                col = (S[..., k + 1 :, k] + (sign * s)[..., None] * x[..., k + 1 :]) / c[..., None]
+                x[..., k + 1 :] = c[..., None] * x[..., k + 1 :] - s[..., None] * col
+                S[..., k + 1 :, k] = col
+    if not np.all(np.diagonal(S, axis1=-2, axis2=-1) > 0.0):
         raise np.linalg.LinAlgError(
             "cholupdate: the downdate would make the matrix not positive definite"
         )
-    beta_prev = np.concatenate([np.ones_like(beta[..., :1]), beta[..., :-1]], axis=-1)
-    col = w * p / np.sqrt(beta * beta_prev)  # (..., n): factor of column j
-    L = np.tril(p[..., :, None] * col[..., None, :], -1)
-    idx = np.arange(n)
-    L[..., idx, idx] = np.sqrt(beta / beta_prev)
-    return S @ L
+    return S
