@@ -31,8 +31,10 @@ class FormationVectorEnv:
     (``infos["done"]`` marks those worlds).
 
     ``infos`` is a dict of arrays with leading shape (B, A): ``pose``, ``velocity``,
-    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``; and (B,):
-    ``goal_reached``, ``done``, ``step``.
+    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``;
+    ``robot_collisions`` (B, R), every robot's, the scripted leader's included; and (B,):
+    ``goal_reached``, ``done``, ``step``. They describe the step's end state, before a
+    finished world is reset.
 
     Args:
         num_envs: B.
@@ -109,6 +111,7 @@ class FormationVectorEnv:
 
     def _infos(self, done: NDArray) -> dict[str, Any]:
         infos: dict[str, Any] = self.sim.truth()
+        infos["robot_collisions"] = self.sim.collisions.copy()  # (B, R), leader first
         infos["goal_reached"] = self.sim.goal_reached.copy()
         infos["done"] = done
         infos["step"] = self.sim.step_count.copy()

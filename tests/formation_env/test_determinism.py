@@ -77,3 +77,16 @@ def test_vector_autoreset_reports_final_obs():
     assert np.all(infos["step"] == 5)
     obs2, *_ = venv.step(zeros)
     assert np.all(venv.sim.step_count == 1)
+
+
+def test_vector_infos_describe_the_ended_episode_before_its_reset():
+    venv = formation_env.vector_env(
+        2, scenario="office", formation="wedge", n_followers=2, leader="agent", max_cycles=300
+    )
+    venv.reset(seed=0)
+    full = np.tile([1.0, 0.0], (2, venv.num_agents, 1))
+    for _ in range(300):  # straight down the hallway into the far wall
+        *_, infos = venv.step(full)
+    assert infos["done"].all()
+    assert infos["robot_collisions"].shape == (2, 3) and infos["robot_collisions"].sum() > 0
+    assert np.all(venv.sim.collisions == 0)  # the new episodes start clean
