@@ -181,7 +181,8 @@ class FormationConfig:
         leader_ids: Leader of each follower for hierarchies (Sec. 2.2.4): 0 is the
             leader robot, k is ``follower_{k-1}``; None: everyone follows the leader.
         leader: A profile name (``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix``,
-            ``random``, ``route``, ``stop``), a registered leader name (see
+            ``random``, ``route``, ``stop``), a registered leader name (``des``: the
+            Chapter 5 planner and DES supervisor; see
             :func:`formation_env.profiles.register_leader`), ``"agent"`` (the leader
             learns as ``leader_0``), a batched callable
             ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
