@@ -14,7 +14,10 @@ from formation_env.kinematics import unicycle_step
 ALL = list(estimators.FILTERS)
 # RMS bounds on vc_wc at the thesis's noise (after 20 s of convergence); the thesis's
 # EKF on v^c ω^c: 9.1e-3 m/s, 5.1e-4 rad/s, d 0.033 m, θ 6.3e-3 rad (SPEC §7).
-BOUNDS = {"v": 0.03, "w": 0.01, "pos": 0.12, "theta": 0.05}
+# Measured here: every Gaussian filter ≈ 0.0033 m/s, 1.8e-3 rad/s, 0.049 m, 0.018 rad;
+# SPPF and IMM (whose manoeuvre mode admits more noise) ≈ 0.009, 5.5e-3, 0.06–0.08, 0.035.
+BOUNDS = {"v": 0.01, "w": 0.004, "pos": 0.07, "theta": 0.03}
+LOOSE = {"v": 0.02, "w": 0.01, "pos": 0.11, "theta": 0.05}  # sppf, imm
 
 
 def _rms(name, truth, fp, z, noise="thesis"):
@@ -32,7 +35,7 @@ def _rms(name, truth, fp, z, noise="thesis"):
 @pytest.mark.parametrize("name", ALL)
 def test_rms_under_bounds_on_vc_wc(vc_wc, name):
     rms = _rms(name, *vc_wc)
-    for key, bound in BOUNDS.items():
+    for key, bound in (LOOSE if name in ("sppf", "imm") else BOUNDS).items():
         assert rms[key] < bound, f"{name}: RMS {key} {rms[key]:.4g} >= {bound}"
     # better than the raw measurement: position from (range, bearing) alone
     truth, fp, z = vc_wc
