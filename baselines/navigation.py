@@ -53,15 +53,22 @@ def _pair_min_distance(pose: NDArray) -> NDArray:
     return d.min(axis=(1, 2))
 
 
-def run_formation(formation: str, seeds: int, n_followers: int, max_steps: int,
-                  progress: Any = None) -> RunResult:
+def run_formation(
+    formation: str, seeds: int, n_followers: int, max_steps: int, progress: Any = None
+) -> RunResult:
     """Run one formation over ``seeds`` worlds; see the module docstring for the metrics."""
     from controllers.navigation.follower import des_expert
     from controllers.planner import clearance, world_walls
     from formation_env.vector import FormationVectorEnv
 
-    env = FormationVectorEnv(seeds, scenario="office", leader="des", formation=formation,
-                             n_followers=n_followers, max_cycles=max_steps)
+    env = FormationVectorEnv(
+        seeds,
+        scenario="office",
+        leader="des",
+        formation=formation,
+        n_followers=n_followers,
+        max_cycles=max_steps,
+    )
     sim = env.sim
     leader = sim.driver.policy
     expert = des_expert(env)
@@ -95,8 +102,10 @@ def run_formation(formation: str, seeds: int, n_followers: int, max_steps: int,
         clr_robot[live] = np.minimum(clr_robot[live], _pair_min_distance(sim.pose)[live] - 2 * r)
         coll[live] = sim.collisions[live]
         err = sim.formation_error()
-        pure = np.array([[expert.des.state[b * N + j] == "O1F2" for j in range(N)]
-                         for b in range(B)]) & live[:, None]
+        pure = (
+            np.array([[expert.des.state[b * N + j] == "O1F2" for j in range(N)] for b in range(B)])
+            & live[:, None]
+        )
         sq += np.where(pure[..., None], err**2, 0.0)
         cnt += pure
         if live[0]:
@@ -117,29 +126,36 @@ def run_formation(formation: str, seeds: int, n_followers: int, max_steps: int,
         minutes = t_end[b] / 60.0
         lt = sum(1 for t in leader.des.log if t.unit == b and t.time <= t_end[b])
         ft = sum(1 for t in expert.des.log if t.unit // N == b and t.time <= t_end[b])
-        res.rows.append({
-            "formation": formation, "seed": b, "goal_reached": bool(reached[b]),
-            "time_s": round(float(t_end[b]), 1),
-            "leader_collisions": int(coll[b, 0]), "follower_collisions": int(coll[b, 1:].sum()),
-            "min_clearance_static_m": round(float(clr_static[b]), 3),
-            "min_clearance_robots_m": round(float(clr_robot[b]), 3),
-            "rms_e_d_m": round(float(rms[b, :, 0].mean()), 4),
-            "rms_e_beta_deg": round(float(np.degrees(rms[b, :, 1]).mean()), 3),
-            "rms_e_theta_deg": round(float(np.degrees(rms[b, :, 2]).mean()), 3),
-            "pure_formation_share": round(float(cnt[b].sum() / max(N * t_end[b] / dt, 1)), 3),
-            "leader_transitions_per_min": round(lt / minutes, 2),
-            "follower_transitions_per_min": round(ft / N / minutes, 2),
-        })
+        res.rows.append(
+            {
+                "formation": formation,
+                "seed": b,
+                "goal_reached": bool(reached[b]),
+                "time_s": round(float(t_end[b]), 1),
+                "leader_collisions": int(coll[b, 0]),
+                "follower_collisions": int(coll[b, 1:].sum()),
+                "min_clearance_static_m": round(float(clr_static[b]), 3),
+                "min_clearance_robots_m": round(float(clr_robot[b]), 3),
+                "rms_e_d_m": round(float(rms[b, :, 0].mean()), 4),
+                "rms_e_beta_deg": round(float(np.degrees(rms[b, :, 1]).mean()), 3),
+                "rms_e_theta_deg": round(float(np.degrees(rms[b, :, 2]).mean()), 3),
+                "pure_formation_share": round(float(cnt[b].sum() / max(N * t_end[b] / dt, 1)), 3),
+                "leader_transitions_per_min": round(lt / minutes, 2),
+                "follower_transitions_per_min": round(ft / N / minutes, 2),
+            }
+        )
     res.path, res.errors = np.array(path), np.array(errs)
     return res
 
 
 def summary_table(results: list[RunResult]) -> str:
     """Markdown table, one row per formation."""
-    head = ("| formation | goal reached | time [s] | leader 0-collision seeds | follower 0-collision "
-            "seeds | follower collisions (mean) | min clearance static [m] | min clearance robots "
-            "[m] | RMS e_d [m] | RMS e_β [°] | RMS e_θ [°] | pure formation share | leader DES "
-            "trans./min | follower DES trans./min |")
+    head = (
+        "| formation | goal reached | time [s] | leader 0-collision seeds | follower 0-collision "
+        "seeds | follower collisions (mean) | min clearance static [m] | min clearance robots "
+        "[m] | RMS e_d [m] | RMS e_β [°] | RMS e_θ [°] | pure formation share | leader DES "
+        "trans./min | follower DES trans./min |"
+    )
     lines = [head, "|" + "---|" * 14]
     for res in results:
         rows = res.rows
@@ -236,15 +252,22 @@ def plot_results(results: list[RunResult], out: pathlib.Path, dt: float) -> list
     return files
 
 
-def make_gif(formation: str, n_followers: int, max_steps: int, path: pathlib.Path,
-             every: int = 4) -> pathlib.Path:
+def make_gif(
+    formation: str, n_followers: int, max_steps: int, path: pathlib.Path, every: int = 4
+) -> pathlib.Path:
     """GIF of seed 0 of one formation (single env, ``render_mode="rgb_array"``)."""
     from controllers import expert_policy
     from formation_env.env import FormationEnv
     from formation_env.render import save_gif
 
-    env = FormationEnv(scenario="office", leader="des", formation=formation,
-                       n_followers=n_followers, max_cycles=max_steps, render_mode="rgb_array")
+    env = FormationEnv(
+        scenario="office",
+        leader="des",
+        formation=formation,
+        n_followers=n_followers,
+        max_cycles=max_steps,
+        render_mode="rgb_array",
+    )
     obs, _ = env.reset(seed=0)
     expert = expert_policy("des", env)
     frames = [env.render()]
@@ -287,12 +310,14 @@ def main(argv: list[str] | None = None) -> int:
     table = summary_table(results)
     files = plot_results(results, args.out, 0.1)
     if not args.no_gif:
-        files.append(make_gif(args.formations[0], args.n_followers, args.max_steps,
-                              args.out / "nav_run.gif"))
+        files.append(
+            make_gif(args.formations[0], args.n_followers, args.max_steps, args.out / "nav_run.gif")
+        )
     elapsed = time.time() - start
-    text = (f"# Chapter 5 navigation (office, {args.seeds} seeds, {args.n_followers} followers)\n\n"
-            f"{table}\n\nRuntime: {elapsed:.0f} s. Figures: "
-            + ", ".join(str(f) for f in files) + "\n")
+    text = (
+        f"# Chapter 5 navigation (office, {args.seeds} seeds, {args.n_followers} followers)\n\n"
+        f"{table}\n\nRuntime: {elapsed:.0f} s. Figures: " + ", ".join(str(f) for f in files) + "\n"
+    )
     (args.out / "navigation.md").write_text(text)
     print(text)
     return 0

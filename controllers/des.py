@@ -76,7 +76,9 @@ class Automaton:
             raise ValueError(f"Automaton {self.name!r}: initial state {self.initial!r} unknown")
         extra = set(self.controllable) - set(self.events)
         if extra:
-            raise ValueError(f"Automaton {self.name!r}: controllable events {sorted(extra)} unknown")
+            raise ValueError(
+                f"Automaton {self.name!r}: controllable events {sorted(extra)} unknown"
+            )
         for (q, e), q2 in self.transitions.items():
             if q not in self.states or q2 not in self.states or e not in self.events:
                 raise ValueError(
@@ -193,8 +195,14 @@ def _table(events: tuple[str, ...], rows: Mapping[str, str]) -> dict[str, dict[s
 #: Table 5.1, Σ_c = (α2, α3, β4, β5): 1 enable, 0 disable, x don't care.
 LEADER_TABLE = _table(
     ("alpha2", "alpha3", "beta4", "beta5"),
-    {"O1G1": "xxxx", "O1G2": "xxxx", "O2G1": "0x1x", "O2G2": "x01x", "O3G1": "0xx1",
-     "O3G2": "x1x1"},
+    {
+        "O1G1": "xxxx",
+        "O1G2": "xxxx",
+        "O2G1": "0x1x",
+        "O2G2": "x01x",
+        "O3G1": "0xx1",
+        "O3G2": "x1x1",
+    },
 )
 #: Table 5.2, Σ_c = (γ3, β4, β5).
 FOLLOWER_TABLE = _table(
@@ -343,12 +351,14 @@ class SupervisedDES:
         """The controllable move events enabled now (the self-loops the state may take)."""
         q = self.state[unit]
         return frozenset(
-            e for e in self.plant.controllable
+            e
+            for e in self.plant.controllable
             if self.plant.step(q, e) == q and self.supervisor.allows(q, e)
         )
 
-    def shield(self, unit: int, policy_action: ArrayLike, expert_action: ArrayLike,
-               enabled: bool = True) -> NDArray:
+    def shield(
+        self, unit: int, policy_action: ArrayLike, expert_action: ArrayLike, enabled: bool = True
+    ) -> NDArray:
         """Safety shield: the expert's action in obstacle/wall states, else the policy's.
 
         Args:

@@ -23,9 +23,13 @@ A start or goal closer than ``clearance`` to an obstacle, or no connection, rais
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from formation_env.world import WorldMap
 
 __all__ = ["PlannerConfig", "VoronoiPlanner", "clearance", "plan_path"]
 
@@ -184,9 +188,10 @@ class VoronoiPlanner:
 
         s = np.asarray(start, dtype=float)[:2]
         g = np.asarray(goal, dtype=float)[:2]
-        if self._segment_clear(s, g) and float(
-            clearance(s[None], self.segments, self.circles)[0]
-        ) >= self.config.clearance:
+        if (
+            self._segment_clear(s, g)
+            and float(clearance(s[None], self.segments, self.circles)[0]) >= self.config.clearance
+        ):
             return g[None].copy()
         s_links, g_links = self._connect(s, "start"), self._connect(g, "goal")
         if not s_links or not g_links:
@@ -229,9 +234,9 @@ class VoronoiPlanner:
         return np.array(out)
 
 
-def world_walls(world: object) -> NDArray:
+def world_walls(world: WorldMap) -> NDArray:
     """A world's wall segments plus its bounds as four walls, shape (S', 4) [m]."""
-    seg = np.asarray(getattr(world, "segments"), dtype=float).reshape(-1, 4)
+    seg = np.asarray(world.segments, dtype=float).reshape(-1, 4)
     bounds = getattr(world, "bounds", None)
     if bounds is None:
         return seg
@@ -241,7 +246,7 @@ def world_walls(world: object) -> NDArray:
 
 
 def plan_path(
-    world: object,
+    world: WorldMap,
     start: ArrayLike,
     goal: ArrayLike,
     circles: ArrayLike | None = None,
@@ -262,5 +267,5 @@ def plan_path(
     Raises:
         ValueError: no path exists with the configured clearance.
     """
-    circ = getattr(world, "circles") if circles is None else circles
+    circ = world.circles if circles is None else circles
     return VoronoiPlanner(world_walls(world), circ, config).plan(start, goal)

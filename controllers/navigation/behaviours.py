@@ -108,8 +108,11 @@ def cluster_target(
 def bearing_from(centre: ArrayLike, heading: ArrayLike, point: ArrayLike) -> NDArray:
     """β of a point seen from a virtual leader: ``−θ_l + π + atan2(y_l − y, x_l − x)`` (SPEC §3)."""
     c, p = np.asarray(centre, float), np.asarray(point, float)
-    return wrap_angle(-np.asarray(heading, float) + np.pi
-                      + np.arctan2(c[..., 1] - p[..., 1], c[..., 0] - p[..., 0]))
+    return wrap_angle(
+        -np.asarray(heading, float)
+        + np.pi
+        + np.arctan2(c[..., 1] - p[..., 1], c[..., 0] - p[..., 0])
+    )
 
 
 def orbit_command(

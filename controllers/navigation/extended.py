@@ -169,7 +169,12 @@ def wall_static_model(
 
 
 def _pair_second_order(
-    d: NDArray, beta: NDArray, gamma: NDArray, xi: NDArray, v_i: NDArray, w_i: NDArray,
+    d: NDArray,
+    beta: NDArray,
+    gamma: NDArray,
+    xi: NDArray,
+    v_i: NDArray,
+    w_i: NDArray,
     alpha_i: NDArray,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
     """Rows of (d̈, β̈) of one pair: G rows for (a3, ω3), coefficients of (a_i, ω_i), P, ż."""
@@ -181,14 +186,21 @@ def _pair_second_order(
     f_d = np.stack(np.broadcast_arrays(-cb, -xi * sg), -1)  # coefficients of (a_i, ω_i)
     f_b = np.stack(np.broadcast_arrays(sb / d, -xi * cg / d), -1)
     p_d = v_i * b_dot * sb - xi * b_dot * sg  # P, Eq. (5.9)
-    p_b = ((v_i * b_dot * cb - xi * b_dot * cg) / d + (xi * sg - v_i * sb) * d_dot / d**2
-           - alpha_i)  # L, Eq. (5.11), derived
+    p_b = (
+        (v_i * b_dot * cb - xi * b_dot * cg) / d + (xi * sg - v_i * sb) * d_dot / d**2 - alpha_i
+    )  # L, Eq. (5.11), derived
     return g_d, g_b, f_d, f_b, np.stack([p_d, p_b], -1), np.stack([d_dot, b_dot], -1)
 
 
 def obstacle_dynamic_model(
-    p1: ArrayLike, u1: ArrayLike, acc1: ArrayLike, p2: ArrayLike, u2: ArrayLike,
-    acc2: ArrayLike, p3: ArrayLike, xi: ArrayLike,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    acc1: ArrayLike,
+    p2: ArrayLike,
+    u2: ArrayLike,
+    acc2: ArrayLike,
+    p3: ArrayLike,
+    xi: ArrayLike,
 ) -> tuple[NDArray, NDArray, NDArray, ThreeRobot]:
     """``z̈ = G3 [a3, ω3] + drift`` and ż of Eq. 5.9 for ``z = [d13, d23]`` at the origin.
 
@@ -217,8 +229,13 @@ def obstacle_dynamic_model(
 
 
 def wall_dynamic_model(
-    p1: ArrayLike, u1: ArrayLike, acc1: ArrayLike, p2: ArrayLike, v2: ArrayLike,
-    p3: ArrayLike, xi: ArrayLike,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    acc1: ArrayLike,
+    p2: ArrayLike,
+    v2: ArrayLike,
+    p3: ArrayLike,
+    xi: ArrayLike,
 ) -> tuple[NDArray, NDArray, NDArray, ThreeRobot]:
     """``z̈ = G4 [a3, ω3, a2] + drift`` and ż of Eq. 5.11, ``z = [d13, d23, β23]``.
 
@@ -290,8 +307,13 @@ def _errors(z_d: NDArray, z: NDArray, angle_rows: tuple[int, ...]) -> NDArray:
 
 
 def obstacle_static_command(
-    p1: ArrayLike, u1: ArrayLike, p2: ArrayLike, u2: ArrayLike, p3: ArrayLike,
-    z_d: ArrayLike, gains: ExtendedGains,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    p2: ArrayLike,
+    u2: ArrayLike,
+    p3: ArrayLike,
+    z_d: ArrayLike,
+    gains: ExtendedGains,
 ) -> tuple[NDArray, NDArray]:
     """Obstacle avoidance with formation, static FL (Eq. 5.6): ``(v3, ω3)``.
 
@@ -307,7 +329,11 @@ def obstacle_static_command(
 
 
 def wall_static_command(
-    p1: ArrayLike, u1: ArrayLike, p2: ArrayLike, p3: ArrayLike, z_d: ArrayLike,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    p2: ArrayLike,
+    p3: ArrayLike,
+    z_d: ArrayLike,
     gains: ExtendedGains,
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Wall following with formation, static FL (Eq. 5.8): ``(v3, ω3, v2)``.
@@ -324,8 +350,16 @@ def wall_static_command(
 
 
 def obstacle_dynamic_command(
-    p1: ArrayLike, u1: ArrayLike, acc1: ArrayLike, p2: ArrayLike, u2: ArrayLike,
-    acc2: ArrayLike, p3: ArrayLike, xi: ArrayLike, z_d: ArrayLike, gains: ExtendedGains,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    acc1: ArrayLike,
+    p2: ArrayLike,
+    u2: ArrayLike,
+    acc2: ArrayLike,
+    p3: ArrayLike,
+    xi: ArrayLike,
+    z_d: ArrayLike,
+    gains: ExtendedGains,
 ) -> tuple[NDArray, NDArray]:
     """Obstacle avoidance with formation, dynamic FL (Eq. 5.10): ``(a3, ω3)``.
 
@@ -340,8 +374,15 @@ def obstacle_dynamic_command(
 
 
 def wall_dynamic_command(
-    p1: ArrayLike, u1: ArrayLike, acc1: ArrayLike, p2: ArrayLike, v2: ArrayLike,
-    p3: ArrayLike, xi: ArrayLike, z_d: ArrayLike, gains: ExtendedGains,
+    p1: ArrayLike,
+    u1: ArrayLike,
+    acc1: ArrayLike,
+    p2: ArrayLike,
+    v2: ArrayLike,
+    p3: ArrayLike,
+    xi: ArrayLike,
+    z_d: ArrayLike,
+    gains: ExtendedGains,
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Wall following with formation, dynamic FL (Eq. 5.12): ``(a3, ω3, a2)``.
 

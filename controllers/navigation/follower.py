@@ -56,7 +56,9 @@ __all__ = ["DESFollowerExpert", "FollowerConfig", "ShieldedPolicy", "des_expert"
 
 
 def _follower_perception() -> PerceptionConfig:
-    return PerceptionConfig(obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.6)
+    return PerceptionConfig(
+        obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.6
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,14 +91,21 @@ class FollowerConfig:
     perception: PerceptionConfig = field(default_factory=_follower_perception)
 
     def __post_init__(self) -> None:
-        for name in ("obstacle_clearance", "d_wall", "wall_speed", "leader_margin",
-                     "stop_distance", "brake_gain"):
+        for name in (
+            "obstacle_clearance",
+            "d_wall",
+            "wall_speed",
+            "leader_margin",
+            "stop_distance",
+            "brake_gain",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
         if not 0.0 <= self.velocity_smoothing < 1.0:
             raise ValueError(
-                f"FollowerConfig.velocity_smoothing must be in [0, 1), got {self.velocity_smoothing!r}"
+                "FollowerConfig.velocity_smoothing must be in [0, 1), "
+                f"got {self.velocity_smoothing!r}"
             )
 
 
@@ -130,7 +139,8 @@ class DESFollowerExpert:
         self.walls = world_walls(sim.world)
         self.max_range = env.config.sonar.max_range
         self.config = cfg = dataclasses.replace(
-            cfg, perception=dataclasses.replace(cfg.perception, max_range=self.max_range))
+            cfg, perception=dataclasses.replace(cfg.perception, max_range=self.max_range)
+        )
         plant, sup = follower_des()
         self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, self.B * self.N)
         n = self.B * self.N
@@ -170,10 +180,12 @@ class DESFollowerExpert:
         obs = np.asarray(obs, dtype=float)
         B = obs.shape[0]
         if done is not None and np.any(done):
-            for b in np.flatnonzero(done):
-                self.reset(np.arange(b * self.N, (b + 1) * self.N))
+            for world in np.flatnonzero(done):
+                self.reset(np.arange(world * self.N, (world + 1) * self.N))
             if self.inner.tracker.seen is not None:
-                mask = np.broadcast_to(np.asarray(done, bool)[:, None], self.inner.tracker.seen.shape)
+                mask = np.broadcast_to(
+                    np.asarray(done, bool)[:, None], self.inner.tracker.seen.shape
+                )
                 self.inner.tracker.reset(mask)
         rows = obs[:, self.rows]  # (B, N, D)
         ps = self.inner.pair_state(rows)
@@ -188,9 +200,18 @@ class DESFollowerExpert:
         now = self.steps * self.dt
         for b in range(B):  # per-follower DES logic
             for k in range(self.N):
-                u = b * self.N + k
-                out = self._step(u, own[b, k], sonar[b, k], pts[b, k], valid[b, k],
-                                 bool(visible[b, k]), ps, (b, k), now)
+                u = int(b * self.N + k)
+                out = self._step(
+                    u,
+                    own[b, k],
+                    sonar[b, k],
+                    pts[b, k],
+                    valid[b, k],
+                    bool(visible[b, k]),
+                    ps,
+                    (b, k),
+                    now,
+                )
                 if out is not None:
                     v[b, k], w[b, k] = out
         self.steps += 1
@@ -211,9 +232,18 @@ class DESFollowerExpert:
         return [self.des.state[world * self.N + k] for k in range(self.N)]
 
     # ------------------------------------------------------------------ one follower
-    def _step(self, u: int, pose: NDArray, ranges: NDArray, pts: NDArray, valid: NDArray,
-              visible: bool, ps: Any, idx: tuple[int, int], now: float
-              ) -> tuple[float, float] | None:
+    def _step(
+        self,
+        u: int,
+        pose: NDArray,
+        ranges: NDArray,
+        pts: NDArray,
+        valid: NDArray,
+        visible: bool,
+        ps: Any,
+        idx: tuple[int, int],
+        now: float,
+    ) -> tuple[float, float] | None:
         cfg, pc = self.config, self.config.perception
         b, k = idx
         lp, lv = ps.leader_pose[b, k], ps.leader_vel[b, k]
@@ -227,21 +257,42 @@ class DESFollowerExpert:
             events.append("gamma2")
         circ = self.sim.circles[b]
         thr = pc.obstacle_range + (pc.release_margin if q.startswith("O3") else 0.0)
-        ob = perceive_obstacle(pose, pts, valid, ranges, pc, thr, segments=self.walls,
-                               circles=circ, robot_radius=self.robot.radius)
+        ob = perceive_obstacle(
+            pose,
+            pts,
+            valid,
+            ranges,
+            pc,
+            thr,
+            segments=self.walls,
+            circles=circ,
+            robot_radius=self.robot.radius,
+        )
         if ob is not None and np.linalg.norm(ob.centre - lp[:2]) < cfg.leader_margin + ob.radius:
             ob = None  # the leader itself: formation control keeps that distance
-        wall = perceive_wall(pose, pts, valid, ranges, pc,
-                             pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
-                             segments=self.walls)
+        wall = perceive_wall(
+            pose,
+            pts,
+            valid,
+            ranges,
+            pc,
+            pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
+            segments=self.walls,
+        )
         if ob is not None and wall is not None:
             n = np.array([-wall.direction[1], wall.direction[0]])
-            if abs((ob.centre - wall.point) @ n) < 0.25 + (ob.radius if ob.kind == "circle" else 0.0):
+            if abs((ob.centre - wall.point) @ n) < 0.25 + (
+                ob.radius if ob.kind == "circle" else 0.0
+            ):
                 ob = None  # an echo of the wall alongside, not an obstacle
         if ob is not None:
             prev = self.obstacle[u]
             # only a robot's echo moves as a body: a fitted centre drifts with the viewpoint
-            if ob.kind == "robot" and prev is not None and np.linalg.norm(prev[0] - ob.centre) < 0.3:
+            if (
+                ob.kind == "robot"
+                and prev is not None
+                and np.linalg.norm(prev[0] - ob.centre) < 0.3
+            ):
                 a = cfg.velocity_smoothing
                 self.obs_vel[u] = a * self.obs_vel[u] + (1 - a) * (ob.centre - prev[0]) / self.dt
             else:
@@ -284,13 +335,14 @@ class DESFollowerExpert:
                 point = point + max(min(cfg.wall_speed * self.dt, along + 0.3), 0.0) * direction
                 self.wall[u] = (point, direction, side)
                 target = wall_target(point, direction, side, cfg.d_wall)
-                vv, ww = point_control(pose, target, cfg.wall_speed * direction, 0.6,
-                                       cfg.gains.offset, cfg.wall_speed)
+                vv, ww = point_control(
+                    pose, target, cfg.wall_speed * direction, 0.6, cfg.gains.offset, cfg.wall_speed
+                )
                 return float(vv), float(ww)
             p2 = np.array([point[0], point[1], np.arctan2(direction[1], direction[0])])
             z_d = [slot[0], cfg.d_wall, -side * np.pi / 2]
-            v3, w3, v2 = wall_static_command(lp, lv, p2, pose, z_d, cfg.gains)
-            v2 = float(np.clip(v2, -self.robot.v_max, self.robot.v_max))
+            v3, w3, v2_cmd = wall_static_command(lp, lv, p2, pose, z_d, cfg.gains)
+            v2 = float(np.clip(v2_cmd, -self.robot.v_max, self.robot.v_max))
             self.wall[u] = (point + v2 * self.dt * direction, direction, side)  # slide, ω2 = 0
             return float(v3), float(w3)
         if beh == "reactive_avoidance":
@@ -323,7 +375,9 @@ class ShieldedPolicy:
         for u, _ in enumerate(self.expert.des.state[: obs.shape[0] * N]):
             b, k = divmod(u, N)
             row = self.expert.rows[k]
-            act[b, row] = self.expert.des.shield(u, act[b, row], expert_act[b, row]).astype(np.float32)
+            act[b, row] = self.expert.des.shield(u, act[b, row], expert_act[b, row]).astype(
+                np.float32
+            )
         return act
 
 

@@ -185,8 +185,9 @@ class DESLeader:
         circles = self.sim.circles[b]
         key = (circles.round(6).tobytes(), np.concatenate([start, goal]).round(3).tobytes())
         if key not in self._plans:
-            self._plans[key] = plan_path(self.sim.world, start, goal,
-                                         circles=circles, config=self.config.planner)
+            self._plans[key] = plan_path(
+                self.sim.world, start, goal, circles=circles, config=self.config.planner
+            )
         return self._plans[key]
 
     def reset(self, ids: NDArray) -> None:
@@ -210,7 +211,9 @@ class DESLeader:
         """Commands of every world's leader, shape (B,) each [m/s, rad/s]."""
         v = np.zeros(self.B)
         w = np.zeros(self.B)
-        pts, valid = sonar_hits(state[:, :3], self.sim.sonar[:, 0], self.config.perception.max_range)
+        pts, valid = sonar_hits(
+            state[:, :3], self.sim.sonar[:, 0], self.config.perception.max_range
+        )
         for b in range(self.B):  # per-world DES logic (a few dict look-ups and 2-vectors)
             v[b], w[b] = self._step(b, state[b], pts[b], valid[b], self.sim.sonar[b, 0])
         return v, w
@@ -232,13 +235,17 @@ class DESLeader:
             side = 1 if beta >= 0 else -1
         return _Avoid(ob.centre.copy(), ob.radius, float(alpha), side * float(beta_abs), 0)
 
-    def _step(self, b: int, st: NDArray, pts: NDArray, valid: NDArray, ranges: NDArray
-              ) -> tuple[float, float]:
+    def _step(
+        self, b: int, st: NDArray, pts: NDArray, valid: NDArray, ranges: NDArray
+    ) -> tuple[float, float]:
         cfg, pc = self.config, self.config.perception
         pose = st[:3]
         now = float(self.sim.step_count[b]) * self.dt
         wps = self.waypoints[b]
-        while self.index[b] < len(wps) - 1 and np.linalg.norm(wps[self.index[b]] - pose[:2]) < cfg.switch_radius:
+        while (
+            self.index[b] < len(wps) - 1
+            and np.linalg.norm(wps[self.index[b]] - pose[:2]) < cfg.switch_radius
+        ):
             self.index[b] += 1  # Sec. 5.2: next sub-goal within the turning radius
         wp = wps[self.index[b]]
         goal = wps[-1]
@@ -251,29 +258,48 @@ class DESLeader:
         circ, segs = self.sim.circles[b], self.walls
         hold = q.startswith("O3")
         thr = pc.obstacle_range + (pc.release_margin if hold else 0.0)
-        ob = perceive_obstacle(pose, pts, valid, ranges, pc, thr, segments=segs, circles=circ,
-                               robot_radius=cfg.robot_radius)
+        ob = perceive_obstacle(
+            pose,
+            pts,
+            valid,
+            ranges,
+            pc,
+            thr,
+            segments=segs,
+            circles=circ,
+            robot_radius=cfg.robot_radius,
+        )
         av = self.avoid[b]
         if q.startswith("O3") and av is not None:
             if ob is not None and np.linalg.norm(ob.centre - av.centre) < 0.6:
                 av.centre = 0.8 * av.centre + 0.2 * ob.centre  # refine the estimate
                 av.radius = max(av.radius, ob.radius) if ob.kind != "contact" else av.radius
-            elif ob is not None and self._blocking(ob, pose, wp) and ob.kind != "contact" and not av.cluster:
+            elif (
+                ob is not None
+                and self._blocking(ob, pose, wp)
+                and ob.kind != "contact"
+                and not av.cluster
+            ):
                 # a second obstacle of a cluster (Eq. 5.3-5.4): go round it to P2, same way
                 theta_h, beta_d = cluster_target(av.centre, ob.centre, wp)
                 beta_now = float(bearing_from(av.centre, av.heading, pose[:2]))
                 travel = 1 if wrap(av.beta_d - beta_now) >= 0 else -1
-                self.avoid[b] = av = _Avoid(ob.centre.copy(), ob.radius, float(theta_h),
-                                            float(beta_d), travel, cluster=True)
+                self.avoid[b] = av = _Avoid(
+                    ob.centre.copy(), ob.radius, float(theta_h), float(beta_d), travel, cluster=True
+                )
             clear = ob is None or not self._blocking(
-                Obstacle(av.centre, av.radius, "circle"), pose, wp)
-            alpha, _, beta_abs = single_obstacle_target(av.centre, av.radius, wp, cfg.turning_radius)
+                Obstacle(av.centre, av.radius, "circle"), pose, wp
+            )
+            alpha, _, beta_abs = single_obstacle_target(
+                av.centre, av.radius, wp, cfg.turning_radius
+            )
             if av.cluster:
                 beta_now = float(bearing_from(av.centre, av.heading, pose[:2]))
                 if abs(wrap(av.beta_d - beta_now)) < cfg.beta_tol or clear:  # at P2: Eq. 5.1-5.2
                     side = -av.direction if abs(beta_now) > np.pi / 2 else av.direction
-                    self.avoid[b] = av = _Avoid(av.centre, av.radius, float(alpha),
-                                                float(np.sign(side) * beta_abs), 0)
+                    self.avoid[b] = av = _Avoid(
+                        av.centre, av.radius, float(alpha), float(np.sign(side) * beta_abs), 0
+                    )
             else:
                 av.heading = float(alpha)
                 av.beta_d = float(np.sign(av.beta_d or 1.0) * beta_abs)
@@ -285,15 +311,22 @@ class DESLeader:
             events.append("beta1")
             self.avoid[b] = self._start_avoid(b, ob, pose, wp)
         else:
-            wall = perceive_wall(pose, pts, valid, ranges, pc,
-                                 pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
-                                 segments=segs)
+            wall = perceive_wall(
+                pose,
+                pts,
+                valid,
+                ranges,
+                pc,
+                pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
+                segments=segs,
+            )
             blocked = wall is not None and self._wall_blocks(wall, pose, wp)
             if q.startswith("O1") and blocked:
                 assert wall is not None
                 events.append("beta2")
-                self.wall[b] = _WallMem(wall.point.copy(), self._wall_heading(wall, pose, wp),
-                                        wall.side)
+                self.wall[b] = _WallMem(
+                    wall.point.copy(), self._wall_heading(wall, pose, wp), wall.side
+                )
             elif q.startswith("O2") and not blocked:
                 events.append("beta3")
         for e in events:
@@ -326,8 +359,16 @@ class DESLeader:
         d = wall.direction
         return d if (wp - pose[:2]) @ d >= 0 else -d
 
-    def _behave(self, b: int, beh: str, pose: NDArray, wp: NDArray, pts: NDArray,
-                valid: NDArray, ranges: NDArray) -> tuple[float, float]:
+    def _behave(
+        self,
+        b: int,
+        beh: str,
+        pose: NDArray,
+        wp: NDArray,
+        pts: NDArray,
+        valid: NDArray,
+        ranges: NDArray,
+    ) -> tuple[float, float]:
         cfg = self.config
         o = cfg.offset
         if beh == "goal_navigation":
@@ -337,8 +378,18 @@ class DESLeader:
             av = self.avoid[b]
             assert av is not None
             d_max = av.radius + cfg.turning_radius
-            v, w, _ = orbit_command(pose, av.centre, av.heading, d_max, av.beta_d, av.direction,
-                                    k1=cfg.k_orbit, k2=cfg.k_orbit, o=o, v_cap=cfg.cruise)
+            v, w, _ = orbit_command(
+                pose,
+                av.centre,
+                av.heading,
+                d_max,
+                av.beta_d,
+                av.direction,
+                k1=cfg.k_orbit,
+                k2=cfg.k_orbit,
+                o=o,
+                v_cap=cfg.cruise,
+            )
             return float(v), float(w)
         if beh == "wall_following" and self.wall[b] is not None:
             wm = self.wall[b]
@@ -348,8 +399,9 @@ class DESLeader:
             lead = float(np.clip(along + 0.3, -0.2, 0.6))
             wm.point = wm.point + min(cfg.wall_speed * self.dt, max(lead, 0.0)) * wm.direction
             target = wall_target(wm.point, wm.direction, wm.side, cfg.d_wall)
-            v, w = point_control(pose, target, cfg.wall_speed * wm.direction, cfg.k_goal, o,
-                                 cfg.cruise)
+            v, w = point_control(
+                pose, target, cfg.wall_speed * wm.direction, cfg.k_goal, o, cfg.cruise
+            )
             return float(v), float(w)
         if beh == "reactive_avoidance":
             front = ranges[2:6].min()
@@ -365,5 +417,5 @@ def wrap(a: float) -> float:
 
 
 def make_des_leader(sim: Any) -> DESLeader:
-    """Leader-plugin factory: ``register_leader("des", "controllers.navigation.leader:make_des_leader")``."""
+    """Leader-plugin factory, registered as ``"des"`` in :mod:`formation_env.profiles`."""
     return DESLeader(sim)

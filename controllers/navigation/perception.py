@@ -11,8 +11,9 @@ with mount m_i and heading h_i. From the hits:
   else a circle of ``default_radius`` behind the echo along the ray. Where the ray meets
   the surface along its normal, that circle contains every smaller one tangent there, so
   an over-estimated radius is the safe side; an oblique echo shifts the centre sideways
-  (by up to ~0.3 m in the tests), which the avoidance margin must absorb. ``geometry="map"`` (ablation) snaps the echo
-  to the map: the circle it lies on, a wall's contact point, or else another robot.
+  (by up to ~0.3 m in the tests), which the avoidance margin must absorb.
+  ``geometry="map"`` (ablation) snaps the echo to the map: the circle it lies on, a
+  wall's contact point, or else another robot.
 * **wall** (at a side): the two 90° sonars of that side and the 50° one, fitted with a
   line (PCA); a wall when the fit's residual is below ``line_tol``. With
   ``geometry="map"`` the nearest wall segment on that side.
@@ -82,8 +83,17 @@ class PerceptionConfig:
     geometry: str = "sonar"
 
     def __post_init__(self) -> None:
-        for name in ("obstacle_range", "wall_range", "ahead_angle", "cluster_gap",
-                     "default_radius", "max_radius", "line_tol", "parallel_tol", "max_range"):
+        for name in (
+            "obstacle_range",
+            "wall_range",
+            "ahead_angle",
+            "cluster_gap",
+            "default_radius",
+            "max_radius",
+            "line_tol",
+            "parallel_tol",
+            "max_range",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"PerceptionConfig.{name} must be finite and > 0, got {value!r}")
@@ -92,7 +102,9 @@ class PerceptionConfig:
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"PerceptionConfig.{name} must be finite and >= 0, got {value!r}")
         if self.geometry not in GEOMETRY:
-            raise ValueError(f"PerceptionConfig.geometry must be one of {GEOMETRY}, got {self.geometry!r}")
+            raise ValueError(
+                f"PerceptionConfig.geometry must be one of {GEOMETRY}, got {self.geometry!r}"
+            )
 
 
 class Obstacle(NamedTuple):
@@ -215,7 +227,12 @@ def perceive_obstacle(
             dc = np.abs(np.linalg.norm(circles[:, :2] - hit, axis=1) - circles[:, 2])
             j = int(np.argmin(dc))
             if dc[j] < 0.15:
-                best, kind, centre, radius = dc[j], "circle", circles[j, :2].copy(), float(circles[j, 2])
+                best, kind, centre, radius = (
+                    dc[j],
+                    "circle",
+                    circles[j, :2].copy(),
+                    float(circles[j, 2]),
+                )
         if segments is not None and len(segments):
             ds, foot = _nearest_on_segments(hit, segments)
             j = int(np.argmin(ds))
@@ -270,13 +287,13 @@ def perceive_wall(
             continue  # a wall alongside: both 90° sonars of the side echo at similar ranges
         if cfg.geometry == "map" and segments is not None and len(segments):
             q = pts[g[1]]
-            ds, foot = _nearest_on_segments(q, segments)
+            ds, _foot = _nearest_on_segments(q, segments)
             j = int(np.argmin(ds))
             if ds[j] > 0.15:
                 continue
             e = segments[j, 2:] - segments[j, :2]
             direction = e / max(np.linalg.norm(e), 1e-12)
-            d_c, foot_c = _nearest_on_segments(pose[:2], segments[j:j + 1])
+            d_c, foot_c = _nearest_on_segments(pose[:2], segments[j : j + 1])
             point, dist = foot_c[0], float(d_c[0])
         else:
             use = [i for i in g if valid[i] and ranges[i] < threshold + 0.5]

@@ -11,8 +11,9 @@ from formation_env.vector import FormationVectorEnv
 
 
 def test_lone_leader_reaches_office_goal_without_collision():
-    env = FormationVectorEnv(3, scenario="office", leader="des", formation=[[1.0, np.pi]],
-                             max_cycles=900)
+    env = FormationVectorEnv(
+        3, scenario="office", leader="des", formation=[[1.0, np.pi]], max_cycles=900
+    )
     env.reset(seed=0)
     sim = env.sim
     walls = world_walls(sim.world)
@@ -32,12 +33,22 @@ def test_lone_leader_reaches_office_goal_without_collision():
     assert clr > 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="O2F2 holds 0.68-0.79 m against d_wall = 0.6 m: "
-                   "the Eq. 5.8 loop settles 0.1-0.2 m off; not yet diagnosed")
+@pytest.mark.xfail(
+    strict=True,
+    reason="O2F2 holds 0.68-0.79 m against d_wall = 0.6 m: "
+    "the Eq. 5.8 loop settles 0.1-0.2 m off; not yet diagnosed",
+)
 def test_follower_holds_wall_distance_along_corridor():
     """A follower abeam of the leader beside the wall: the singular case of Eq. 5.7."""
-    env = FormationVectorEnv(1, scenario="corridor", leader="vc_wc", formation=[[1.6, np.pi / 2]],
-                             max_cycles=400, motion_noise=False, sensor_noise=False)
+    env = FormationVectorEnv(
+        1,
+        scenario="corridor",
+        leader="vc_wc",
+        formation=[[1.6, np.pi / 2]],
+        max_cycles=400,
+        motion_noise=False,
+        sensor_noise=False,
+    )
     import dataclasses
 
     leader = lambda state, t: (np.full(len(t), 0.25), np.zeros(len(t)))  # noqa: E731
@@ -59,8 +70,9 @@ def test_follower_holds_wall_distance_along_corridor():
 
 def test_obstacle_avoidance_keeps_its_clearance():
     """Followers meeting the office furniture in the des expert stay clear of it."""
-    env = FormationVectorEnv(2, scenario="office", leader="des", formation="wedge",
-                             n_followers=2, max_cycles=700)
+    env = FormationVectorEnv(
+        2, scenario="office", leader="des", formation="wedge", n_followers=2, max_cycles=700
+    )
     obs, _ = env.reset(seed=3)
     ex = expert_policy("des", env)
     sim = env.sim
@@ -72,7 +84,9 @@ def test_obstacle_avoidance_keeps_its_clearance():
                 seen += 1
                 b, k = divmod(u, ex.N)
                 p = sim.pose[b, k + 1, :2]
-                gap = np.min(np.linalg.norm(sim.circles[b, :, :2] - p, axis=1) - sim.circles[b, :, 2])
+                gap = np.min(
+                    np.linalg.norm(sim.circles[b, :, :2] - p, axis=1) - sim.circles[b, :, 2]
+                )
                 min_gap = min(min_gap, gap - sim.config.robot.radius)
     assert seen > 0
     assert min_gap > 0.05

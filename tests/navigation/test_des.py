@@ -11,10 +11,10 @@ from controllers.des import (
     LEADER_TABLE,
     SupervisedDES,
     follower_des,
+    goal_automaton,
     leader_des,
     obstacle_automaton,
     parallel,
-    goal_automaton,
 )
 
 
@@ -52,12 +52,28 @@ def test_supervisor_enables_exactly_the_table(which):
     plant, sup = leader_des() if which == "leader" else follower_des()
     table = LEADER_TABLE if which == "leader" else FOLLOWER_TABLE
     spec = {
-        "leader": {"O1G1": "xxxx", "O1G2": "xxxx", "O2G1": "0x1x", "O2G2": "x01x",
-                   "O3G1": "0xx1", "O3G2": "x1x1"},
-        "follower": {"O1F1": "xxx", "O1F2": "1xx", "O2F1": "x1x", "O2F2": "11x",
-                     "O3F1": "xx1", "O3F2": "1x1"},
+        "leader": {
+            "O1G1": "xxxx",
+            "O1G2": "xxxx",
+            "O2G1": "0x1x",
+            "O2G2": "x01x",
+            "O3G1": "0xx1",
+            "O3G2": "x1x1",
+        },
+        "follower": {
+            "O1F1": "xxx",
+            "O1F2": "1xx",
+            "O2F1": "x1x",
+            "O2F2": "11x",
+            "O3F1": "xx1",
+            "O3F2": "1x1",
+        },
     }[which]
-    events = ("alpha2", "alpha3", "beta4", "beta5") if which == "leader" else ("gamma3", "beta4", "beta5")
+    events = (
+        ("alpha2", "alpha3", "beta4", "beta5")
+        if which == "leader"
+        else ("gamma3", "beta4", "beta5")
+    )
     for q, code in spec.items():
         for e, c in zip(events, code):
             assert sup.decision(q, e) is {"1": True, "0": False, "x": None}[c], (q, e)
@@ -78,7 +94,10 @@ def test_supervisor_blocks_goal_computation_near_obstacles_and_logs():
     assert des.fire(0, "alpha2", 2.1)
     assert des.state == ["O1G2", "O1G1"]
     assert [(t.source, t.event, t.target) for t in des.log] == [
-        ("O1G1", "beta1", "O3G1"), ("O3G1", "beta3", "O1G1"), ("O1G1", "alpha2", "O1G2")]
+        ("O1G1", "beta1", "O3G1"),
+        ("O3G1", "beta3", "O1G1"),
+        ("O1G1", "alpha2", "O1G2"),
+    ]
     assert des.fire(0, "alpha3")  # self-loop: allowed, not a state change
     assert len(des.log) == 3
     assert des.transitions_per_minute(60.0, unit=0) == 3.0

@@ -12,8 +12,8 @@ from controllers.navigation.extended import (
     prioritized_solve,
     three_robot,
     wall_dynamic_model,
-    wall_static_model,
     wall_static_command,
+    wall_static_model,
 )
 from formation_env.kinematics import unicycle_step, wrap_angle
 
@@ -51,7 +51,9 @@ def test_obstacle_static_model_matches_finite_differences(poses):
     G, drift, _ = obstacle_static_model(p1, u1, p2, u2, p3, o)
     pred = G @ u3 + drift
     step = lambda p, u: unicycle_step(p, u[0], u[1], DT)  # noqa: E731
-    fd = (_z_obstacle(step(p1, u1), step(p2, u2), step(p3, u3), o) - _z_obstacle(p1, p2, p3, o)) / DT
+    fd = (
+        _z_obstacle(step(p1, u1), step(p2, u2), step(p3, u3), o) - _z_obstacle(p1, p2, p3, o)
+    ) / DT
     np.testing.assert_allclose(pred, fd, atol=1e-3)
 
 
@@ -96,8 +98,11 @@ def test_obstacle_dynamic_model_matches_second_differences(poses):
     pred = G @ np.array([a3, w3]) + drift
 
     def z(t):
-        return _z_obstacle(_poly_pose(p1, v1, w1, a1, al1, t), _poly_pose(p2, v2, w2, a2, al2, t),
-                           _poly_pose(p3, xi, w3, a3, 0.0, t))
+        return _z_obstacle(
+            _poly_pose(p1, v1, w1, a1, al1, t),
+            _poly_pose(p2, v2, w2, a2, al2, t),
+            _poly_pose(p3, xi, w3, a3, 0.0, t),
+        )
 
     zdd, zd = _second_difference(z)
     np.testing.assert_allclose(z_dot, zd, atol=1e-5)
@@ -113,8 +118,11 @@ def test_wall_dynamic_model_matches_second_differences(poses):
     pred = G @ np.array([a3, w3, a2]) + drift
 
     def z(t):
-        return _z_wall(_poly_pose(p1, v1, w1, a1, al1, t), _poly_pose(p2, v2, 0.0, a2, 0.0, t),
-                       _poly_pose(p3, xi, w3, a3, 0.0, t))
+        return _z_wall(
+            _poly_pose(p1, v1, w1, a1, al1, t),
+            _poly_pose(p2, v2, 0.0, a2, 0.0, t),
+            _poly_pose(p3, xi, w3, a3, 0.0, t),
+        )
 
     zdd, zd = _second_difference(z)
     np.testing.assert_allclose(z_dot, zd, atol=1e-5)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -78,8 +80,9 @@ def test_map_aided_obstacle_is_exact():
     r = _ranges_to(pose, circles=circles)
     pts, valid = sonar_hits(pose, r, 7.0)
     cfg = PerceptionConfig(geometry="map")
-    ob = perceive_obstacle(pose, pts, valid, r, cfg, cfg.obstacle_range, circles=circles,
-                           segments=np.zeros((0, 4)))
+    ob = perceive_obstacle(
+        pose, pts, valid, r, cfg, cfg.obstacle_range, circles=circles, segments=np.zeros((0, 4))
+    )
     assert ob.kind == "circle" and np.allclose(ob.centre, [1.2, 0.1]) and ob.radius == 0.4
 
 
@@ -103,13 +106,14 @@ def test_office_path_keeps_clearance():
     wps = plan_path(world, world.start, world.goal, config=cfg)
     assert np.allclose(wps[-1], world.goal)
     pts = np.concatenate([world.start[None, :2], wps])
-    line = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:])])
+    line = np.concatenate([np.linspace(a, b, 50) for a, b in itertools.pairwise(pts)])
     assert clearance(line, world_walls(world), world.circles).min() >= cfg.clearance - 1e-9
 
 
 def test_unreachable_goal_raises():
-    box = np.array([[0, 0, 10, 0], [10, 0, 10, 10], [10, 10, 0, 10], [0, 10, 0, 0],
-                    [5, 0, 5, 10]], dtype=float)  # a wall splits the box in two
+    box = np.array(
+        [[0, 0, 10, 0], [10, 0, 10, 10], [10, 10, 0, 10], [0, 10, 0, 0], [5, 0, 5, 10]], dtype=float
+    )  # a wall splits the box in two
     planner = VoronoiPlanner(box, np.zeros((0, 3)))
     with pytest.raises(ValueError, match="no path"):
         planner.plan([2.0, 5.0], [8.0, 5.0])
