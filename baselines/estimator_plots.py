@@ -68,7 +68,14 @@ def _figure(plt: Any, res: Results, noise: str, name: str, out: Path) -> Path:
     for i, (lab, unit) in enumerate((("v", "m/s"), ("ω", "rad/s"))):
         ax[i].plot(t, tru[:, i], "k-", lw=1.5, label=f"true {lab}")
         ax[i].plot(t, est[:, i], "C0-", lw=1.0, label=f"{name} estimate")
-        ax[i].fill_between(t, est[:, i] - 2 * sd[:, i], est[:, i] + 2 * sd[:, i], color="C0", alpha=0.2, label="±2σ")
+        ax[i].fill_between(
+            t,
+            est[:, i] - 2 * sd[:, i],
+            est[:, i] + 2 * sd[:, i],
+            color="C0",
+            alpha=0.2,
+            label="±2σ",
+        )
         ax[i].set_ylabel(f"{lab} [{unit}]")
         ax[i].legend(loc="upper right", fontsize=8)
     ax[2].plot(t, m_err["d"][win, w, f], color="0.7", lw=0.8, label="d, raw measurement")

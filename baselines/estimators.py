@@ -337,9 +337,11 @@ class FilterRun:
 
 def run_filter(name: str, noise: str, rec: Recording, cfg: ExperimentConfig) -> FilterRun:
     """Run filter ``name`` at process noise ``noise`` batched over every follower of ``rec``."""
-    from estimators import make_filter
+    from estimators import NOISE_PRESETS, make_filter
 
-    f = make_filter(name, dt=cfg.dt, noise=noise, **cfg.filter_params(name, cfg.base_seed))
+    f = make_filter(
+        name, dt=cfg.dt, noise=NOISE_PRESETS[noise], **cfg.filter_params(name, cfg.base_seed)
+    )
     T = rec.z.shape[0]
     mean = np.empty((*rec.z.shape[:-1], 5))
     var, nees = np.empty_like(mean), np.empty(rec.z.shape[:-1])
@@ -360,7 +362,9 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: ExperimentConfig) -> 
     return FilterRun(mean, var, nees, spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6)
 
 
-def estimation_errors(est: NDArray, rec: Recording, *, has_velocity: bool = True) -> dict[str, NDArray]:
+def estimation_errors(
+    est: NDArray, rec: Recording, *, has_velocity: bool = True
+) -> dict[str, NDArray]:
     """Errors of an estimate [v, ω, x, y, θ] (..., 5) against the truth of ``rec``.
 
     Args:
@@ -404,9 +408,7 @@ def _profile_mean(x: NDArray, cfg: ExperimentConfig) -> NDArray:
     return win.mean(axis=0).reshape(len(cfg.profiles), cfg.seeds, -1)
 
 
-def closed_loop(
-    name: str | None, noise: str, cfg: ExperimentConfig, progress: Any = None
-) -> NDArray:
+def closed_loop(name: str, noise: str, cfg: ExperimentConfig, progress: Any = None) -> NDArray:
     """Formation errors of the hybrid expert fed by filter ``name`` through the wrapper.
 
     Args:
@@ -566,6 +568,55 @@ def _sections(cfg: ExperimentConfig) -> list[tuple[str, str, str]]:
     ]
 
 
+#: Sigma-point filters of the goal check (issue 4: "our sigma-point filters").
+SIGMA_POINT: tuple[str, ...] = ("ukf", "cdkf", "srukf", "srcdkf", "ckf")
+
+
+def goal_check(res: Results, noise: str) -> list[str]:
+    """Markdown lines: ours / thesis per column (≤ 1 matches or beats), and IMM on vd_wd.
+
+    Against the best of Tables 4.1–4.3 (EKF, UKF, CDKF) on the average, and against the
+    EKF row where the thesis gives a profile (vc_wc, vd_wd); the IMM against the best
+    of our sigma-point filters on ``vd_wd``.
+    """
+    cfg = res.config
+    est = res.est_summary[noise]
+    sp = [f for f in SIGMA_POINT if f in est]
+    cols = ("v", "w", "d", "beta", "theta")
+    out: list[str] = []
+    if not sp:
+        return out
+    head = ["ours / thesis", "v", "ω", "d", "β", "θ"]
+    out += [
+        f"#### Goal check, `{noise}`: best of our sigma-point filters ({', '.join(sp)}) / thesis "
+        "(≤ 1: matches or beats)",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    checks = [("avg", "avg", ("ekf", "ukf", "cdkf"))] + [
+        (str(cfg.profiles.index(p)), p, ("ekf",)) for p in ("vc_wc", "vd_wd") if p in cfg.profiles
+    ]
+    for key, tkey, rows in checks:
+        if key == "avg" and tuple(cfg.profiles) != PROFILES:
+            continue  # the average is comparable only over the five profiles
+        thesis = np.min([THESIS_TABLES[tkey][r] for r in rows], axis=0)
+        ours = np.array([min(est[f][key][c][0] for f in sp) for c in cols])
+        label = f"{tkey} vs min({', '.join(r.upper() for r in rows)})"
+        out.append("| " + " | ".join([label, *(f"{r:.2f}" for r in ours / thesis)]) + " |")
+    if "imm" in est and "vd_wd" in cfg.profiles:
+        key = str(cfg.profiles.index("vd_wd"))
+        ours = np.array([min(est[f][key][c][0] for f in sp) for c in cols])
+        imm = np.array([est["imm"][key][c][0] for c in cols])
+        out.append(
+            "| "
+            + " | ".join(["vd_wd: IMM / best sigma-point", *(f"{r:.2f}" for r in imm / ours)])
+            + " |"
+        )
+    out.append("")
+    return out
+
+
 def markdown(res: Results) -> str:
     """All tables as Markdown: per noise preset, estimation then formation, per profile."""
     cfg = res.config
@@ -602,10 +653,11 @@ def markdown(res: Results) -> str:
                     ]
                 lines.append("| " + " | ".join([row, *ours, *_thesis(tkey, row), *extra]) + " |")
             lines.append("")
+        lines += goal_check(res, noise)
         if cfg.formation:
             lines += [f"### Formation RMS of the hybrid expert fed by each filter, `{noise}`", ""]
             fhead = ["filter"]
-            for key, tkey, _ in _sections(cfg):
+            for _, tkey, _ in _sections(cfg):
                 fhead += [f"{tkey} {h}" for _, h, _ in FORM_COLUMNS]
             lines += ["| " + " | ".join(fhead) + " |", "|" + "---|" * len(fhead)]
             for row in form:
@@ -647,14 +699,26 @@ def write_csv(res: Results, out: Path) -> list[Path]:
     with paths[1].open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
-            ["noise", "filter", "profile", "seeds", *(f"{k}_{s}" for k in FORM_METRICS for s in ("mean", "std"))]
+            [
+                "noise",
+                "filter",
+                "profile",
+                "seeds",
+                *(f"{k}_{s}" for k in FORM_METRICS for s in ("mean", "std")),
+            ]
         )
         for noise, by_row in res.form_summary.items():
             for row, by_key in by_row.items():
                 for key, tkey, _ in _sections(cfg):
                     s = by_key[key]
                     w.writerow(
-                        [noise, row, tkey, cfg.seeds, *(f"{v:.6g}" for k in FORM_METRICS for v in s[k])]
+                        [
+                            noise,
+                            row,
+                            tkey,
+                            cfg.seeds,
+                            *(f"{v:.6g}" for k in FORM_METRICS for v in s[k]),
+                        ]
                     )
     with paths[2].open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -669,7 +733,15 @@ def write_csv(res: Results, out: Path) -> list[Path]:
                             ev = [f"{m[key][p, k, f]:.6g}" if key in m else "" for key in keys]
                             fv = [f"{fm[key][p, k, f]:.6g}" if fm else "" for key in FORM_METRICS]
                             w.writerow(
-                                [noise, row, cfg.profiles[p], cfg.base_seed + p * S + k, f, *ev, *fv]
+                                [
+                                    noise,
+                                    row,
+                                    cfg.profiles[p],
+                                    cfg.base_seed + p * S + k,
+                                    f,
+                                    *ev,
+                                    *fv,
+                                ]
                             )
     return paths
 
@@ -794,7 +866,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "from the true follower position, minus the true ones; pos: ‖p̂ − p‖. Thesis: SPEC §7 "
         "(average of its five profiles; per profile only the EKF on vc_wc and vd_wd). NEES: "
         f"mean, and fraction of follower-steps in the χ²₅ 95 % interval; cost: batched over "
-        f"{res.batch} filters.\n"
+        f"{res.batch} filters. Formation: e_θ = θ^d − θ_ls with θ^d = 0 is mostly geometry on "
+        "a turn (a follower 3 m behind on a 6 m radius lags ≈ 28°), and a follower the hybrid "
+        "expert settles driving in reverse adds ≈ 155° for the whole run: read e_d and e_β.\n"
     )
     (out / "estimators.md").write_text(header + "\n" + tables)
     paths = write_csv(res, out)

@@ -1,0 +1,110 @@
+"""The Tables 4.1–4.4 runner: end to end (--quick), every row, files, and a measured bound."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+
+import numpy as np
+import pytest
+
+from baselines.estimators import (
+    FILTER_ROWS,
+    MEAS_ROW,
+    NOISES,
+    PROFILES,
+    TRUTH_ROW,
+    Recording,
+    estimation_errors,
+    main,
+)
+
+SIGMA_POINT = ("ukf", "cdkf", "srukf", "srcdkf", "ckf")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("estimators")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["--quick", "--no-progress", "--out", str(out)]) == 0
+    with (out / "estimators.csv").open() as fh:
+        rows = {(r["noise"], r["filter"], r["profile"]): r for r in csv.DictReader(fh)}
+    with (out / "estimators_formation.csv").open() as fh:
+        form = {(r["noise"], r["filter"], r["profile"]): r for r in csv.DictReader(fh)}
+    return out, buf.getvalue(), rows, form
+
+
+def test_quick_cli_writes_every_row_and_file(quick) -> None:
+    out, printed, rows, form = quick
+    for noise in NOISES:
+        assert f"process noise `{noise}`" in printed
+    for row in (*FILTER_ROWS, MEAS_ROW, TRUTH_ROW):
+        assert f"| {row} |" in printed
+    assert "| 0.0313 |" in printed and "| 0.0418 |" in printed  # the thesis's beside ours
+    assert "elapsed" in printed and "load average" in printed
+    assert printed.count("#### Goal check") == len(NOISES)
+    assert "| vd_wd: IMM / best sigma-point |" in printed
+    profiles = (*PROFILES, "avg")
+    want = {(n, f, p) for n in NOISES for f in (*FILTER_ROWS, MEAS_ROW) for p in profiles}
+    assert set(rows) == want
+    assert set(form) == {
+        (n, f, p) for n in NOISES for f in (*FILTER_ROWS, TRUTH_ROW) for p in profiles
+    }
+    for key, r in rows.items():
+        assert np.isfinite(float(r["pos_mean"])) and np.isfinite(float(r["d_mean"]))
+        if key[1] != MEAS_ROW:
+            assert np.isfinite(float(r["v_mean"])) and float(r["us_per_filter_step"]) > 0
+            assert 0.0 <= float(r["nees_in_mean"]) <= 1.0
+    assert all(np.isfinite(float(r["e_d_mean"])) for r in form.values())
+    md = (out / "estimators.md").read_text()
+    assert md.count("| ekf |") == 2 * (len(PROFILES) + 1) + 2  # estimation sections + formation
+    pngs = {p.name for p in out.glob("*.png")}
+    assert pngs == {f"fig4_{f}_{n}.png" for f in FILTER_ROWS for n in NOISES}
+    assert all((out / p).stat().st_size > 10_000 for p in pngs)
+    with (out / "estimators_raw.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == len(NOISES) * (len(FILTER_ROWS) + 1) * 5 * 5
+
+
+def test_vc_wc_sigma_point_position_beats_raw_measurement(quick) -> None:
+    # Measured (--quick, seed 0): raw measurement 0.23 m; thesis noise 0.053 m, tuned 0.071 m.
+    _, _, rows, _ = quick
+    for noise in NOISES:
+        raw = float(rows[(noise, MEAS_ROW, "vc_wc")]["pos_mean"])
+        assert 0.15 < raw < 0.30  # σ 0.1 m and 5° at 1–3 m, plus the own-pose noise
+        for f in SIGMA_POINT:
+            r = rows[(noise, f, "vc_wc")]
+            assert float(r["pos_mean"]) < 0.4 * raw, (noise, f)
+            assert float(r["d_mean"]) < 0.6 * float(rows[(noise, MEAS_ROW, "vc_wc")]["d_mean"])
+        # the square-root forms are the full forms on the same data
+        for sr, full in (("srukf", "ukf"), ("srcdkf", "cdkf")):
+            a, b = (float(rows[(noise, k, "vc_wc")]["pos_mean"]) for k in (sr, full))
+            assert a == pytest.approx(b, rel=1e-6)
+
+
+def test_estimation_errors_definition() -> None:
+    T, W, N = 3, 1, 1
+    leader = np.zeros((T, W, N, 5))
+    leader[..., 0], leader[..., 2], leader[..., 4] = 0.3, 2.0, 0.0  # v, x, θ; follower at origin
+    pose = np.zeros((T, W, N, 3))
+    rec = Recording(
+        time=np.arange(T) * 0.5,
+        z=np.zeros((T, W, N, 3)),
+        seen=np.ones((T, W, N), bool),
+        pose_meas=pose,
+        pose=pose,
+        leader=leader,
+        err=np.zeros((T, W, N, 3)),
+    )
+    assert all(np.allclose(e, 0.0) for e in estimation_errors(leader, rec).values())
+    est = leader.copy()
+    est[..., 2] = 2.5  # 0.5 m farther along the line of sight: d only
+    est[..., 4] = np.pi - 0.1  # a large heading error, still inside (−π, π]
+    e = estimation_errors(est, rec)
+    assert np.allclose(e["d"], 0.5) and np.allclose(e["pos"], 0.5)
+    assert np.allclose(e["theta"], np.pi - 0.1)
+    # β = −θ + π + atan2(Δy, Δx): the θ error enters β with the opposite sign
+    assert np.allclose(e["beta"], -(np.pi - 0.1))
+    raw = estimation_errors(est, rec, has_velocity=False)
+    assert np.isnan(raw["v"]).all() and np.isnan(raw["w"]).all()
