@@ -185,6 +185,8 @@ def compare(
             bar.set_postfix_str(name)
             runs[name] = run_controller(name, cfg, bar)
             per_follower[name] = metrics(runs[name], cfg)
+            if runs[name].offset is not None:  # static_fl, also at its offset point
+                per_follower[OFFSET_ROW] = metrics(runs[name], cfg, at_offset=True)
         for path in models:
             meta = load_metadata(path)
             env = make_policy_env(cfg, meta.get("estimator"))
