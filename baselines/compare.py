@@ -354,10 +354,27 @@ def side_by_side_gif(
         for k in range(2):
             obs[k] = envs[k].step(policies[k].act_batch(obs[k]))[0]
         if i >= total - steps and i % every == 0:
-            frames.append(np.concatenate([envs[0].render(0), envs[1].render(0)], axis=1))
+            frames.append(
+                np.concatenate(
+                    [
+                        _caption(envs[0].render(0), f"expert: {left}"),
+                        _caption(envs[1].render(0), f"learned: {Path(right_model).stem}"),
+                    ],
+                    axis=1,
+                )
+            )
     for e in envs:
         e.close()
     return save_gif(frames, path, fps=max(1, 10 // every))
+
+
+def _caption(frame: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
+    """The frame with a 24-pixel caption bar on top (Pillow's default font)."""
+    from PIL import Image, ImageDraw
+
+    bar = Image.new("RGB", (frame.shape[1], 24), (255, 255, 255))
+    ImageDraw.Draw(bar).text((8, 6), text, fill=(0, 0, 0))
+    return np.concatenate([np.asarray(bar, dtype=np.uint8), frame], axis=0)
 
 
 def _parser() -> argparse.ArgumentParser:
