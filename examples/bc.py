@@ -12,7 +12,8 @@ The env labels every step with the expert's action when built with ``expert=NAME
    VecEnv, so a PPO run started from it does not begin with a random critic;
 3. saves the PPO model (``--output``, with its ``.json`` metadata): it evaluates like any
    trained model and warm-starts ``examples/train_sb3_ppo.py --init``;
-4. measures the clone on the Table 3.2 experiment (vc_wc, 3 seeds) beside the expert.
+4. measures the clone on the Table 3.2 experiment (vc_wc, 3 seeds; the numbers go into
+   the ``.json``); ``baselines.compare`` puts it beside the experts.
 
 Run::
 
