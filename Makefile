@@ -19,7 +19,7 @@ $(VENV)/.all: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --upgrade pip
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e ".[rl,bench,dev]"
+	$(PIP) install -e ".[rl,bench,dev,distributed]"
 	touch $@ $(VENV)/.core
 
 install: $(VENV)/.core
