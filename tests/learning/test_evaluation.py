@@ -17,6 +17,7 @@ from formation_env.sb3 import SB3Policy, load_metadata  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "examples" / "models"
 SHIPPED = MODELS / "ppo_follower.zip"
+SHIPPED_ALL = (SHIPPED, MODELS / "ppo_follower_random.zip", MODELS / "bc_follower.zip")
 
 
 @pytest.fixture(autouse=True)
@@ -27,29 +28,31 @@ def _one_thread():
     torch.set_num_threads(threads)
 
 
-def test_shipped_model_is_small_and_documented():
-    assert SHIPPED.exists(), f"{SHIPPED} is missing"
-    assert SHIPPED.stat().st_size < 5 * 2**20
-    meta = load_metadata(SHIPPED)
+@pytest.mark.parametrize("path", SHIPPED_ALL, ids=lambda p: p.stem)
+def test_shipped_model_is_small_and_documented(path):
+    assert path.exists(), f"{path} is missing"
+    assert path.stat().st_size < 5 * 2**20
+    meta = load_metadata(path)
     assert meta["features"] == "tracking" and meta["algo"] == "PPO"
-    assert meta["command"].startswith("python examples/train_sb3_ppo.py")
+    assert meta["command"].startswith("python examples/")
     readme = (MODELS / "README.md").read_text()
     assert meta["command"] in readme, "the README must show the exact training command"
 
 
-def test_shipped_model_holds_the_formation_on_vc_wc():
-    """Closed loop, 1 seed, short run: the learned follower stays within 3 cm RMS of e_d."""
+@pytest.mark.parametrize("path", SHIPPED_ALL[:2], ids=lambda p: p.stem)
+def test_shipped_model_holds_the_formation_on_vc_wc(path):
+    """Closed loop, 1 seed, short run: the learned follower stays within 2 cm RMS of e_d."""
     cfg = ExperimentConfig(controllers=("blended_hybrid",), profiles=("vc_wc",), seeds=1,
                            warmup_steps=150, steps=150)
     from baselines.compare import make_policy_env
 
     env = make_policy_env(cfg)
-    policy = SB3Policy.load(SHIPPED, env)
+    policy = SB3Policy.load(path, env)
     act = policy.act_batch(env.reset(seed=0)[0])
     assert act.shape == (1, 5, 2) and act.dtype == np.float32 and np.all(np.abs(act) <= 1)
     run = run_policy("ppo", policy, cfg, env)
     e_d = summarize(metrics(run, cfg))["avg"]["e_d"][0]
-    assert e_d < 0.03, f"RMS e_d {e_d:.4f} m"
+    assert e_d < 0.02, f"RMS e_d {e_d:.4f} m"
 
 
 def test_comparison_table_has_every_expert_and_learned_rows(tmp_path):
