@@ -259,14 +259,16 @@ class VectorLeaderStateEstimator:
         if self._belief is None:
             raise RuntimeError("call reset() before step()")
         obs, rew, term, trunc, infos = self.env.step(actions)
-        b, nis = self._tracker.step(self._belief, obs)
         done = np.asarray(infos.get("done", np.zeros(obs.shape[0], bool)))
-        if done.any():
-            fresh = self._tracker.initial(obs)
-            b = _select(done, fresh, b)
-            nis = np.where(done[:, None], np.nan, nis)
-        self._belief = b
+        # a world that just ended is filtered on its episode's last observation, which
+        # the infos (truth, computed before the auto-reset) describe too
+        last = infos["final_obs"] if done.any() else obs
+        b, nis = self._tracker.step(self._belief, last)
         infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :5])
+        if done.any():
+            infos["final_obs"] = self._tracker.augment(last, b)
+            b = _select(done, self._tracker.initial(obs), b)  # new episodes start afresh
+        self._belief = b
         return self._tracker.augment(obs, b), rew, term, trunc, infos
 
 

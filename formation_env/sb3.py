@@ -172,13 +172,7 @@ class FormationSB3VecEnv(VecEnv):
 
     def _final_obs(self, info: dict[str, Any], obs: NDArray) -> NDArray:
         """Last observations of the ended episodes, shape (B, A, D)."""
-        final = np.asarray(info.get("final_obs", obs))
-        if final.shape[-1] < obs.shape[-1]:
-            # An estimator wrapper passes the inner env's final_obs without its estimate
-            # fields; complete them with the estimate of the previous step (one step stale).
-            assert self._last_raw is not None
-            final = np.concatenate([final, self._last_raw[..., final.shape[-1] :]], axis=-1)
-        return final
+        return np.asarray(info.get("final_obs", obs))
 
     def _flat(self, obs: NDArray) -> NDArray[np.float32]:
         x = self.transform(obs)

@@ -65,9 +65,11 @@ def test_vector_wrapper_matches_parallel_wrapper():
     zero = np.zeros((2, 5, 2), np.float32)
     for k in range(45):  # past the auto-reset at 40 steps
         vobs, _, _, trunc, vinfo = venv.step(zero)
-        if k < 39:
+        if k < 40:
             pobs, *_ = penv.step({a: zero[0, i] for i, a in enumerate(penv.agents)})
-            np.testing.assert_allclose(vobs[0], np.stack(list(pobs.values())), rtol=1e-5, atol=1e-5)
+            # the ended episode's last observation carries its estimate fields too
+            last = vinfo["final_obs"][0] if k == 39 else vobs[0]
+            np.testing.assert_allclose(last, np.stack(list(pobs.values())), rtol=1e-5, atol=1e-5)
     assert vinfo["estimator"]["estimate"].shape == (2, 5, 5)
     assert np.all(np.isfinite(vobs))
 
