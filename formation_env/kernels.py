@@ -17,7 +17,10 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.kinematics import arc_step, limit_step, scale_command
+
 __all__ = [
+    "advance",
     "cast_sonar",
     "compiled",
     "leader_occluded",
@@ -551,6 +554,51 @@ def _write_observations(
                     row[layout[7] + j] = received[b, k, j]
 
 
+def _advance(
+    pose: NDArray,
+    vel: NDArray,
+    acc: NDArray,
+    cmd: NDArray,
+    slip: NDArray,
+    limits: NDArray,
+    slip_std: NDArray,
+    dt: float,
+) -> None:
+    """One control period of every robot, in place: the motion model of SPEC §2.
+
+    Command → curvature-keeping scaling → acceleration limits (the applied velocity)
+    → wheel slip noise → exact arc integration; the same scalar laws as
+    :mod:`formation_env.kinematics`.
+
+    Args:
+        pose: Poses, shape (B, R, 3), advanced in place.
+        vel: Applied (v, ω), shape (B, R, 2), updated in place.
+        acc: Written with the applied (a, α), shape (B, R, 2).
+        cmd: Commanded (v, ω), shape (B, R, 2) [m/s, rad/s].
+        slip: Standard-normal slip draws, shape (B, R, 2).
+        limits: ``[v_max, ω_max, a_max, α_max]``.
+        slip_std: Slip std ``[σ_v, σ_ω]``.
+        dt: Step length [s].
+    """
+    B, R = pose.shape[0], pose.shape[1]
+    for flat in nb.prange(B * R):
+        b = flat // R
+        i = flat % R
+        vc, wc = scale_command(cmd[b, i, 0], cmd[b, i, 1], limits[0], limits[1])
+        v0, w0 = vel[b, i, 0], vel[b, i, 1]
+        v, w = limit_step(v0, w0, vc, wc, limits[2], limits[3], dt)
+        vel[b, i, 0], vel[b, i, 1] = v, w
+        acc[b, i, 0], acc[b, i, 1] = (v - v0) / dt, (w - w0) / dt
+        pose[b, i, 0], pose[b, i, 1], pose[b, i, 2] = arc_step(
+            pose[b, i, 0],
+            pose[b, i, 1],
+            pose[b, i, 2],
+            v + slip_std[0] * slip[b, i, 0],
+            w + slip_std[1] * slip[b, i, 1],
+            dt,
+        )
+
+
 def _dispatch(py_func):
     """Compile one kernel twice, serial and thread-parallel; pick by batch size.
 
@@ -571,6 +619,7 @@ def _dispatch(py_func):
     return kernel
 
 
+advance = _dispatch(_advance)
 cast_sonar = _dispatch(_cast_sonar)
 leader_occluded = _dispatch(_leader_occluded)
 resolve_collisions = _dispatch(_resolve_collisions)
@@ -584,5 +633,5 @@ def compiled(n_robots: int) -> SimpleNamespace:
     saves the dispatcher's few microseconds on every call of a single env's step.
     """
     kind = "parallel" if n_robots >= PARALLEL_MIN_ROBOTS else "serial"
-    kernels = (cast_sonar, leader_occluded, resolve_collisions, write_observations)
+    kernels = (advance, cast_sonar, leader_occluded, resolve_collisions, write_observations)
     return SimpleNamespace(**{k.__name__: getattr(k, kind) for k in kernels})

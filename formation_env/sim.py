@@ -26,7 +26,7 @@ from scipy.special import ndtri
 from formation_env import kernels
 from formation_env.config import FormationConfig
 from formation_env.geometry import formation_errors
-from formation_env.kinematics import limit_acceleration, scale_velocity, unicycle_step, wrap_angle
+from formation_env.kinematics import wrap_angle
 from formation_env.profiles import LEADER_PLUGINS, WARMUP_COMMAND, LeaderDriver, load_leader_plugin
 
 __all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
@@ -86,6 +86,9 @@ class Simulator:
         )
         self.n_sonars = len(kernels.P3AT_SONARS)
         self._kernels = kernels.compiled(B * R)
+        rob = cfg.robot
+        self._limits = np.array([rob.v_max, rob.w_max, rob.a_max, rob.alpha_max])
+        self._slip_std = np.array([cfg.motion.v_std, cfg.motion.w_std])
         self.communicated = cfg.leader_info == "communicated"
         self.motion, self.sensor = cfg.motion, cfg.sensor
         self.layout = self._make_layout()
@@ -281,20 +284,13 @@ class Simulator:
             cmd[:, 0, 1] = np.where(warm, WARMUP_COMMAND[1], w_l)
             if not np.all(np.isfinite(cmd[:, 0])):
                 raise ValueError("the leader policy returned a non-finite (v, omega) command")
-        v_s, w_s = scale_velocity(cmd[..., 0], cmd[..., 1], rob.v_max, rob.w_max)
-        v, w = limit_acceleration(
-            self.vel[..., 0], self.vel[..., 1], v_s, w_s, rob.a_max, rob.alpha_max, dt
-        )
-        new_vel = np.stack([v, w], axis=-1)
-        self.acc = (new_vel - self.vel) / dt
-        self.vel = new_vel
         all_ids = np.arange(self.B)
         noise = self._take_noise(all_ids)
         slip = noise[:, self._noise_slices["motion"]].reshape(self.B, self.R, 2)
-        v_eff = v + self.motion.v_std * slip[..., 0]
-        w_eff = w + self.motion.w_std * slip[..., 1]
-        prev = self.pose
-        self.pose = unicycle_step(prev, v_eff, w_eff, dt)
+        prev = self.pose.copy()
+        self._kernels.advance(
+            self.pose, self.vel, self.acc, cmd, slip, self._limits, self._slip_std, dt
+        )
         was_contact = self.contact.copy()
         self._kernels.resolve_collisions(
             self.pose,
