@@ -82,7 +82,7 @@ def limit_step(
 @nb.guvectorize(
     ["void(float64[:], float64, float64, float64, float64[:])"], "(n),(),(),()->(n)", cache=True
 )
-def _unicycle_gu(pose, v, w, dt, out):  # type: ignore[no-untyped-def]
+def _unicycle_gu(pose, v, w, dt, out):
     out[0], out[1], out[2] = arc_step(pose[0], pose[1], pose[2], v, w, dt)
 
 
@@ -91,7 +91,7 @@ def _unicycle_gu(pose, v, w, dt, out):  # type: ignore[no-untyped-def]
     "(),(),(),()->(),()",
     cache=True,
 )
-def _scale_gu(v, w, v_max, w_max, vs, ws):  # type: ignore[no-untyped-def]
+def _scale_gu(v, w, v_max, w_max, vs, ws):
     vs[0], ws[0] = scale_command(v, w, v_max, w_max)
 
 
@@ -100,7 +100,7 @@ def _scale_gu(v, w, v_max, w_max, vs, ws):  # type: ignore[no-untyped-def]
     "(),(),(),(),(),(),()->(),()",
     cache=True,
 )
-def _limit_gu(v, w, v_cmd, w_cmd, a_max, alpha_max, dt, vn, wn):  # type: ignore[no-untyped-def]
+def _limit_gu(v, w, v_cmd, w_cmd, a_max, alpha_max, dt, vn, wn):
     vn[0], wn[0] = limit_step(v, w, v_cmd, w_cmd, a_max, alpha_max, dt)
 
 

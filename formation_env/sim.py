@@ -17,6 +17,8 @@ seed, never on B or on the other worlds. Gaussian noise is drawn per world in bl
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +36,21 @@ __all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
 #: Steps of Gaussian noise drawn per world and generator call.
 NOISE_BLOCK = 32
 _COLLISION_PASSES = 6
+#: Worlds due for new noise from which the refill is spread over threads.
+_THREADED_REFILL = 64
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool_size() -> int:
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def _refill_pool() -> ThreadPoolExecutor:
+    """The process-wide thread pool of the noise refill (made on first use)."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_pool_size(), thread_name_prefix="formation-noise")
+    return _POOL
 
 
 @dataclass(frozen=True)
@@ -332,14 +349,24 @@ class Simulator:
     # ------------------------------------------------------------------ sensing
     def _take_noise(self, ids: NDArray) -> NDArray:
         """One step of standard-normal noise for each world in ``ids``, shape (k, C)."""
-        for b in ids[self._noise_pos[ids] >= NOISE_BLOCK]:  # once per NOISE_BLOCK steps
-            rng = self._noise_rng[b]
-            assert rng is not None  # every world is reset before it steps
-            rng.standard_normal(out=self._noise_buf[b], dtype=np.float32)
-            self._noise_pos[b] = 0
+        due = ids[self._noise_pos[ids] >= NOISE_BLOCK]  # each world once per NOISE_BLOCK steps
+        if len(due) >= _THREADED_REFILL:
+            # numpy's generators release the GIL while filling: one world per task, each
+            # generator used by one thread at a time, so the draws do not depend on threads
+            list(_refill_pool().map(self._refill, np.array_split(due, _pool_size())))
+        elif len(due):
+            self._refill(due)
+        self._noise_pos[due] = 0
         out = self._noise_buf[ids, self._noise_pos[ids]].astype(np.float64)
         self._noise_pos[ids] += 1
         return out
+
+    def _refill(self, worlds: NDArray) -> None:
+        """Draw the next NOISE_BLOCK steps of noise of ``worlds`` from their generators."""
+        for b in worlds:
+            rng = self._noise_rng[b]
+            assert rng is not None  # every world is reset before it steps
+            rng.standard_normal(out=self._noise_buf[b], dtype=np.float32)
 
     def _true_state(self) -> NDArray:
         """``[x, y, θ, v, ω, a, α]`` of every robot, shape (B, R, 7)."""

@@ -90,3 +90,21 @@ def test_vector_infos_describe_the_ended_episode_before_its_reset():
     assert infos["done"].all()
     assert infos["robot_collisions"].shape == (2, 3) and infos["robot_collisions"].sum() > 0
     assert np.all(venv.sim.collisions == 0)  # the new episodes start clean
+
+
+def test_threaded_noise_refill_keeps_worlds_independent_of_the_batch():
+    B, seed, steps = 80, 5, 70  # 80 worlds: the refill is spread over threads; 2 refills
+    venv = formation_env.vector_env(B, n_followers=2, max_cycles=1000)
+    obs, _ = venv.reset(seed=seed)
+    acts = np.random.default_rng(1).uniform(-1, 1, (steps, B, 2, 2))
+    trace = [obs[[0, 77]]]
+    for k in range(steps):
+        obs, *_ = venv.step(acts[k])
+        trace.append(obs[[0, 77]])
+    for j, b in enumerate((0, 77)):
+        env = formation_env.parallel_env(n_followers=2, max_cycles=1000)
+        o, _ = env.reset(seed=seed + b)
+        np.testing.assert_array_equal(np.stack(list(o.values())), trace[0][j])
+        for k in range(steps):
+            o, *_ = env.step({a: acts[k, b, i] for i, a in enumerate(env.agents)})
+            np.testing.assert_array_equal(np.stack(list(o.values())), trace[k + 1][j])
