@@ -122,13 +122,13 @@ def main() -> None:
     print("single env, 5 followers, env-steps/s (target with the SRUKF wrapper: >= 1000):")
     cases: list[tuple[str, str | None, dict[str, object]]] = [
         ("bare env", None, {}),
-        ("srukf", "srukf", {}),
-        ("srukf posterior='qr'", "srukf", {"posterior": "qr"}),
+        ("srukf (wrapper default)", "srukf", {}),
+        ("srukf posterior='downdate'", "srukf", {"posterior": "downdate"}),
         ("srcdkf", "srcdkf", {}),
         ("ekf", "ekf", {}),
     ]
     for label, filt, params in cases:
-        print(f"  {label:22s} {time_env(filt, 300, **params):8.0f}")
+        print(f"  {label:28s} {time_env(filt, 300, **params):8.0f}")
 
 
 if __name__ == "__main__":

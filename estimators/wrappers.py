@@ -155,13 +155,18 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         filter: A name of :data:`estimators.FILTERS` (default ``"srukf"``).
         noise: ``"tuned"`` (default), ``"thesis"`` or a :class:`LeaderNoise`
             (its measurement σ override the env's).
-        **params: Filter options passed to :func:`estimators.make_filter`.
+        **params: Filter options passed to :func:`estimators.make_filter`. With a
+            few filters per call the SRUKF's QR posterior (the square-root Joseph form,
+            the same P) is the faster one, so it is this wrapper's default for
+            ``"srukf"``; pass ``posterior="downdate"`` for the rank-1 downdates.
     """
 
     def __init__(
         self, env: Any, filter: str = "srukf", *, noise: Any = "tuned", **params: Any
     ) -> None:
         super().__init__(env)
+        if filter == "srukf":
+            params = {"posterior": "qr", **params}
         agents = list(env.possible_agents)
         self._tracker = _Tracker(env, agents, filter, noise, params)
         self.obs_layout: dict[str, slice] = self._tracker.out_layout
