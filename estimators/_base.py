@@ -69,7 +69,26 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
     return arr
 
 
-class KalmanFilterBase(abc.ABC):
+class UpdateFromInnovation:
+    """``update`` for every filter: :meth:`update_with_innovation` without the innovation.
+
+    Each filter (Gaussian, particle, IMM, filterpy backend) implements
+    ``update_with_innovation(belief, z, follower_pose=None, mask=None)``; ``z=None``
+    (or ``mask`` False) keeps the belief.
+    """
+
+    def update(
+        self,
+        belief: Any,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> Any:
+        """Measurement update; see :meth:`update_with_innovation`."""
+        return self.update_with_innovation(belief, z, follower_pose, mask)[0]  # type: ignore[attr-defined]
+
+
+class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
     """Base of the Gaussian filters: ``initial_belief``, ``predict``, ``update``.
 
     Subclasses implement ``_predict(b) -> Gaussian`` and
@@ -134,16 +153,6 @@ class KalmanFilterBase(abc.ABC):
             Prior at step k+1, same shapes.
         """
         return self._predict(self._check_belief(belief))
-
-    def update(
-        self,
-        belief: Gaussian,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> Gaussian:
-        """Measurement update; see :meth:`update_with_innovation`."""
-        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
 
     def update_with_innovation(
         self,

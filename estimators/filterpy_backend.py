@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators._base import Innovation, check_array, innovation_stats
+from estimators._base import Innovation, UpdateFromInnovation, check_array, innovation_stats
 from estimators.gaussian import Gaussian
 from estimators.models import StateSpaceModel
 
@@ -31,7 +31,7 @@ def _require_filterpy() -> Any:
     return fk
 
 
-class _FilterpyBase(abc.ABC):
+class _FilterpyBase(UpdateFromInnovation, abc.ABC):
     name = "base"
 
     @abc.abstractmethod
@@ -71,16 +71,6 @@ class _FilterpyBase(abc.ABC):
         return Gaussian(
             self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float)
         )
-
-    def update(
-        self,
-        belief: Gaussian,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> Gaussian:
-        """Measurement update; ``z=None`` (or ``mask=False``) keeps the belief."""
-        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
 
     def update_with_innovation(
         self,

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators._base import Innovation, KalmanFilterBase, innovation_stats
+from estimators._base import Innovation, KalmanFilterBase, UpdateFromInnovation, innovation_stats
 from estimators.gaussian import Gaussian
 from formation_env.kinematics import wrap_angle
 
@@ -78,7 +78,7 @@ def _mix_cov(x: NDArray, P: NDArray, w: NDArray, m: NDArray, angles: tuple[int, 
     return np.einsum("...j,...jab->...ab", w, P + d[..., :, None] * d[..., None, :])
 
 
-class IMM:
+class IMM(UpdateFromInnovation):
     """IMM over mode filters sharing one state space.
 
     Args:
@@ -142,16 +142,6 @@ class IMM:
             means.append(g.mean)
             covs.append(g.cov)
         return IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), cbar, ang)
-
-    def update(
-        self,
-        belief: IMMBelief,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> IMMBelief:
-        """Mode-matched updates and ``μ_j ∝ c̄_j Λ_j``; ``z=None`` keeps the belief."""
-        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
 
     def update_with_innovation(
         self,

@@ -30,7 +30,7 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators._base import Innovation, check_array, innovation_stats
+from estimators._base import Innovation, UpdateFromInnovation, check_array, innovation_stats
 from estimators.gaussian import Gaussian
 from estimators.models import StateSpaceModel
 from estimators.ukf import UKF
@@ -137,7 +137,7 @@ def _take(a: NDArray, idx: NDArray) -> NDArray:
     return np.take_along_axis(a, idx.reshape(idx.shape + (1,) * extra), axis=idx.ndim - 1)
 
 
-class SPPF:
+class SPPF(UpdateFromInnovation):
     """Sigma-point particle filter with a per-particle UKF proposal.
 
     Args:
@@ -240,16 +240,6 @@ class SPPF:
         parts = mdl.x_wrap(m[..., None, :] + np.sqrt(1.0 - h**2) * d)
         covs = np.broadcast_to(P[..., None, :, :], parts.shape + parts.shape[-1:]).copy()
         return ParticleBelief(parts, covs, np.full(parts.shape[:-1], -np.log(N)), mdl.x_angles)
-
-    def update(
-        self,
-        belief: ParticleBelief,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> ParticleBelief:
-        """Weigh by the measurement and resample; ``z=None`` keeps the belief."""
-        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
 
     def update_with_innovation(
         self,
