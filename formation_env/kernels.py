@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_env.kinematics import arc_step, limit_step, scale_command
+from formation_env.kinematics import arc_step, limit_step, scale_command, wrap_scalar
 
 __all__ = [
     "advance",
@@ -459,12 +459,6 @@ P3AT_SONARS = np.column_stack(
 )
 
 
-@nb.njit(cache=True, inline="always")
-def _wrap(a: float) -> float:
-    """Wrap to (-π, π]."""
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
-
-
 def _write_observations(
     ids: NDArray,
     pose: NDArray,
@@ -523,13 +517,13 @@ def _write_observations(
                 row[layout[0] + c] = s
             mx = pose[b, i, 0] + std[5] * noise[q, po + 3 * i]
             my = pose[b, i, 1] + std[5] * noise[q, po + 3 * i + 1]
-            mt = _wrap(pose[b, i, 2] + std[6] * noise[q, po + 3 * i + 2])
+            mt = wrap_scalar(pose[b, i, 2] + std[6] * noise[q, po + 3 * i + 2])
             row[layout[3]], row[layout[3] + 1], row[layout[3] + 2] = mx, my, mt
             row[layout[4]], row[layout[4] + 1] = vel[b, i, 0], vel[b, i, 1]
             if goal[2] > 0.0:
                 gx, gy = goal[0] - mx, goal[1] - my
                 row[layout[6]] = math.sqrt(gx * gx + gy * gy)
-                row[layout[6] + 1] = _wrap(math.atan2(gy, gx) - mt)
+                row[layout[6] + 1] = wrap_scalar(math.atan2(gy, gx) - mt)
             if i == 0:
                 continue
             k = i - 1
@@ -540,10 +534,10 @@ def _write_observations(
             if d <= max_range and not occluded[b, k]:
                 m = layout[1]
                 row[m] = max(d + std[2] * noise[q, mo + 3 * k], 0.0)
-                row[m + 1] = _wrap(
+                row[m + 1] = wrap_scalar(
                     math.atan2(dy, dx) - pose[b, i, 2] + std[3] * noise[q, mo + 3 * k + 1]
                 )
-                row[m + 2] = _wrap(
+                row[m + 2] = wrap_scalar(
                     pose[b, li, 2] - pose[b, i, 2] + std[4] * noise[q, mo + 3 * k + 2]
                 )
                 row[layout[2]] = 1.0

@@ -107,7 +107,7 @@ class Simulator:
         self._limits = np.array([rob.v_max, rob.w_max, rob.a_max, rob.alpha_max])
         self._slip_std = np.array([cfg.motion.v_std, cfg.motion.w_std])
         self.communicated = cfg.leader_info == "communicated"
-        self.motion, self.sensor = cfg.motion, cfg.sensor
+        self.sensor = cfg.sensor
         self.layout = self._make_layout()
         self.obs_dim = max(s.stop for s in self.layout.values())
         policy = cfg.leader_policy
