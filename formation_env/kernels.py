@@ -54,6 +54,17 @@ def _ray_circle(
 
 
 @nb.njit(cache=True, inline="always")
+def _from_segment(px: float, py: float, segments: NDArray, k: int) -> tuple:
+    """Vector ``(dx, dy)`` from the point of segment k nearest to (px, py) to the point."""
+    x1, y1 = segments[k, 0], segments[k, 1]
+    ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
+    ll = ex * ex + ey * ey
+    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
+    u = min(1.0, max(0.0, u))
+    return px - (x1 + u * ex), py - (y1 + u * ey)
+
+
+@nb.njit(cache=True, inline="always")
 def _ray_segment(
     ox: float, oy: float, ux: float, uy: float, x1: float, y1: float, x2: float, y2: float
 ) -> float:
@@ -161,12 +172,8 @@ def _cast_sonar(
         segw = np.empty((S, 4))  # index, bisector direction (robot frame) x, y, cos window
         ns = 0
         for k in range(S):
-            x1, y1 = segments[k, 0], segments[k, 1]
-            ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
-            ll = ex * ex + ey * ey
-            u = ((x - x1) * ex + (y - y1) * ey) / ll if ll > _EPS else 0.0
-            u = min(1.0, max(0.0, u))
-            dmin = math.sqrt((x1 + u * ex - x) ** 2 + (y1 + u * ey - y) ** 2)
+            fx, fy = _from_segment(x, y, segments, k)
+            dmin = math.sqrt(fx * fx + fy * fy)
             if dmin >= reach:
                 continue
             segw[ns, 0] = k
@@ -175,7 +182,7 @@ def _cast_sonar(
                 # the wall spans the angle between its end points seen from the centre;
                 # a sonar within `mount` of the centre sees it at most asin(mount / dmin)
                 # off that span, plus the cone's half-width
-                ax, ay = x1 - x, y1 - y
+                ax, ay = segments[k, 0] - x, segments[k, 1] - y
                 bx, by = segments[k, 2] - x, segments[k, 3] - y
                 na, nb_ = math.sqrt(ax * ax + ay * ay), math.sqrt(bx * bx + by * by)
                 ax, ay, bx, by = ax / na, ay / na, bx / nb_, by / nb_
@@ -348,19 +355,14 @@ def _resolve_collisions(
                         contact[b, i] = True
                         moved = True
                 for k in range(S):
-                    x1, y1 = segments[k, 0], segments[k, 1]
-                    ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
-                    ll = ex * ex + ey * ey
-                    px, py = pose[b, i, 0], pose[b, i, 1]
-                    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
-                    u = min(1.0, max(0.0, u))
-                    qx, qy = x1 + u * ex, y1 + u * ey
-                    dx, dy = px - qx, py - qy
+                    dx, dy = _from_segment(pose[b, i, 0], pose[b, i, 1], segments, k)
                     d = math.sqrt(dx * dx + dy * dy)
                     gap = radius - d
                     if gap > 1e-9:
                         if d < _EPS:
-                            nx, ny = -ey, ex  # on the wall: push to its left side
+                            # on the wall: push to its left side
+                            nx = segments[k, 1] - segments[k, 3]
+                            ny = segments[k, 2] - segments[k, 0]
                             nn = math.sqrt(nx * nx + ny * ny)
                             nx, ny = nx / nn, ny / nn
                         else:
@@ -399,12 +401,8 @@ def _penetrates(
         if (circles[b, k, 0] - px) ** 2 + (circles[b, k, 1] - py) ** 2 < rr * rr:
             return True
     for k in range(segments.shape[0]):
-        x1, y1 = segments[k, 0], segments[k, 1]
-        ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
-        ll = ex * ex + ey * ey
-        u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
-        u = min(1.0, max(0.0, u))
-        if (x1 + u * ex - px) ** 2 + (y1 + u * ey - py) ** 2 < (radius - tol) ** 2:
+        dx, dy = _from_segment(px, py, segments, k)
+        if dx * dx + dy * dy < (radius - tol) ** 2:
             return True
     return False
 
