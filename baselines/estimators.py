@@ -40,12 +40,24 @@ The experiment (choices the thesis leaves open are marked *ours*):
   (the same filter and noise), driven by ``controllers.expert_policy("hybrid")`` on the
   ``leader_estimate`` field; RMS of e_d [m], e_β [°], e_θ [°]. The ``communicated
   truth`` row is the recording run itself (true leader state, no filter).
+* **Goal check** (issue 4), per noise preset: every cell (profile or average × v, ω,
+  d, β, θ) of the best of our sigma-point filters (UKF, CDKF, SRUKF, SRCDKF, CKF) over
+  the best of the thesis's EKF, UKF and CDKF in that cell, and the cells won; the IMM on
+  ``vd_wd``. **Ranking**: the thesis's order of EKF, UKF, CDKF, SPPF by average RMS
+  beside ours (ties within 1 %). Our profiles are the project's (SPEC §8; the thesis's
+  are lost), so a cell compares like-named profiles, not the same trajectories.
+* **Predicted σ** (one filter, :data:`SIGMA_TABLE_FILTER`): the RMS over the profile
+  phase of the filter's √P_ii for v, ω, θ and √(P_xx + P_yy) for the position, beside its
+  RMS error. A consistent filter has RMS ≈ σ (NEES ≈ 5), so where it is consistent σ is
+  the accuracy the stated noise allows that filter: the yardstick for the thesis's
+  smallest numbers (e.g. ``vc_wc`` θ 5.7e-3 rad from 5° measurements).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import os
 import sys
 import time
@@ -61,6 +73,7 @@ __all__ = [
     "FILTER_ROWS",
     "NOISES",
     "PROFILES",
+    "THESIS_COLUMNS",
     "THESIS_TABLES",
     "ExperimentConfig",
     "Recording",
@@ -92,6 +105,14 @@ EST_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("pos", "pos [m]", 4),
 )
 EST_METRICS: tuple[str, ...] = tuple(c[0] for c in EST_COLUMNS)
+#: The filter's own σ beside its error (RMS over the profile phase of √P_ii; ``sd_pos``
+#: of √(P_xx + P_yy)): key, the error metric it predicts.
+SIGMA_METRICS: tuple[tuple[str, str], ...] = (
+    ("sd_v", "v"),
+    ("sd_w", "w"),
+    ("sd_theta", "theta"),
+    ("sd_pos", "pos"),
+)
 FORM_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("e_d", "e_d [m]", 4),
     ("e_beta", "e_β [°]", 3),
@@ -100,17 +121,49 @@ FORM_COLUMNS: tuple[tuple[str, str, int], ...] = (
 FORM_METRICS: tuple[str, ...] = tuple(c[0] for c in FORM_COLUMNS)
 #: χ²₅ 95 % interval of the NEES of a consistent filter (n = 5).
 NEES_INTERVAL: tuple[float, float] = (0.8312116, 12.832502)
-#: The thesis's Tables 4.1–4.4 (SPEC §7): (v, ω, d, β, θ) RMS; "avg" of its five profiles,
-#: and the EKF's rows for v^cω^c (``vc_wc``) and v^dω^d (``vd_wd``).
+#: Column order of the thesis's Tables 4.1–4.4: v^cω^c, v^dω^c, v^cω^d, v^dω^d, Mix,
+#: Average_error (our profile names, then "avg").
+THESIS_COLUMNS: tuple[str, ...] = (*PROFILES, "avg")
+#: Tables 4.1 (EKF), 4.2 (UKF), 4.3 (CDKF) and 4.4 (SPPF) as printed: rows v [m/s],
+#: ω [rad/s], d [m], β [rad], θ [rad]; columns :data:`THESIS_COLUMNS`. Each printed
+#: average is the mean of its five profiles to < 0.4 % (the EKF's are rounded further).
+_THESIS_PRINTED: dict[str, tuple[tuple[float, ...], ...]] = {
+    "ekf": (  # Table 4.1
+        (9.1e-3, 0.0136, 0.0333, 0.0604, 0.0399, 0.0313),
+        (5.136e-4, 2.0036e-4, 4e-3, 6.2e-3, 4.6e-3, 3.1e-3),
+        (0.0330, 0.0355, 0.1098, 0.1789, 0.1246, 0.0964),
+        (0.0170, 0.0177, 0.1899, 0.3069, 0.2161, 0.15),
+        (6.3e-3, 4.7e-3, 0.1466, 0.2170, 0.1586, 0.107),
+    ),
+    "ukf": (  # Table 4.2
+        (8.9e-3, 0.014, 0.0336, 0.0603, 3.92e-2, 0.0312),
+        (2.0474e-4, 3.6084e-4, 3.9e-3, 6.1e-3, 4.41e-3, 2.995e-3),
+        (0.0344, 0.031, 0.105, 0.1629, 1.235e-1, 0.09136),
+        (0.0171, 0.0173, 0.179, 0.3086, 0.2142, 0.14724),
+        (5.7e-3, 4.5e-3, 0.144, 0.2160, 0.1581, 0.10566),
+    ),
+    "cdkf": (  # Table 4.3
+        (8.6e-3, 0.014, 0.0337, 0.0604, 3.99e-2, 0.03132),
+        (2.1714e-4, 3.9e-4, 3.9e-3, 6.1e-3, 4.6e-3, 3.041e-3),
+        (0.0317, 0.0339, 0.1115, 0.1729, 1.247e-1, 0.09494),
+        (0.0148, 0.0163, 0.186, 0.3088, 0.2185, 0.14888),
+        (6.1e-3, 3.9e-3, 0.1475, 0.2179, 0.1586, 0.1068),
+    ),
+    "sppf": (  # Table 4.4
+        (0.0106, 0.0148, 0.05, 0.0673, 0.0662, 0.04178),
+        (4.0076e-4, 8.4007e-4, 4.2e-3, 6.4e-3, 5.2e-3, 3.4081e-3),
+        (0.0336, 0.0394, 0.1709, 0.167, 0.1853, 0.11924),
+        (0.0175, 0.0185, 0.3092, 0.31, 0.3217, 0.19538),
+        (6.7e-3, 7.8e-3, 0.1985, 0.22, 0.2434, 0.13528),
+    ),
+}
+#: The same by column: ``THESIS_TABLES[profile | "avg"][filter] = (v, ω, d, β, θ)`` RMS.
 THESIS_TABLES: dict[str, dict[str, tuple[float, float, float, float, float]]] = {
-    "avg": {
-        "ekf": (0.0313, 3.1e-3, 0.0964, 0.150, 0.107),
-        "ukf": (0.0312, 3.0e-3, 0.0914, 0.147, 0.106),
-        "cdkf": (0.0313, 3.0e-3, 0.0949, 0.149, 0.107),
-        "sppf": (0.0418, 3.4e-3, 0.1192, 0.195, 0.135),
-    },
-    "vc_wc": {"ekf": (9.1e-3, 5.1e-4, 0.033, 0.017, 6.3e-3)},
-    "vd_wd": {"ekf": (0.0604, 6.2e-3, 0.179, 0.307, 0.217)},
+    col: {
+        f: (rows[0][j], rows[1][j], rows[2][j], rows[3][j], rows[4][j])
+        for f, rows in _THESIS_PRINTED.items()
+    }
+    for j, col in enumerate(THESIS_COLUMNS)
 }
 #: Initial σ of [v, ω, x, y, θ] (as the estimator wrappers start).
 _INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
@@ -403,6 +456,16 @@ def _rms(x: NDArray, cfg: ExperimentConfig) -> NDArray:
     return r.reshape(len(cfg.profiles), cfg.seeds, -1)
 
 
+def _sigma_metrics(var: NDArray, cfg: ExperimentConfig) -> dict[str, NDArray]:
+    """The filter's predicted σ (see :data:`SIGMA_METRICS`) per follower, (P, S, N) each.
+
+    ``_rms(√P_ii) = √mean(P_ii)``: a consistent filter's RMS error equals it.
+    """
+    sd = {"sd_v": var[..., 0], "sd_w": var[..., 1], "sd_theta": var[..., 4]}
+    sd["sd_pos"] = var[..., 2] + var[..., 3]
+    return {k: _rms(np.sqrt(v), cfg) for k, v in sd.items()}
+
+
 def _profile_mean(x: NDArray, cfg: ExperimentConfig) -> NDArray:
     win = x[cfg.warmup_steps + 1 :]
     return win.mean(axis=0).reshape(len(cfg.profiles), cfg.seeds, -1)
@@ -529,6 +592,7 @@ def run_experiment(cfg: ExperimentConfig, *, progress: bool = True) -> Results:
                 m["nees"] = _profile_mean(run.nees, cfg)
                 lo, hi = NEES_INTERVAL
                 m["nees_in"] = _profile_mean((run.nees >= lo) & (run.nees <= hi), cfg)
+                m.update(_sigma_metrics(run.var, cfg))
                 est[name] = m
                 res.cost[noise][name] = run.us_per_step
                 res.runs[noise][name] = run
@@ -555,11 +619,12 @@ def _cell(ms: tuple[float, float], digits: int, seeds: int, *, sci: bool = False
     return f"{mean:{fmt}}" if seeds == 1 else f"{mean:{fmt}} ± {std:{fmt}}"
 
 
-def _thesis(key: str, row: str) -> list[str]:
-    vals = THESIS_TABLES.get(key, {}).get(row)
-    if vals is None:
-        return ["–"] * 5
-    return [f"{v:.3g}" for v in vals]
+def _thesis(tkey: str, row: str, cfg: ExperimentConfig) -> list[str]:
+    """The thesis's (v, ω, d, β, θ) of ``row`` in column ``tkey`` as table cells."""
+    vals = THESIS_TABLES.get(tkey, {}).get(row)
+    if vals is None or (tkey == "avg" and tuple(cfg.profiles) != PROFILES):
+        return ["–"] * 5  # the thesis's average is over its five profiles only
+    return [f"{v:.2e}" if i == 1 else f"{v:.4g}" for i, v in enumerate(vals)]
 
 
 def _sections(cfg: ExperimentConfig) -> list[tuple[str, str, str]]:
@@ -570,49 +635,156 @@ def _sections(cfg: ExperimentConfig) -> list[tuple[str, str, str]]:
 
 #: Sigma-point filters of the goal check (issue 4: "our sigma-point filters").
 SIGMA_POINT: tuple[str, ...] = ("ukf", "cdkf", "srukf", "srcdkf", "ckf")
+#: Thesis filters whose best cell the goal check compares with (Tables 4.1–4.3).
+THESIS_KALMAN: tuple[str, ...] = ("ekf", "ukf", "cdkf")
+#: Filters of the thesis's ranking (Tables 4.1–4.4).
+RANKED: tuple[str, ...] = ("ekf", "ukf", "cdkf", "sppf")
+#: Relative difference under which two average RMS count as a tie in the ranking.
+RANK_TIE = 0.01
+_GOAL_COLS: tuple[str, ...] = ("v", "w", "d", "beta", "theta")
+_GOAL_HEAD: tuple[str, ...] = ("v", "ω", "d", "β", "θ")
+
+
+def _row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _table(head: Sequence[str]) -> list[str]:
+    return [_row(head), "|" + "---|" * len(head)]
+
+
+def _goal_keys(cfg: ExperimentConfig) -> list[tuple[str, str]]:
+    """(summary key, thesis column) of each profile the thesis has, then the average."""
+    keys = [(str(p), name) for p, name in enumerate(cfg.profiles) if name in THESIS_TABLES]
+    if tuple(cfg.profiles) == PROFILES:  # the average is comparable only over all five
+        keys.append(("avg", "avg"))
+    return keys
 
 
 def goal_check(res: Results, noise: str) -> list[str]:
-    """Markdown lines: ours / thesis per column (≤ 1 matches or beats), and IMM on vd_wd.
+    """Markdown lines: the issue's goal cell by cell, and the IMM on ``vd_wd``.
 
-    Against the best of Tables 4.1–4.3 (EKF, UKF, CDKF) on the average, and against the
-    EKF row where the thesis gives a profile (vc_wc, vd_wd); the IMM against the best
-    of our sigma-point filters on ``vd_wd``.
+    Every cell (profile or average × v, ω, d, β, θ): the best of our sigma-point
+    filters (:data:`SIGMA_POINT`) divided by the best of the thesis's EKF, UKF and CDKF
+    (Tables 4.1–4.3) in that cell; ≤ 1 (bold) matches or beats it. The won cells are
+    counted per row and in all. The IMM on ``vd_wd`` is compared with both.
     """
     cfg = res.config
     est = res.est_summary[noise]
     sp = [f for f in SIGMA_POINT if f in est]
-    cols = ("v", "w", "d", "beta", "theta")
-    out: list[str] = []
-    if not sp:
-        return out
-    head = ["ours / thesis", "v", "ω", "d", "β", "θ"]
-    out += [
-        f"#### Goal check, `{noise}`: best of our sigma-point filters ({', '.join(sp)}) / thesis "
-        "(≤ 1: matches or beats)",
+    keys = _goal_keys(cfg)
+    if not sp or not keys:
+        return []
+    out = [
+        f"#### Goal check, `{noise}`: best of our sigma-point filters ({', '.join(sp)}) / "
+        "best of the thesis's EKF, UKF, CDKF, cell by cell (≤ 1, bold: matches or beats)",
         "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
+        *_table(("profile", *_GOAL_HEAD, "cells won")),
     ]
-    checks = [("avg", "avg", ("ekf", "ukf", "cdkf"))] + [
-        (str(cfg.profiles.index(p)), p, ("ekf",)) for p in ("vc_wc", "vd_wd") if p in cfg.profiles
-    ]
-    for key, tkey, rows in checks:
-        if key == "avg" and tuple(cfg.profiles) != PROFILES:
-            continue  # the average is comparable only over the five profiles
-        thesis = np.min([THESIS_TABLES[tkey][r] for r in rows], axis=0)
-        ours = np.array([min(est[f][key][c][0] for f in sp) for c in cols])
-        label = f"{tkey} vs min({', '.join(r.upper() for r in rows)})"
-        out.append("| " + " | ".join([label, *(f"{r:.2f}" for r in ours / thesis)]) + " |")
+    won = total = 0
+    for key, tkey in keys:
+        thesis = np.min([THESIS_TABLES[tkey][f] for f in THESIS_KALMAN], axis=0)
+        ours = np.array([min(est[f][key][c][0] for f in sp) for c in _GOAL_COLS])
+        ratio = ours / thesis
+        cells = [f"**{r:.2f}**" if r <= 1.0 else f"{r:.2f}" for r in ratio]
+        n_won = int(np.sum(ratio <= 1.0))
+        won, total = won + n_won, total + len(ratio)
+        out.append(_row((tkey, *cells, f"{n_won}/{len(ratio)}")))
+    out.append(_row(("**all cells**", *[""] * len(_GOAL_COLS), f"**{won}/{total}**")))
     if "imm" in est and "vd_wd" in cfg.profiles:
         key = str(cfg.profiles.index("vd_wd"))
-        ours = np.array([min(est[f][key][c][0] for f in sp) for c in cols])
-        imm = np.array([est["imm"][key][c][0] for c in cols])
-        out.append(
-            "| "
-            + " | ".join(["vd_wd: IMM / best sigma-point", *(f"{r:.2f}" for r in imm / ours)])
-            + " |"
-        )
+        imm = np.array([est["imm"][key][c][0] for c in _GOAL_COLS])
+        best = np.array([min(est[f][key][c][0] for f in sp) for c in _GOAL_COLS])
+        thesis = np.min([THESIS_TABLES["vd_wd"][f] for f in THESIS_KALMAN], axis=0)
+        for label, ref in (("best sigma-point", best), ("best thesis", thesis)):
+            ratio = imm / ref
+            cells = [f"**{r:.2f}**" if r <= 1.0 else f"{r:.2f}" for r in ratio]
+            n_won = int(np.sum(ratio <= 1.0))
+            out.append(_row((f"vd_wd: IMM / {label}", *cells, f"{n_won}/{len(ratio)}")))
+    out.append("")
+    return out
+
+
+def _order(values: dict[str, float]) -> str:
+    """``"UKF < CDKF ≈ EKF < SPPF"``: ascending, ≈ between neighbours within :data:`RANK_TIE`."""
+    names = sorted(values, key=values.__getitem__)
+    text = names[0].upper()
+    for prev, name in itertools.pairwise(names):
+        tie = values[name] <= values[prev] * (1.0 + RANK_TIE)
+        text += (" ≈ " if tie else " < ") + name.upper()
+    return text
+
+
+def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
+    """No pair strictly ordered one way in ``a`` and the other way in ``b`` (ties agree)."""
+
+    def less(v: dict[str, float], x: str, y: str) -> bool:
+        return v[y] > v[x] * (1.0 + RANK_TIE)
+
+    return not any(less(a, x, y) and less(b, y, x) for x in a for y in a if x != y)
+
+
+def ranking(res: Results, noise: str) -> list[str]:
+    """Markdown lines: the thesis's order of EKF, UKF, CDKF, SPPF by average RMS vs ours.
+
+    One row per metric; neighbours within :data:`RANK_TIE` are ties (≈). "compatible":
+    no pair of filters ordered one way by the thesis and the other way by us.
+    """
+    cfg = res.config
+    est = res.est_summary[noise]
+    ranked = [f for f in RANKED if f in est]
+    if len(ranked) < 2 or tuple(cfg.profiles) != PROFILES:
+        return []
+    out = [
+        f"#### Ranking, `{noise}`: {', '.join(f.upper() for f in ranked)} by average RMS over "
+        f"the five profiles (≈: within {RANK_TIE:.0%})",
+        "",
+        *_table(("metric", "thesis (Tables 4.1–4.4)", "ours", "compatible")),
+    ]
+    for j, (col, head) in enumerate(zip(_GOAL_COLS, _GOAL_HEAD)):
+        theirs = {f: THESIS_TABLES["avg"][f][j] for f in ranked}
+        ours = {f: est[f]["avg"][col][0] for f in ranked}
+        ok = "yes" if _compatible(theirs, ours) else "no"
+        out.append(_row((head, _order(theirs), _order(ours), ok)))
+    out.append("")
+    return out
+
+
+#: Filter of the σ table (one is enough: the Gaussian filters nearly coincide).
+SIGMA_TABLE_FILTER = "ukf"
+
+
+def sigma_table(res: Results, noise: str) -> list[str]:
+    """Markdown lines: a filter's own σ beside its RMS error, per profile, and the thesis's UKF.
+
+    σ is the RMS over the profile phase of √P_ii (position: √(P_xx + P_yy)); a
+    consistent filter has RMS ≈ σ. Where the filter is consistent, σ is what it can
+    reach under this noise, to set beside the thesis's numbers.
+    """
+    cfg = res.config
+    est = res.est_summary[noise]
+    name = SIGMA_TABLE_FILTER
+    if name not in est:
+        return []
+    head = ["profile", "NEES"]
+    for _, label in (("v", "v"), ("w", "ω"), ("theta", "θ"), ("pos", "pos")):
+        head += [f"{label} RMS", f"{label} σ"]
+    head += ["thesis UKF v", "thesis UKF ω", "thesis UKF θ"]
+    out = [
+        f"#### Predicted σ vs RMS error, `{noise}`, {name} (consistent: RMS ≈ σ, NEES ≈ 5; "
+        "v [m/s], ω [rad/s], θ [rad], pos [m])",
+        "",
+        *_table(head),
+    ]
+    for key, tkey, _ in _sections(cfg)[1:] + _sections(cfg)[:1]:
+        s = est[name][key]
+        cells = [tkey, f"{s['nees'][0]:.1f}"]
+        for sd, err in SIGMA_METRICS:
+            fmt = ".2e" if err == "w" else ".4f"
+            cells += [f"{s[err][0]:{fmt}}", f"{s[sd][0]:{fmt}}"]
+        th = _thesis(tkey, "ukf", cfg)
+        cells += [th[0], th[1], th[4]]
+        out.append(_row(cells))
     out.append("")
     return out
 
@@ -651,9 +823,11 @@ def markdown(res: Results) -> str:
                         _cell(s["nees_in"], 2, S),
                         f"{res.cost[noise][row]:.1f}",
                     ]
-                lines.append("| " + " | ".join([row, *ours, *_thesis(tkey, row), *extra]) + " |")
+                lines.append(_row([row, *ours, *_thesis(tkey, row, cfg), *extra]))
             lines.append("")
         lines += goal_check(res, noise)
+        lines += ranking(res, noise)
+        lines += sigma_table(res, noise)
         if cfg.formation:
             lines += [f"### Formation RMS of the hybrid expert fed by each filter, `{noise}`", ""]
             fhead = ["filter"]
@@ -673,7 +847,7 @@ def write_csv(res: Results, out: Path) -> list[Path]:
     """Write the summaries (estimation, formation) and the per-follower rows."""
     cfg = res.config
     paths = [out / "estimators.csv", out / "estimators_formation.csv", out / "estimators_raw.csv"]
-    keys = (*EST_METRICS, "nees", "nees_in")
+    keys = (*EST_METRICS, "nees", "nees_in", *(k for k, _ in SIGMA_METRICS))
     with paths[0].open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
@@ -863,8 +1037,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"SPPF {cfg.particles} particles\n\n"
         "Ours: mean ± std over seeds of the follower-averaged RMS over the profile phase; "
         "ω in rad/s. d, β: range and formation bearing (SPEC §3) of the estimated leader pose "
-        "from the true follower position, minus the true ones; pos: ‖p̂ − p‖. Thesis: SPEC §7 "
-        "(average of its five profiles; per profile only the EKF on vc_wc and vd_wd). NEES: "
+        "from the true follower position, minus the true ones; pos: ‖p̂ − p‖. Thesis: Tables "
+        "4.1–4.4 (EKF, UKF, CDKF, SPPF; each profile, and the average of its five). NEES: "
         f"mean, and fraction of follower-steps in the χ²₅ 95 % interval; cost: batched over "
         f"{res.batch} filters. Formation: e_θ = θ^d − θ_ls with θ^d = 0 is mostly geometry on "
         "a turn (a follower 3 m behind on a 6 m radius lags ≈ 28°), and a follower the hybrid "

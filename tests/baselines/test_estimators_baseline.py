@@ -14,6 +14,8 @@ from baselines.estimators import (
     MEAS_ROW,
     NOISES,
     PROFILES,
+    SIGMA_METRICS,
+    THESIS_TABLES,
     TRUTH_ROW,
     Recording,
     estimation_errors,
@@ -42,10 +44,13 @@ def test_quick_cli_writes_every_row_and_file(quick) -> None:
         assert f"process noise `{noise}`" in printed
     for row in (*FILTER_ROWS, MEAS_ROW, TRUTH_ROW):
         assert f"| {row} |" in printed
-    assert "| 0.0313 |" in printed and "| 0.0418 |" in printed  # the thesis's beside ours
+    assert "| 0.0313 |" in printed and "| 0.04178 |" in printed  # the thesis's beside ours
     assert "elapsed" in printed and "load average" in printed
-    assert printed.count("#### Goal check") == len(NOISES)
+    for heading in ("#### Goal check", "#### Ranking", "#### Predicted σ vs RMS error"):
+        assert printed.count(heading) == len(NOISES), heading
     assert "| vd_wd: IMM / best sigma-point |" in printed
+    assert "| vd_wd: IMM / best thesis |" in printed
+    assert printed.count("| **all cells** |") == len(NOISES)
     profiles = (*PROFILES, "avg")
     want = {(n, f, p) for n in NOISES for f in (*FILTER_ROWS, MEAS_ROW) for p in profiles}
     assert set(rows) == want
@@ -57,9 +62,16 @@ def test_quick_cli_writes_every_row_and_file(quick) -> None:
         if key[1] != MEAS_ROW:
             assert np.isfinite(float(r["v_mean"])) and float(r["us_per_filter_step"]) > 0
             assert 0.0 <= float(r["nees_in_mean"]) <= 1.0
+            assert all(float(r[f"{k}_mean"]) > 0 for k, _ in SIGMA_METRICS)
     assert all(np.isfinite(float(r["e_d_mean"])) for r in form.values())
     md = (out / "estimators.md").read_text()
     assert md.count("| ekf |") == 2 * (len(PROFILES) + 1) + 2  # estimation sections + formation
+    # every per-profile section shows the thesis's row of ekf, ukf, cdkf and sppf
+    for p in PROFILES:
+        section = md.split(f"#### profile {p}\n", 1)[1].split("####", 1)[0]
+        for f in ("ekf", "ukf", "cdkf", "sppf"):
+            row = next(r for r in section.splitlines() if r.startswith(f"| {f} |"))
+            assert f"| {THESIS_TABLES[p][f][0]:.4g} |" in row, (p, f)
     pngs = {p.name for p in out.glob("*.png")}
     assert pngs == {f"fig4_{f}_{n}.png" for f in FILTER_ROWS for n in NOISES}
     assert all((out / p).stat().st_size > 10_000 for p in pngs)
@@ -81,6 +93,19 @@ def test_vc_wc_sigma_point_position_beats_raw_measurement(quick) -> None:
         for sr, full in (("srukf", "ukf"), ("srcdkf", "cdkf")):
             a, b = (float(rows[(noise, k, "vc_wc")]["pos_mean"]) for k in (sr, full))
             assert a == pytest.approx(b, rel=1e-6)
+
+
+def test_vc_wc_predicted_sigma_is_consistent(quick) -> None:
+    # Measured (--quick, seed 0), ukf on vc_wc: pos RMS / σ = 0.91 (thesis noise), 0.96
+    # (tuned); θ 0.79, 0.91. v and ω sit below their σ (the leader's v, ω are constant,
+    # the filter's model lets them walk).
+    _, _, rows, _ = quick
+    for noise in NOISES:
+        r = rows[(noise, "ukf", "vc_wc")]
+        for sd, err in SIGMA_METRICS:
+            ratio = float(r[f"{err}_mean"]) / float(r[f"{sd}_mean"])
+            lo = 0.6 if err in ("pos", "theta") else 0.2
+            assert lo < ratio < 1.3, (noise, err, ratio)
 
 
 def test_estimation_errors_definition() -> None:
