@@ -49,6 +49,7 @@ from controllers.navigation.perception import (
     perceive_wall,
     sonar_hits,
 )
+from controllers.navigation.safety import EchoMemory, govern_speed
 from controllers.planner import world_walls
 from formation_env.kinematics import scale_velocity
 
@@ -71,9 +72,10 @@ class FollowerConfig:
         d_wall: Distance held from a wall in O2F2 / O2F1 [m].
         wall_speed: Slide speed of the lone wall follower (O2F1) [m/s].
         leader_margin: Echoes within this of the tracked leader are the leader [m].
-        stop_distance: The speed governor stops the robot this far (sonar range) from
-            the nearest echo ahead or astern [m].
-        brake_gain: Governor bound v ≤ brake_gain (range − stop_distance) [1/s].
+        stop_distance: The speed governor (:mod:`controllers.navigation.safety`) keeps
+            the body this far from every echo in its way [m].
+        brake_gain: Governor bound v ≤ brake_gain · free travel near contact [1/s].
+        echo_memory: Control steps of sonar echoes the governor remembers [-].
         velocity_smoothing: Low-pass factor of the obstacles' differenced velocity [-].
         gains: Extended-controller gains.
         perception: Sonar event thresholds and the geometry source.
@@ -84,8 +86,9 @@ class FollowerConfig:
     d_wall: float = 0.6  # [m]
     wall_speed: float = 0.3  # [m/s]
     leader_margin: float = 0.6  # [m]
-    stop_distance: float = 0.15  # [m]
-    brake_gain: float = 0.8  # [1/s]
+    stop_distance: float = 0.05  # [m]
+    brake_gain: float = 1.0  # [1/s]
+    echo_memory: int = 10  # [steps]
     velocity_smoothing: float = 0.8  # [-]
     gains: ExtendedGains = field(default_factory=lambda: ExtendedGains(c=1.5))
     perception: PerceptionConfig = field(default_factory=_follower_perception)
@@ -102,6 +105,10 @@ class FollowerConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
+        if not isinstance(self.echo_memory, int) or self.echo_memory < 1:
+            raise ValueError(
+                f"FollowerConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
+            )
         if not 0.0 <= self.velocity_smoothing < 1.0:
             raise ValueError(
                 "FollowerConfig.velocity_smoothing must be in [0, 1), "
@@ -138,6 +145,9 @@ class DESFollowerExpert:
         self.sim = sim
         self.walls = world_walls(sim.world)
         self.max_range = env.config.sonar.max_range
+        self.memory = EchoMemory(
+            (self.B, self.N), cfg.echo_memory, self.max_range, env.config.sonar.min_range
+        )
         self.config = cfg = dataclasses.replace(
             cfg, perception=dataclasses.replace(cfg.perception, max_range=self.max_range)
         )
@@ -159,6 +169,11 @@ class DESFollowerExpert:
             self.unseen[u] = 0.0
             self.obs_vel[u] = 0.0
         self.des.reset(ids)
+        if units is None:
+            self.memory.reset()
+        else:
+            for u in ids:
+                self.memory.reset(divmod(u, self.N))
         if units is None:
             self.inner.reset()
             self.steps = 0
@@ -217,12 +232,19 @@ class DESFollowerExpert:
         self.steps += 1
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
-        # speed governor: never drive faster than one can stop before the nearest echo
-        # ahead (±50° sonars) or astern; ω is kept, so the robot still turns away
+        # never faster than one can stop before an echo in the way; ω is kept
         c = self.config
-        front = sonar[..., 1:7].min(-1) - c.stop_distance
-        rear = sonar[..., 9:15].min(-1) - c.stop_distance
-        v = np.clip(v, -np.maximum(c.brake_gain * rear, 0.0), np.maximum(c.brake_gain * front, 0.0))
+        self.memory.update(own, sonar)
+        v = govern_speed(
+            v,
+            w,
+            self.memory.local(own),
+            radius=rob.radius,
+            a_max=rob.a_max,
+            dt=self.dt,
+            gain=c.brake_gain,
+            gap=c.stop_distance,
+        )
         act = np.zeros((B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
         return act

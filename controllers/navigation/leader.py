@@ -42,6 +42,7 @@ from controllers.navigation.perception import (
     perceive_wall,
     sonar_hits,
 )
+from controllers.navigation.safety import EchoMemory, govern_speed
 from controllers.planner import PlannerConfig, clearance, plan_path, world_walls
 
 __all__ = ["DESLeader", "LeaderConfig", "make_des_leader"]
@@ -68,6 +69,12 @@ class LeaderConfig:
         wall_lookahead: A wall blocks the way when the line to the waypoint crosses it
             within this distance [m].
         robot_radius: Robot collision radius [m].
+        stop_distance: The speed governor (:mod:`controllers.navigation.safety`) keeps
+            the body this far from every echo in its way [m].
+        echo_memory: Control steps of sonar echoes the governor remembers [-].
+        ignore_followers: The followers broadcast their positions: an obstacle percept
+            on one of them is not planned around (the speed governor still yields to
+            it, and keeping clear of the leader is the follower's job).
         perception: Sonar event thresholds and the geometry source.
         planner: Voronoi planner settings.
     """
@@ -85,6 +92,9 @@ class LeaderConfig:
     wall_speed: float = 0.3  # [m/s]
     wall_lookahead: float = 1.2  # [m]
     robot_radius: float = 0.3  # [m]
+    stop_distance: float = 0.05  # [m]
+    echo_memory: int = 10  # [steps]
+    ignore_followers: bool = True
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
@@ -93,6 +103,10 @@ class LeaderConfig:
             value = getattr(self, f.name)
             if isinstance(value, float) and not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"LeaderConfig.{f.name} must be finite and > 0, got {value!r}")
+        if not isinstance(self.echo_memory, int) or self.echo_memory < 1:
+            raise ValueError(
+                f"LeaderConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
+            )
 
 
 @dataclass
@@ -153,6 +167,9 @@ class DESLeader:
         self.goal_radius = sim.config.goal_radius
         self._plans: dict[tuple[bytes, bytes], NDArray] = {}
         self.home = np.zeros((self.B, 2))
+        self.memory = EchoMemory(
+            (self.B,), cfg.echo_memory, cfg.perception.max_range, sim.config.sonar.min_range
+        )
 
     # ------------------------------------------------------------------ episode
     def goal(self, b: int = 0) -> NDArray:
@@ -204,6 +221,7 @@ class DESLeader:
             self.avoid[b] = None
             self.wall[b] = None
             self.des.reset([int(b)])
+            self.memory.reset(int(b))
             self.behaviour_trace[b] = "stationary"
 
     # ------------------------------------------------------------------ step
@@ -216,6 +234,17 @@ class DESLeader:
         )
         for b in range(self.B):  # per-world DES logic (a few dict look-ups and 2-vectors)
             v[b], w[b] = self._step(b, state[b], pts[b], valid[b], self.sim.sonar[b, 0])
+        rob = self.sim.config.robot
+        self.memory.update(state[:, :3], self.sim.sonar[:, 0])
+        v = govern_speed(
+            v,
+            w,
+            self.memory.local(state[:, :3]),
+            radius=rob.radius,
+            a_max=rob.a_max,
+            dt=self.dt,
+            gap=self.config.stop_distance,
+        )
         return v, w
 
     def _blocking(self, ob: Obstacle, pose: NDArray, wp: NDArray) -> bool:
@@ -269,6 +298,10 @@ class DESLeader:
             circles=circ,
             robot_radius=cfg.robot_radius,
         )
+        if ob is not None and cfg.ignore_followers and self.sim.R > 1:
+            near = np.linalg.norm(self.sim.pose[b, 1:, :2] - ob.centre, axis=-1)
+            if near.min() < ob.radius + 2.0 * cfg.robot_radius:
+                ob = None  # a follower's echo
         av = self.avoid[b]
         if q.startswith("O3") and av is not None:
             if ob is not None and np.linalg.norm(ob.centre - av.centre) < 0.6:

@@ -1,0 +1,116 @@
+"""The braking-distance speed governor and its echo memory (controllers.navigation.safety)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.navigation.safety import EchoMemory, echoes, free_travel, govern_speed
+from formation_env.vector import FormationVectorEnv
+
+R, A_MAX, DT = 0.3, 0.3, 0.1
+
+
+def _sensed(env: FormationVectorEnv, poses: np.ndarray) -> np.ndarray:
+    """Noise-free sonar ranges of robot 1 placed at each world's pose (robot 0 parked)."""
+    sim = env.sim
+    sim.pose[:, 0] = [1.0, 3.5, 0.0]
+    sim.pose[:, 1] = poses
+    sim._sense(np.arange(sim.B), sim._take_noise(np.arange(sim.B)))
+    return sim.sonar[:, 1].copy()
+
+
+@pytest.fixture(scope="module")
+def corridor() -> FormationVectorEnv:
+    env = FormationVectorEnv(
+        3, scenario="corridor", n_followers=1, sensor_noise=False, motion_noise=False
+    )
+    env.reset(seed=0)
+    return env
+
+
+def test_free_travel_to_a_wall_ahead_and_astern(corridor):
+    # the corridor's end wall is x = 30; robots on its axis y = 2, facing it or away
+    poses = np.array([[29.0, 2.0, 0.0], [28.0, 2.0, 0.0], [29.0, 2.0, np.pi]])
+    ranges = _sensed(corridor, poses)
+    ahead, astern = free_travel(*echoes(ranges, 7.0, 0.15), R, gap=0.05)
+    want = 30.0 - poses[:, 0] - R - 0.05
+    np.testing.assert_allclose(ahead[:2], want[:2], atol=0.02)
+    np.testing.assert_allclose(astern[2], want[2], atol=0.02)
+
+
+def test_wall_alongside_does_not_slow_a_robot_driving_along_it(corridor):
+    # the side wall y = 0 is 0.6 m from the centre, outside the swept band
+    local = echoes(_sensed(corridor, np.array([[10.0, 0.6, 0.0]] * 3)), 7.0, 0.15)
+    v = govern_speed(np.full(3, 0.6), np.zeros(3), local, radius=R, a_max=A_MAX, dt=DT)
+    np.testing.assert_array_equal(v, 0.6)
+    # turning toward it at full rate while braking does
+    w = np.full(3, -0.75)
+    assert np.all(govern_speed(np.full(3, 0.6), w, local, radius=R, a_max=A_MAX, dt=DT) < 0.5)
+
+
+def test_bound_stops_in_time_and_is_zero_at_contact():
+    pts = np.array([[[1.0, 0.0]], [[R + 0.05, 0.0]]])  # echoes dead ahead
+    local = (pts, np.zeros((2, 1)), np.ones((2, 1), bool))
+    v = govern_speed(np.array([0.6, 0.6]), np.zeros(2), local, radius=R, a_max=A_MAX, dt=DT)
+    free = 1.0 - R - 0.05
+    assert v[0] ** 2 / (2 * A_MAX) + v[0] * DT == pytest.approx(free)
+    assert v[1] == 0.0
+    # reversing away from it is not limited
+    back = govern_speed(-0.5, 0.0, (pts[1], np.zeros(1), np.ones(1, bool)), radius=R,
+                        a_max=A_MAX, dt=DT)  # fmt: skip
+    assert back == -0.5
+
+
+def test_min_range_reading_counts_as_echo_at_the_mount():
+    ranges = np.full(16, 7.0)
+    ranges[3] = 0.15  # the 10° front sonar saturates
+    ahead, _ = free_travel(*echoes(ranges, 7.0, 0.15), R, gap=0.05)
+    assert ahead == 0.0
+
+
+def test_memory_keeps_an_echo_the_robot_turned_away_from():
+    mem = EchoMemory((1,), steps=3, max_range=7.0, min_range=0.15)
+    pose0 = np.array([[1.0, 2.0, 0.3]])
+    ranges = np.full((1, 16), 7.0)
+    ranges[0, 3] = 1.2
+    mem.update(pose0, ranges)
+    pts, unc, valid = mem.local(pose0)
+    now, unc_now, _ = echoes(ranges, 7.0, 0.15)
+    np.testing.assert_allclose(pts[0, valid[0]], now[0, 3:4], atol=1e-12)
+    # turn in place so that no sonar sees it: the remembered echo stays where it was
+    pose1 = pose0 + np.array([0.0, 0.0, 2.0])
+    mem.update(pose1, np.full((1, 16), 7.0))
+    pts1, _, valid1 = mem.local(pose1)
+    c, s = np.cos(2.0), np.sin(2.0)
+    x, y = now[0, 3]
+    np.testing.assert_allclose(pts1[0, valid1[0]], [[c * x + s * y, -s * x + c * y]], atol=1e-12)
+    mem.reset(0)
+    assert not mem.local(pose1)[2].any()
+    with pytest.raises(ValueError, match=r"EchoMemory\.steps"):
+        EchoMemory((1,), steps=0, max_range=7.0, min_range=0.15)
+
+
+def test_governed_reckless_driver_never_touches_the_office():
+    """Full speed with random turns from random office starts: no contact, governed."""
+    B, steps = 32, 300
+    env = FormationVectorEnv(B, scenario="office", leader="stop", n_followers=1)
+    env.reset(seed=3)
+    sim = env.sim
+    rng = np.random.default_rng(0)
+    mem = EchoMemory((B,), 10, 7.0, sim.config.sonar.min_range)
+    rob = sim.config.robot
+    for _ in range(steps):  # bounded
+        w = rng.uniform(-1.0, 1.0, B) * rob.w_max
+        pose = sim.pose[:, 1]
+        mem.update(pose, sim.sonar[:, 1])
+        v = govern_speed(np.full(B, rob.v_max), w, mem.local(pose), radius=rob.radius,
+                         a_max=rob.a_max, dt=sim.config.dt)  # fmt: skip
+        sim.step(np.stack([v / rob.v_max, w / rob.w_max], -1)[:, None])
+    assert sim.collisions[:, 1].sum() == 0
+    # the same driver ungoverned does hit things: the test can fail
+    env.reset(seed=3)
+    for _ in range(steps):  # bounded
+        w = rng.uniform(-1.0, 1.0, B)
+        sim.step(np.stack([np.ones(B), w], -1)[:, None])
+    assert sim.collisions[:, 1].sum() > 0
