@@ -315,7 +315,7 @@ class DESLeader:
             ):
                 # a second obstacle of a cluster (Eq. 5.3-5.4): go round it to P2, same way
                 theta_h, beta_d = cluster_target(av.centre, ob.centre, wp)
-                beta_now = float(bearing_from(av.centre, av.heading, pose[:2]))
+                beta_now = float(bearing_from(av.centre, av.heading, self._controlled_point(pose)))
                 travel = 1 if wrap(av.beta_d - beta_now) >= 0 else -1
                 self.avoid[b] = av = _Avoid(
                     ob.centre.copy(), ob.radius, float(theta_h), float(beta_d), travel, cluster=True
@@ -327,7 +327,7 @@ class DESLeader:
                 av.centre, av.radius, wp, cfg.turning_radius
             )
             if av.cluster:
-                beta_now = float(bearing_from(av.centre, av.heading, pose[:2]))
+                beta_now = float(bearing_from(av.centre, av.heading, self._controlled_point(pose)))
                 if abs(wrap(av.beta_d - beta_now)) < cfg.beta_tol or clear:  # at P2: Eq. 5.1-5.2
                     side = -av.direction if abs(beta_now) > np.pi / 2 else av.direction
                     self.avoid[b] = av = _Avoid(
@@ -336,7 +336,7 @@ class DESLeader:
             else:
                 av.heading = float(alpha)
                 av.beta_d = float(np.sign(av.beta_d or 1.0) * beta_abs)
-            beta_now = float(bearing_from(av.centre, av.heading, pose[:2]))
+            beta_now = float(bearing_from(av.centre, av.heading, self._controlled_point(pose)))
             done = (not av.cluster) and (abs(wrap(av.beta_d - beta_now)) < cfg.beta_tol)
             if done or not self._blocking(Obstacle(av.centre, av.radius, "circle"), pose, wp):
                 events.append("beta3")
@@ -375,6 +375,11 @@ class DESLeader:
         beh = self.des.behaviour(b)
         self.behaviour_trace[b] = beh
         return self._behave(b, beh, pose, wp, pts, valid, ranges)
+
+    def _controlled_point(self, pose: NDArray) -> NDArray:
+        """The offset point the behaviours steer (the orbit law holds its β, not the centre's)."""
+        o = self.config.offset
+        return pose[:2] + o * np.array([np.cos(pose[2]), np.sin(pose[2])])
 
     def _wall_blocks(self, wall: Any, pose: NDArray, wp: NDArray) -> bool:
         """The way to the waypoint crosses the wall line within the look-ahead."""
