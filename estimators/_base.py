@@ -60,11 +60,11 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
         raise ValueError(
             f"{name} must have shape (..., {', '.join(map(str, last))}), got {arr.shape}"
         )
-    if np.isnan(arr).any():
-        raise ValueError(
-            f"{name} contains NaN; pass z=None or mask=False for a missing measurement"
-        )
-    if not np.isfinite(arr).all():
+    if not np.isfinite(arr).all():  # one pass in the common case; then which one
+        if np.isnan(arr).any():
+            raise ValueError(
+                f"{name} contains NaN; pass z=None or mask=False for a missing measurement"
+            )
         raise ValueError(f"{name} must be finite, got inf")
     return arr
 
@@ -189,7 +189,9 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         if mask is None:
             m = np.ones(batch, dtype=bool)
         else:
-            m = np.broadcast_to(np.asarray(mask, dtype=bool), batch)
+            m = np.asarray(mask, dtype=bool)
+            if m.shape != batch:
+                m = np.broadcast_to(m, batch)
             z = np.where(m[..., None], z, 0.0)
         z = check_array("z", z, (mdl.dim_z,))
         if mdl.dim_aux:
@@ -198,18 +200,11 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
             aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
         else:
             aux = np.zeros((*batch, 0))
-        z = np.broadcast_to(z, (*batch, mdl.dim_z))
-        aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
-        post, nu, S = self._update(b, z, aux)
-        if not m.all():
-            chol = None
-            if post.chol is not None and b.chol is not None:
-                chol = np.where(m[..., None, None], post.chol, b.chol)
-            post = Gaussian(
-                np.where(m[..., None], post.mean, b.mean),
-                np.where(m[..., None, None], post.cov, b.cov),
-                chol,
-            )
+        if z.shape[:-1] != batch:
+            z = np.broadcast_to(z, (*batch, mdl.dim_z))
+        if aux.shape[:-1] != batch:
+            aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
+        post, nu, S = self._update_masked(b, z, aux, m)
         return post, innovation_stats(nu, S, m.copy())
 
     # -- helpers ------------------------------------------------------------------
@@ -225,6 +220,22 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         if self.keeps_chol and b.chol is None:
             raise ValueError(f"{self.name} needs a belief with chol; start it with initial_belief")
         return b
+
+    def _update_masked(
+        self, b: Gaussian, z: NDArray, aux: NDArray, m: NDArray
+    ) -> tuple[Gaussian, NDArray, NDArray]:
+        """:meth:`_update` of the whole batch, then the prior kept where ``m`` is False."""
+        post, nu, S = self._update(b, z, aux)
+        if not m.all():
+            chol = None
+            if post.chol is not None and b.chol is not None:
+                chol = np.where(m[..., None, None], post.chol, b.chol)
+            post = Gaussian(
+                np.where(m[..., None], post.mean, b.mean),
+                np.where(m[..., None, None], post.cov, b.cov),
+                chol,
+            )
+        return post, nu, S
 
     def _gain(self, Pxz: NDArray, Pzz: NDArray) -> NDArray:
         """``K = Pxz Pzz⁻¹`` by a batched solve, shape (..., n, m)."""
