@@ -4,7 +4,9 @@ Written here: filterpy has no square-root sigma-point filters. The belief carrie
 lower Cholesky factor S of P, propagated by QR of the compound matrix
 (:func:`estimators.linalg.tria`) and Cholesky rank-1 up/downdates
 (:func:`estimators.linalg.cholupdate`); P itself is never re-factorized (it is only
-formed, ``S Sᵀ``, for the reader).
+formed, ``S Sᵀ``, for the reader). The SRUKF of the leader model has a second,
+compiled path for small batches (:mod:`estimators.kernels`): same arithmetic, no
+per-call numpy overhead.
 """
 
 from __future__ import annotations
@@ -15,8 +17,16 @@ from numpy.typing import NDArray
 from estimators._base import KalmanFilterBase
 from estimators.cdkf import central_differences
 from estimators.gaussian import Gaussian
+from estimators.kernels import COMPILED_MAX_BATCH, srukf_predict, srukf_update
 from estimators.linalg import cholupdate, tria
-from estimators.models import StateSpaceModel
+from estimators.models import (
+    MEASUREMENT_ANGLES,
+    STATE_ANGLES,
+    NoiseFactor,
+    StateSpaceModel,
+    measurement_model,
+    process_model,
+)
 from estimators.sigma_points import cdkf_set, merwe_set, outer_sum, points
 
 __all__ = ["SRCDKF", "SRUKF"]
@@ -28,6 +38,27 @@ def _T(a: NDArray) -> NDArray:
 
 def _with_cov(x: NDArray, S: NDArray) -> Gaussian:
     return Gaussian(x, S @ _T(S), S)
+
+
+def is_leader_model(model: StateSpaceModel) -> bool:
+    """Whether ``model`` is Eqs. 4.1–4.2 as :func:`estimators.models.leader_model` builds
+    it (the model the compiled kernels write out), with no custom residual or mean."""
+    return (
+        model.fx is process_model
+        and model.hx is measurement_model
+        and type(model.Q_sqrt) is NoiseFactor
+        and (model.dim_x, model.dim_z, model.dim_aux) == (5, 3, 3)
+        and np.shape(model.R_sqrt) == (3, 3)
+        and model.x_angles == STATE_ANGLES
+        and model.z_angles == MEASUREMENT_ANGLES
+        and model.residual_x_fn is None
+        and model.residual_z_fn is None
+        and model.x_mean_fn is None
+        and model.z_mean_fn is None
+    )
+
+
+_DOWNDATE_FAILED = "cholupdate: the downdate would make the matrix not positive definite"
 
 
 class _SquareRootBase(KalmanFilterBase):
@@ -66,6 +97,10 @@ class SRUKF(_SquareRootBase):
             the columns of ``K S_z``) or ``"qr"``: one QR of
             ``[√W^c_i (ΔX_i − K ΔZ_i), K L_R]``, the square-root Joseph form (same P,
             cannot fail on a downdate, and cheaper for small batches).
+        kernel: ``"auto"`` (the compiled :mod:`estimators.kernels` path for the leader
+            model at up to :data:`estimators.kernels.COMPILED_MAX_BATCH` filters per
+            call, numpy otherwise), ``"numpy"`` or ``"numba"`` (always compiled; the
+            leader model only). Both paths give the same beliefs to rounding.
     """
 
     name = "srukf"
@@ -79,17 +114,72 @@ class SRUKF(_SquareRootBase):
         beta: float = 2.0,
         kappa: float = 0.0,
         posterior: str = "downdate",
+        kernel: str = "auto",
     ) -> None:
         super().__init__(model, dt)
         if posterior not in ("downdate", "qr"):
             raise ValueError(f"posterior must be 'downdate' or 'qr', got {posterior!r}")
+        if kernel not in ("auto", "numpy", "numba"):
+            raise ValueError(f"kernel must be 'auto', 'numpy' or 'numba', got {kernel!r}")
+        leader = is_leader_model(model)
+        if kernel == "numba" and not leader:
+            raise ValueError(
+                "kernel='numba' compiles the leader model of estimators.leader_model only; "
+                "use kernel='auto' or 'numpy' for another model"
+            )
         self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
         self.posterior = posterior
+        self.kernel = kernel
         self.sigma = merwe_set(model.dim_x, self.alpha, self.beta, self.kappa)
+        self._compilable = leader and kernel != "numpy"
 
     def _params_repr(self) -> str:
         a, b, k = self.alpha, self.beta, self.kappa
-        return f"alpha={a}, beta={b}, kappa={k}, posterior={self.posterior!r}"
+        return (
+            f"alpha={a}, beta={b}, kappa={k}, posterior={self.posterior!r}, kernel={self.kernel!r}"
+        )
+
+    def _compiled(self, b: Gaussian) -> bool:
+        """Whether this call takes the compiled path (a choice by batch size only)."""
+        if not self._compilable:
+            return False
+        return self.kernel == "numba" or b.mean.size // 5 <= COMPILED_MAX_BATCH
+
+    def _predict_compiled(self, b: Gaussian) -> Gaussian:
+        sp, q = self.sigma, self.model.Q_sqrt
+        assert b.chol is not None and isinstance(q, NoiseFactor)
+        shape = b.mean.shape
+        x, S, P, ok = srukf_predict(
+            np.ascontiguousarray(b.mean.reshape(-1, 5)),
+            np.ascontiguousarray(b.chol.reshape(-1, 5, 5)),
+            self.dt, sp.c, sp.Wm, sp.Wc, q.accel_std, q.alpha_std,
+        )  # fmt: skip
+        if not ok:
+            raise np.linalg.LinAlgError(_DOWNDATE_FAILED)
+        return Gaussian(x.reshape(shape), P.reshape(*shape, 5), S.reshape(*shape, 5))
+
+    def _update_masked(
+        self, b: Gaussian, z: NDArray, aux: NDArray, m: NDArray
+    ) -> tuple[Gaussian, NDArray, NDArray]:
+        if not self._compiled(b):
+            return super()._update_masked(b, z, aux, m)
+        sp = self.sigma
+        assert b.chol is not None
+        shape = b.mean.shape
+        x, S, P, nu, Pzz, ok = srukf_update(
+            np.ascontiguousarray(b.mean.reshape(-1, 5)),
+            np.ascontiguousarray(b.chol.reshape(-1, 5, 5)),
+            np.ascontiguousarray(b.cov.reshape(-1, 5, 5)),
+            np.ascontiguousarray(z.reshape(-1, 3)),
+            np.ascontiguousarray(aux.reshape(-1, 3)),
+            np.ascontiguousarray(m.reshape(-1)),
+            sp.c, sp.Wm, sp.Wc, np.ascontiguousarray(self.model.R_sqrt, dtype=float),
+            self.posterior == "qr",
+        )  # fmt: skip
+        if not ok:
+            raise np.linalg.LinAlgError(_DOWNDATE_FAILED)
+        post = Gaussian(x.reshape(shape), P.reshape(*shape, 5), S.reshape(*shape, 5))
+        return post, nu.reshape(*shape[:-1], 3), Pzz.reshape(*shape[:-1], 3, 3)
 
     def _sqrt_moments(
         self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray
@@ -106,6 +196,8 @@ class SRUKF(_SquareRootBase):
         return S if first == 0 else cholupdate(S, D[..., 0, :], w0)
 
     def _predict(self, b: Gaussian) -> Gaussian:
+        if self._compiled(b):
+            return self._predict_compiled(b)
         mdl, sp = self.model, self.sigma
         assert b.chol is not None
         Y = mdl.fx(points(b.mean, b.chol, sp), self.dt)

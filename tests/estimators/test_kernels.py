@@ -1,0 +1,119 @@
+"""The compiled SRUKF path equals the numpy path on the same data (to 1e-10)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from leader_scenario import initial_guess, simulate_vc_wc
+
+import estimators
+from estimators import kernels, srukf
+from estimators.linalg import cholupdate, tria
+from estimators.models import leader_model
+
+PARAMS = [
+    {"posterior": "qr"},  # the wrappers' default
+    {"posterior": "downdate"},
+    {"posterior": "qr", "alpha": 0.5},  # W_0^c < 0: a Cholesky downdate in every QR step
+    {"posterior": "downdate", "alpha": 0.2, "beta": 2.0, "kappa": 1.0},
+]
+
+
+def _pair(noise: str = "thesis", **params):
+    return tuple(
+        estimators.make_filter("srukf", noise=noise, kernel=k, **params) for k in ("numpy", "numba")
+    )
+
+
+@pytest.mark.parametrize("params", PARAMS, ids=lambda p: "-".join(map(str, p.values())))
+def test_compiled_equals_numpy_path(params):
+    truth, fp, z = simulate_vc_wc(steps=120, batch=5, seed=7, theta0=2.6)  # crosses ±π
+    mask = np.random.default_rng(3).random(z.shape[:2]) > 0.25  # some steps unseen
+    mask[:, 0] = True
+    ours, compiled = _pair(**params)
+    mean0, cov0 = initial_guess(truth[:, 0], 0)
+    a, b = ours.initial_belief(mean0, cov0), compiled.initial_belief(mean0, cov0)
+    for k in range(z.shape[1]):
+        if k:
+            a, b = ours.predict(a), compiled.predict(b)
+        a, ia = ours.update_with_innovation(a, z[:, k], fp[:, k], mask=mask[:, k])
+        b, ib = compiled.update_with_innovation(b, z[:, k], fp[:, k], mask=mask[:, k])
+        for x, y in ((a.mean, b.mean), (a.chol, b.chol), (a.cov, b.cov), (ia.nu, ib.nu)):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(ia.S, ib.S, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(ia.nis, ib.nis, rtol=1e-9)
+        assert np.array_equal(ia.mask, ib.mask)
+    assert np.allclose(np.triu(b.chol, 1), 0.0)
+
+
+@pytest.mark.parametrize("shape", [(), (2, 3)])
+def test_compiled_path_keeps_the_batch_shape(shape):
+    ours, compiled = _pair(noise="tuned", posterior="qr")
+    mean = np.broadcast_to([0.3, 0.05, 2.0, 1.0, 0.4], (*shape, 5))
+    z = leader_model("tuned").hx(mean, np.zeros(3)) + 0.03
+    a, b = (
+        ours.initial_belief(mean, np.eye(5) * 0.02),
+        compiled.initial_belief(mean, np.eye(5) * 0.02),
+    )
+    for _ in range(3):
+        a, b = (
+            ours.update(ours.predict(a), z, np.zeros(3)),
+            compiled.update(compiled.predict(b), z, np.zeros(3)),
+        )
+    assert b.mean.shape == (*shape, 5) and b.chol.shape == b.cov.shape == (*shape, 5, 5)
+    np.testing.assert_allclose(a.mean, b.mean, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12)
+
+
+def test_auto_compiles_small_batches_of_the_leader_model_only(monkeypatch):
+    calls = []
+    real = srukf.srukf_predict
+    monkeypatch.setattr(srukf, "srukf_predict", lambda *a: calls.append(a[0].shape[0]) or real(*a))
+    f = estimators.make_filter("srukf")
+    big = kernels.COMPILED_MAX_BATCH + 1
+    for batch in (5, kernels.COMPILED_MAX_BATCH, big):
+        f.predict(f.initial_belief(np.zeros((batch, 5)), np.eye(5)))
+    assert calls == [5, kernels.COMPILED_MAX_BATCH]  # above the limit: numpy
+    forced = estimators.make_filter("srukf", kernel="numba")
+    forced.predict(forced.initial_belief(np.zeros((big, 5)), np.eye(5)))
+    assert calls[-1] == big
+    assert not estimators.make_filter("srukf", kernel="numpy")._compiled(
+        forced.initial_belief(np.zeros(5), np.eye(5))
+    )
+
+
+def test_kernel_option_is_checked():
+    with pytest.raises(ValueError, match="kernel must be 'auto', 'numpy' or 'numba'"):
+        estimators.make_filter("srukf", kernel="cuda")
+    mdl = leader_model("tuned")
+    other = type(mdl)(**{**mdl.__dict__, "x_mean_fn": lambda Y, W: W @ Y})
+    assert not srukf.is_leader_model(other) and srukf.is_leader_model(mdl)
+    with pytest.raises(ValueError, match="compiles the leader model"):
+        estimators.make_filter("srukf", model=other, kernel="numba")
+    assert not estimators.make_filter("srukf", model=other)._compilable  # auto: numpy
+
+
+def test_compiled_path_rejects_nan_like_numpy():
+    f = estimators.make_filter("srukf", kernel="numba")
+    b = f.initial_belief(np.zeros((3, 5)), np.eye(5))
+    z = np.ones((3, 3))
+    z[1, 0] = np.nan
+    with pytest.raises(ValueError, match="z contains NaN"):
+        f.update(f.predict(b), z, np.zeros(3))
+    mask = np.array([True, False, True])  # an unseen row may hold NaN
+    assert np.isfinite(f.update(f.predict(b), z, np.zeros(3), mask=mask).mean).all()
+
+
+def test_tria_and_cholupdate_kernels_equal_linalg():
+    rng = np.random.default_rng(5)
+    for k in (5, 8, 14):
+        A = rng.standard_normal((5, k))
+        S = np.empty((5, 5))
+        kernels._tria(A.copy(), S)
+        np.testing.assert_allclose(S, tria(A), rtol=0, atol=1e-13)
+        x = rng.standard_normal(5)
+        for w in (0.3, -0.01):
+            S1 = S.copy()
+            assert kernels._cholupdate(S1, x.copy(), w)
+            np.testing.assert_allclose(S1, cholupdate(S, x, w), rtol=0, atol=1e-13)
+    assert not kernels._cholupdate(np.eye(2), np.array([2.0, 0.0]), -1.0)  # indefinite
