@@ -82,6 +82,7 @@ class _Tracker:
             filter, dt=float(env.config.dt), noise=_noise_for(env, noise), **params
         )
         self.has_leader = np.array([not a.startswith("leader") for a in agents])
+        self._leaderless = np.flatnonzero(~self.has_leader)
         D = max(s.stop for s in self.layout.values())
         self.out_layout = dict(self.layout)
         self.out_layout["leader_estimate"] = slice(D, D + 5)
@@ -117,10 +118,16 @@ class _Tracker:
         return belief, np.where(seen, inn.nis, np.nan)
 
     def augment(self, rows: NDArray, belief: Any) -> NDArray[np.float32]:
+        """Rows (..., A, D) with the estimate and its variances appended, (..., A, D + 10)."""
         est, var = self.estimate(belief)
-        est = np.where(self.has_leader[:, None], est, 0.0)
-        var = np.where(self.has_leader[:, None], var, 0.0)
-        return np.concatenate([rows, est, var], axis=-1).astype(np.float32)
+        D = rows.shape[-1]
+        out = np.empty((*rows.shape[:-1], D + 10), np.float32)
+        out[..., :D] = rows
+        out[..., D : D + 5] = est
+        out[..., D + 5 :] = var
+        if self._leaderless.size:  # agents without a leader get zeros
+            out[..., self._leaderless, D:] = 0.0
+        return out
 
     def estimate(self, belief: Any) -> tuple[NDArray, NDArray]:
         """(x, y, θ, v, ω) and their variances, shapes (..., 5)."""
@@ -205,7 +212,8 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
         rep = self._tracker.report(self._belief, nis, truth)
         for i, a in enumerate(self.possible_agents):
             if a in infos and self._tracker.has_leader[i]:
-                infos[a]["estimator"] = {k: np.array(v[i]) for k, v in rep.items()}
+                # views of arrays made for this step, as the env's own infos are
+                infos[a]["estimator"] = {k: v[i, ...] for k, v in rep.items()}
         return {a: out[i] for i, a in enumerate(self.possible_agents) if a in obs}
 
     def reset(
