@@ -5,13 +5,17 @@ filterpy runs one filter per object; ours runs B filters per call. Throughput ra
 = (filterpy µs per filter-step) / (ours µs per filter-step); target for the batched
 SRUKF over 1024 filters: ≥ 50× filterpy's UKF.
 
-Run: ``python benchmarks/bench_filters.py [--batch 1024] [--steps 200]``.
+The single-env cases (bare, each wrapper) are measured in interleaved rounds and
+reported as medians, so that load from the other core spreads over all of them.
+
+Run: ``python benchmarks/bench_filters.py [--batch 1024] [--steps 200] [--rounds 5]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 
@@ -65,9 +69,9 @@ def time_filterpy_plain_ukf(steps: int) -> float:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
-def time_batched(name: str, batch: int, steps: int) -> float:
+def time_batched(name: str, batch: int, steps: int, **params: Any) -> float:
     """µs per predict + update per filter, for ``batch`` filters in one call."""
-    f = estimators.make_filter(name)
+    f = estimators.make_filter(name, **params)
     _, fp, zs = _data(batch, steps)
     b = f.initial_belief(np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)), np.eye(5) * 0.01)
     b = f.update(f.predict(b), zs[0], fp)  # warm-up
@@ -77,27 +81,46 @@ def time_batched(name: str, batch: int, steps: int) -> float:
     return (time.perf_counter() - t0) / steps / batch * 1e6
 
 
-def time_env(filt: str | None, steps: int, **params: object) -> float:
-    """Env-steps/s of one ``formation_v0`` env (5 followers, ``vc_wc``), optionally wrapped."""
+def _env(filt: str | None, **params: object) -> tuple[object, dict[str, np.ndarray]]:
     from formation_env import formation_v0
 
     env = formation_v0.parallel_env(leader="vc_wc")
     if filt is not None:
         env = estimators.LeaderStateEstimator(env, filt, **params)
     env.reset(seed=0)
-    acts = {a: np.zeros(2, np.float32) for a in env.agents}
-    for _ in range(10):
-        env.step(acts)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(acts)
-    return steps / (time.perf_counter() - t0)
+    return env, {a: np.zeros(2, np.float32) for a in env.agents}
+
+
+def time_env(filt: str | None, steps: int, **params: object) -> float:
+    """Env-steps/s of one ``formation_v0`` env (5 followers, ``vc_wc``), optionally wrapped."""
+    return time_envs({"case": (filt, params)}, steps, rounds=1)["case"][0]
+
+
+def time_envs(
+    cases: dict[str, tuple[str | None, dict[str, object]]], steps: int, rounds: int
+) -> dict[str, list[float]]:
+    """Env-steps/s of each case, measured in turn ``rounds`` times (interleaved, so a
+    busy second core slows every case alike); each measurement is ``steps`` steps after
+    a reset and 10 warm-up steps, zero actions."""
+    envs = {k: _env(filt, **params) for k, (filt, params) in cases.items()}
+    out: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(rounds):
+        for k, (env, acts) in envs.items():
+            env.reset(seed=0)  # type: ignore[attr-defined]
+            for _ in range(10):
+                env.step(acts)  # type: ignore[attr-defined]
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                env.step(acts)  # type: ignore[attr-defined]
+            out[k].append(steps / (time.perf_counter() - t0))
+    return out
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=1024)
     p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds of the env cases")
     args = p.parse_args()
     fp_plain = time_filterpy_plain_ukf(args.steps)
     fp_ukf = time_filterpy("ukf", args.steps)
@@ -119,16 +142,32 @@ def main() -> None:
         ratio = ref / t_sr
         verdict = "meets" if ratio >= 50 else "MISSES"
         print(f"SRUKF x {args.batch} vs {label}: {ratio:.0f}x ({verdict} the >= 50x target)")
-    print("single env, 5 followers, env-steps/s (target with the SRUKF wrapper: >= 1000):")
-    cases: list[tuple[str, str | None, dict[str, object]]] = [
-        ("bare env", None, {}),
-        ("srukf (wrapper default)", "srukf", {}),
-        ("srukf posterior='downdate'", "srukf", {"posterior": "downdate"}),
-        ("srcdkf", "srcdkf", {}),
-        ("ekf", "ekf", {}),
-    ]
-    for label, filt, params in cases:
-        print(f"  {label:28s} {time_env(filt, 300, **params):8.0f}")
+    t_nb = time_batched("srukf", args.batch, steps, kernel="numba")
+    print(f"  srukf, kernel='numba' (compiled at any batch): {t_nb:.2f} µs per filter-step")
+    rounds = args.rounds
+    print(
+        f"single env, 5 followers, env-steps/s, median (min-max) of {rounds} interleaved "
+        "rounds of 300 steps (target with the SRUKF wrapper: >= 1000):"
+    )
+    cases: dict[str, tuple[str | None, dict[str, object]]] = {
+        "bare env": (None, {}),
+        "srukf (wrapper default)": ("srukf", {}),
+        "srukf kernel='numpy'": ("srukf", {"kernel": "numpy"}),
+        "srukf posterior='downdate'": ("srukf", {"posterior": "downdate"}),
+        "srcdkf": ("srcdkf", {}),
+        "ekf": ("ekf", {}),
+    }
+    res = time_envs(cases, 300, rounds)
+    med = {k: float(np.median(v)) for k, v in res.items()}
+    for label, v in res.items():
+        print(f"  {label:28s} {med[label]:8.0f}   ({min(v):.0f}-{max(v):.0f})")
+    default, numpy_path = med["srukf (wrapper default)"], med["srukf kernel='numpy'"]
+    verdict = "meets" if default >= 1000 else "MISSES"
+    print(
+        f"SRUKF wrapper {default:.0f} env-steps/s ({verdict} the >= 1000 target); "
+        f"{default / numpy_path:.2f}x the numpy filter path, "
+        f"{default / med['bare env']:.2f}x the bare env"
+    )
 
 
 if __name__ == "__main__":
