@@ -103,7 +103,8 @@ def make_filter(
             (``noise`` is then ignored); not for ``"imm"``.
         backend: ``"numpy"`` (batched, ours) or ``"filterpy"`` (one filterpy EKF/UKF).
         **params: Filter options: ``alpha, beta, kappa`` (ukf, srukf, sppf, imm),
-            ``posterior`` (srukf: ``"downdate"`` or ``"qr"``), ``h`` (cdkf, srcdkf),
+            ``posterior`` (srukf: ``"downdate"`` or ``"qr"``), ``kernel`` (srukf:
+            ``"auto"``, ``"numpy"``, ``"numba"``; see :class:`SRUKF`), ``h`` (cdkf, srcdkf),
             ``n_particles, rng, regularization, bandwidth`` (sppf); ``mode_filter``
             (``"ukf"``, ``"ekf"``, ``"cdkf"``, ``"ckf"``), ``maneuver_scale``,
             ``transition``, ``mu0`` (imm).
