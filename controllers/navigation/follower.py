@@ -155,6 +155,7 @@ class DESFollowerExpert:
         self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, self.B * self.N)
         n = self.B * self.N
         self.unseen = np.zeros(n)  # time the leader has been invisible [s]
+        self.free_for = np.zeros(n)  # time no obstacle has been perceived [s]
         self.obstacle: list[tuple[NDArray, float] | None] = [None] * n
         self.obs_vel = np.zeros((n, 2))
         self.wall: list[tuple[NDArray, NDArray, int] | None] = [None] * n
@@ -167,6 +168,7 @@ class DESFollowerExpert:
             self.obstacle[u] = None
             self.wall[u] = None
             self.unseen[u] = 0.0
+            self.free_for[u] = 0.0
             self.obs_vel[u] = 0.0
         self.des.reset(ids)
         if units is None:
@@ -278,17 +280,18 @@ class DESFollowerExpert:
         elif q.endswith("F1") and visible:
             events.append("gamma2")
         circ = self.sim.circles[b]
-        thr = pc.obstacle_range + (pc.release_margin if q.startswith("O3") else 0.0)
+        avoiding = q.startswith("O3")
         ob = perceive_obstacle(
             pose,
             pts,
             valid,
             ranges,
             pc,
-            thr,
+            pc.obstacle_range + (pc.release_margin if avoiding else 0.0),
             segments=self.walls,
             circles=circ,
             robot_radius=self.robot.radius,
+            ahead_angle=pc.ahead_angle + (pc.release_angle if avoiding else 0.0),
         )
         if ob is not None and np.linalg.norm(ob.centre - lp[:2]) < cfg.leader_margin + ob.radius:
             ob = None  # the leader itself: formation control keeps that distance
@@ -320,8 +323,9 @@ class DESFollowerExpert:
             else:
                 self.obs_vel[u] = 0.0
             self.obstacle[u] = (ob.centre.copy(), ob.radius)
+        self.free_for[u] = self.free_for[u] + self.dt if ob is None else 0.0
         if q.startswith("O3"):
-            if ob is None:
+            if self.free_for[u] >= pc.release_after:
                 events.append("beta3")
         elif ob is not None:
             events.append("beta1")

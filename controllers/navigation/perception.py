@@ -19,8 +19,9 @@ with mount m_i and heading h_i. From the hits:
   ``geometry="map"`` the nearest wall segment on that side.
 
 Events (thresholds in :class:`PerceptionConfig`): β1 detect obstacle, β2 detect wall,
-β3 detect free space (with hysteresis ``release_margin``), γ1 leader lost (invisible
-for ``lost_after``), γ2 leader detected.
+β3 detect free space (with hysteresis: ``release_margin`` on the range,
+``release_angle`` on the "ahead" sector, and free for ``release_after``), γ1 leader lost
+(invisible for ``lost_after``), γ2 leader detected.
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ class PerceptionConfig:
         obstacle_range: An echo ahead nearer than this signals an obstacle (β1) [m].
         wall_range: Side echoes nearer than this signal a wall (β2) [m].
         release_margin: Free space (β3) once readings exceed the thresholds by this [m].
+        release_angle: While avoiding, the "ahead" sector is this much wider [rad].
+        release_after: Free space (β3) once free for this long [s].
         ahead_angle: Sonars whose axis is within this of the heading look "ahead" [rad].
         cluster_gap: Neighbouring echoes closer than this belong to one body [m].
         default_radius: Radius assumed for an obstacle seen by fewer than 3 sonars [m].
@@ -72,6 +75,8 @@ class PerceptionConfig:
     obstacle_range: float = 0.8  # [m]
     wall_range: float = 0.9  # [m]
     release_margin: float = 0.3  # [m]
+    release_angle: float = 0.4  # [rad]
+    release_after: float = 0.5  # [s]
     ahead_angle: float = 0.9  # [rad]
     cluster_gap: float = 0.45  # [m]
     default_radius: float = 0.6  # [m]
@@ -97,7 +102,7 @@ class PerceptionConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"PerceptionConfig.{name} must be finite and > 0, got {value!r}")
-        for name in ("release_margin", "lost_after"):
+        for name in ("release_margin", "release_angle", "release_after", "lost_after"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"PerceptionConfig.{name} must be finite and >= 0, got {value!r}")
@@ -203,6 +208,7 @@ def perceive_obstacle(
     segments: NDArray | None = None,
     circles: NDArray | None = None,
     robot_radius: float = 0.3,
+    ahead_angle: float | None = None,
 ) -> Obstacle | None:
     """The nearest obstacle ahead within ``threshold`` of a sonar, or None.
 
@@ -213,8 +219,11 @@ def perceive_obstacle(
         threshold: Range threshold [m] (``obstacle_range``, or more for hysteresis).
         segments, circles: Map geometry, used with ``geometry="map"``.
         robot_radius: Radius of other robots (map mode: echoes on no map body) [m].
+        ahead_angle: Half-width of the "ahead" sector (default ``cfg.ahead_angle``;
+            wider while avoiding, for hysteresis) [rad].
     """
-    ahead = np.abs(np.angle(np.exp(1j * P3AT_SONARS[:, 2]))) <= cfg.ahead_angle
+    half = cfg.ahead_angle if ahead_angle is None else ahead_angle
+    ahead = np.abs(np.angle(np.exp(1j * P3AT_SONARS[:, 2]))) <= half
     cand = valid & ahead & (ranges < threshold)
     if not cand.any():
         return None

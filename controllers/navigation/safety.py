@@ -20,9 +20,11 @@ commanded the speed:
    x > 0, astern over x < 0. While braking the robot keeps turning, by up to
    δ = ω (|v|/a_max + dt): the travel is the least over headings sampled from 0 to δ
    (a conservative stand-in for the arc).
-4. **Bound.** From speed v the robot stops within ``v²/(2 a_max)`` after reacting one
-   control period late, so ``v`` is bounded by the root of ``v²/(2 a_max) + v dt = f``,
-   and by ``k f`` near contact so that the bound goes to zero smoothly.
+4. **Bound.** Each robot claims only a ``share`` of the free travel f (½: a governed
+   robot coming the other way claims the rest). From speed v the robot stops within
+   ``v²/(2 a_max)`` after reacting one control period late, so ``v`` is bounded by the
+   root of ``v²/(2 a_max) + v dt = share·f``, and by ``k share·f`` near contact so that
+   the bound goes to zero smoothly.
 
 ω is never limited: turning in place cannot bring a circular body into contact, so a
 governed robot can always turn away. Everything is vectorized over leading axes.
@@ -166,6 +168,7 @@ def govern_speed(
     dt: float,
     gain: float = 1.0,
     gap: float = 0.05,
+    share: float = 0.5,
 ) -> NDArray:
     """Clip the linear speed so that the robot can stop before any echo.
 
@@ -179,6 +182,9 @@ def govern_speed(
         dt: Control period: the reaction delay [s].
         gain: Bound ``|v| ≤ gain · free`` near contact [1/s].
         gap: Clearance kept around the body [m].
+        share: Fraction of the free travel this robot may use: an echo may be another
+            robot braking toward it, and two governed robots split the gap between
+            them (reciprocal responsibility; 1 for a world of static obstacles).
 
     Returns:
         The governed speeds, shape (...) [m/s].
@@ -186,6 +192,7 @@ def govern_speed(
     v = np.asarray(v, float)
     turn = np.clip(np.asarray(omega, float) * (np.abs(v) / a_max + dt), -np.pi / 2, np.pi / 2)
     ahead, astern = free_travel(*echoes_local, radius, gap, turn=turn)
+    ahead, astern = share * ahead, share * astern
 
     def bound(free: NDArray) -> NDArray:
         # the largest v with v² / (2a) + v dt <= free: it still stops in time

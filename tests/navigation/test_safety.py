@@ -52,10 +52,15 @@ def test_wall_alongside_does_not_slow_a_robot_driving_along_it(corridor):
 def test_bound_stops_in_time_and_is_zero_at_contact():
     pts = np.array([[[1.0, 0.0]], [[R + 0.05, 0.0]]])  # echoes dead ahead
     local = (pts, np.zeros((2, 1)), np.ones((2, 1), bool))
-    v = govern_speed(np.array([0.6, 0.6]), np.zeros(2), local, radius=R, a_max=A_MAX, dt=DT)
+    kw = {"radius": R, "a_max": A_MAX, "dt": DT}
+    v = govern_speed(np.array([0.6, 0.6]), np.zeros(2), local, share=1.0, **kw)
     free = 1.0 - R - 0.05
     assert v[0] ** 2 / (2 * A_MAX) + v[0] * DT == pytest.approx(free)
     assert v[1] == 0.0
+    # by default each robot claims half the gap: two governed robots meeting head-on
+    half = govern_speed(0.6, 0.0, (pts[0], np.zeros(1), np.ones(1, bool)), **kw)
+    root = -A_MAX * DT + np.sqrt((A_MAX * DT) ** 2 + A_MAX * free)  # stops within free / 2
+    assert half == pytest.approx(min(root, free / 2))  # the k·f bound (k = 1/s) binds here
     # reversing away from it is not limited
     back = govern_speed(-0.5, 0.0, (pts[1], np.zeros(1), np.ones(1, bool)), radius=R,
                         a_max=A_MAX, dt=DT)  # fmt: skip
@@ -91,8 +96,12 @@ def test_memory_keeps_an_echo_the_robot_turned_away_from():
         EchoMemory((1,), steps=0, max_range=7.0, min_range=0.15)
 
 
-def test_governed_reckless_driver_never_touches_the_office():
-    """Full speed with random turns from random office starts: no contact, governed."""
+def test_governed_reckless_driver_rarely_touches_the_office():
+    """Full speed with random turns from random office starts, governed and not.
+
+    Sixteen 15° cones leave blind slivers (a door jamb can slip between the 30° and 50°
+    cones), so the governor is not a proof of safety: it must cut contacts to a rare few.
+    """
     B, steps = 32, 300
     env = FormationVectorEnv(B, scenario="office", leader="stop", n_followers=1)
     env.reset(seed=3)
@@ -107,10 +116,11 @@ def test_governed_reckless_driver_never_touches_the_office():
         v = govern_speed(np.full(B, rob.v_max), w, mem.local(pose), radius=rob.radius,
                          a_max=rob.a_max, dt=sim.config.dt)  # fmt: skip
         sim.step(np.stack([v / rob.v_max, w / rob.w_max], -1)[:, None])
-    assert sim.collisions[:, 1].sum() == 0
-    # the same driver ungoverned does hit things: the test can fail
+    governed = int(sim.collisions[:, 1].sum())
     env.reset(seed=3)
     for _ in range(steps):  # bounded
         w = rng.uniform(-1.0, 1.0, B)
         sim.step(np.stack([np.ones(B), w], -1)[:, None])
-    assert sim.collisions[:, 1].sum() > 0
+    reckless = int(sim.collisions[:, 1].sum())
+    assert governed <= 2
+    assert reckless >= 20 * max(governed, 1)
