@@ -48,6 +48,7 @@ from controllers.navigation.perception import (
     perceive_obstacle,
     perceive_wall,
     sonar_hits,
+    track_wall,
 )
 from controllers.navigation.safety import EchoMemory, govern_speed
 from controllers.planner import world_walls
@@ -89,6 +90,7 @@ class FollowerConfig:
     stop_distance: float = 0.05  # [m]
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
+    wall_smoothing: float = 0.8  # [-]
     velocity_smoothing: float = 0.8  # [-]
     gains: ExtendedGains = field(default_factory=lambda: ExtendedGains(c=1.5))
     perception: PerceptionConfig = field(default_factory=_follower_perception)
@@ -108,6 +110,10 @@ class FollowerConfig:
         if not isinstance(self.echo_memory, int) or self.echo_memory < 1:
             raise ValueError(
                 f"FollowerConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
+            )
+        if not 0.0 <= self.wall_smoothing < 1.0:
+            raise ValueError(
+                f"FollowerConfig.wall_smoothing must be in [0, 1), got {self.wall_smoothing!r}"
             )
         if not 0.0 <= self.velocity_smoothing < 1.0:
             raise ValueError(
@@ -304,6 +310,11 @@ class DESFollowerExpert:
             pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
             segments=self.walls,
         )
+        if wall is not None:
+            rel = lp[:2] - wall.point
+            n = np.array([-wall.direction[1], wall.direction[0]])
+            if abs(rel @ n) < self.robot.radius + 0.2 and abs(rel @ wall.direction) < 0.8:
+                wall = None  # the leader's flank alongside echoes like a wall
         if ob is not None and wall is not None:
             n = np.array([-wall.direction[1], wall.direction[0]])
             if abs((ob.centre - wall.point) @ n) < 0.25 + (
@@ -335,6 +346,9 @@ class DESFollowerExpert:
                 self.wall[u] = (wall.point.copy(), wall.direction.copy(), wall.side)
             elif q.startswith("O2") and wall is None:
                 events.append("beta3")
+            elif q.startswith("O2") and wall is not None and (mem := self.wall[u]) is not None:
+                point, direction, side = mem
+                self.wall[u] = (*track_wall(point, direction, wall, cfg.wall_smoothing), side)
         for e in events:
             self.des.fire(u, e, now)
         for e in ("gamma3", "beta4", "beta5"):

@@ -41,6 +41,7 @@ from controllers.navigation.perception import (
     perceive_obstacle,
     perceive_wall,
     sonar_hits,
+    track_wall,
 )
 from controllers.navigation.safety import EchoMemory, govern_speed
 from controllers.planner import PlannerConfig, clearance, plan_path, world_walls
@@ -66,6 +67,8 @@ class LeaderConfig:
             the robot's direction of travel (Sec. 5.2.1 hysteresis) [rad].
         d_wall: Distance held from a wall (Sec. 5.2.2) [m].
         wall_speed: Slide speed of the wall's virtual leader [m/s].
+        wall_smoothing: Low-pass factor of the wall direction refitted each step while
+            following it [-].
         wall_lookahead: A wall blocks the way when the line to the waypoint crosses it
             within this distance [m].
         robot_radius: Robot collision radius [m].
@@ -91,6 +94,7 @@ class LeaderConfig:
     d_wall: float = 0.7  # [m]
     wall_speed: float = 0.3  # [m/s]
     wall_lookahead: float = 1.2  # [m]
+    wall_smoothing: float = 0.8  # [-]
     robot_radius: float = 0.3  # [m]
     stop_distance: float = 0.05  # [m]
     echo_memory: int = 10  # [steps]
@@ -101,7 +105,12 @@ class LeaderConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, float) and not (np.isfinite(value) and value > 0.0):
+            if f.name == "wall_smoothing":
+                if not 0.0 <= value < 1.0:
+                    raise ValueError(
+                        f"LeaderConfig.wall_smoothing must be in [0, 1), got {value!r}"
+                    )
+            elif isinstance(value, float) and not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"LeaderConfig.{f.name} must be finite and > 0, got {value!r}")
         if not isinstance(self.echo_memory, int) or self.echo_memory < 1:
             raise ValueError(
@@ -362,6 +371,11 @@ class DESLeader:
                 )
             elif q.startswith("O2") and not blocked:
                 events.append("beta3")
+            elif q.startswith("O2") and wall is not None and self.wall[b] is not None:
+                wm = self.wall[b]
+                wm.point, wm.direction = track_wall(
+                    wm.point, wm.direction, wall, cfg.wall_smoothing
+                )
         for e in events:
             self.des.fire(b, e, now)
         if "alpha1" in events and self.sim.world.goal is None and self.des.state[b].endswith("G1"):

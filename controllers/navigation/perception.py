@@ -44,6 +44,7 @@ __all__ = [
     "perceive_obstacle",
     "perceive_wall",
     "sonar_hits",
+    "track_wall",
 ]
 
 GEOMETRY = ("sonar", "map")
@@ -318,3 +319,28 @@ def perceive_wall(
     if not found:
         return None
     return min(found, key=lambda w: w.distance)
+
+
+def track_wall(
+    point: NDArray, direction: NDArray, wall: Wall, smoothing: float
+) -> tuple[NDArray, NDArray]:
+    """A followed wall's memory moved onto the latest fit, keeping its place along it.
+
+    A line fitted once when wall following starts is off by a few degrees, and a
+    virtual robot sliding along it drifts off the real wall by that much per metre.
+    Each step the direction is low-passed toward the new fit (sign kept) and the point
+    is projected onto the new line.
+
+    Args:
+        point: The virtual robot on the remembered wall (2,) [m].
+        direction: The remembered unit direction (2,).
+        wall: The wall perceived this step.
+        smoothing: Weight of the remembered direction, in [0, 1).
+
+    Returns:
+        ``(point, direction)`` on the refreshed line.
+    """
+    new = wall.direction if wall.direction @ direction >= 0 else -wall.direction
+    d = smoothing * direction + (1.0 - smoothing) * new
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    return wall.point + ((point - wall.point) @ d) * d, d

@@ -33,12 +33,8 @@ def test_lone_leader_reaches_office_goal_without_collision():
     assert clr > 0.1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="O2F2 holds 0.68-0.79 m against d_wall = 0.6 m: "
-    "the Eq. 5.8 loop settles 0.1-0.2 m off; not yet diagnosed",
-)
-def test_follower_holds_wall_distance_along_corridor():
+@pytest.mark.parametrize("noise", [False, True])
+def test_follower_holds_wall_distance_along_corridor(noise):
     """A follower abeam of the leader beside the wall: the singular case of Eq. 5.7."""
     env = FormationVectorEnv(
         1,
@@ -46,8 +42,8 @@ def test_follower_holds_wall_distance_along_corridor():
         leader="vc_wc",
         formation=[[1.6, np.pi / 2]],
         max_cycles=400,
-        motion_noise=False,
-        sensor_noise=False,
+        motion_noise=noise,
+        sensor_noise=noise,
     )
     import dataclasses
 

@@ -11,8 +11,10 @@ from controllers.navigation.perception import (
     PerceptionConfig,
     fit_circle,
     perceive_obstacle,
+    Wall,
     perceive_wall,
     sonar_hits,
+    track_wall,
 )
 from controllers.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
 from formation_env.kernels import P3AT_SONARS
@@ -120,3 +122,14 @@ def test_unreachable_goal_raises():
     with pytest.raises(ValueError, match="closer than"):
         planner.plan([2.0, 5.0], [5.1, 5.0])
     assert len(planner.plan([2.0, 2.0], [2.0, 8.0])) >= 1
+
+
+def test_track_wall_converges_onto_the_refitted_line_and_keeps_its_place():
+    """A wall memory fitted 5° off is pulled onto the wall seen each step (O2 states)."""
+    err = np.radians(5.0)
+    point, direction = np.array([2.0, 3.9]), np.array([np.cos(err), -np.sin(err)])
+    seen = Wall(np.array([2.5, 4.0]), np.array([-1.0, 0.0]), 1, 0.6)  # y = 4, sign flipped
+    for _ in range(40):  # bounded
+        point, direction = track_wall(point, direction, seen, 0.8)
+    np.testing.assert_allclose(direction, [1.0, 0.0], atol=1e-3)  # the memory's sign kept
+    np.testing.assert_allclose(point, [2.0, 4.0], atol=1e-2)  # projected, not moved along
