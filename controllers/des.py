@@ -365,7 +365,7 @@ class SupervisedDES:
             unit: Robot index.
             policy_action: Action of any policy (a learned one), shape (2,).
             expert_action: The expert's action for the same step, shape (2,).
-            enabled: Switch (the config's ``shield`` flag).
+            enabled: Switch (:class:`~controllers.navigation.follower.ShieldedPolicy` ``enabled``).
 
         Returns:
             The action to apply, shape (2,).

@@ -240,10 +240,16 @@ class DESFollowerExpert:
         self.steps += 1
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
-        # never faster than one can stop before an echo in the way; ω is kept
-        c = self.config
         self.memory.update(own, sonar)
-        v = govern_speed(
+        v = self._govern(own, v, w)
+        act = np.zeros((B, len(self.agents), 2), dtype=np.float32)
+        act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
+        return act
+
+    def _govern(self, own: NDArray, v: NDArray, w: NDArray) -> NDArray:
+        """Never faster than one can stop before a remembered echo in the way; ω is kept."""
+        rob, c = self.robot, self.config
+        return govern_speed(
             v,
             w,
             self.memory.local(own),
@@ -253,8 +259,18 @@ class DESFollowerExpert:
             gain=c.brake_gain,
             gap=c.stop_distance,
         )
-        act = np.zeros((B, len(self.agents), 2), dtype=np.float32)
-        act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
+
+    def govern(self, obs: NDArray, actions: NDArray) -> NDArray[np.float32]:
+        """Any followers' actions (B, A, 2) through this step's speed governor.
+
+        Call after :meth:`act_batch` of the same step (it stores the echoes).
+        """
+        rob = self.robot
+        act = np.asarray(actions, dtype=np.float32).copy()
+        own = np.asarray(obs, dtype=float)[:, self.rows][..., self.layout["pose"]]
+        v = act[:, self.rows, 0] * rob.v_max
+        w = act[:, self.rows, 1] * rob.w_max
+        act[:, self.rows, 0] = np.clip(self._govern(own, v, w) / rob.v_max, -1.0, 1.0)
         return act
 
     def states(self, world: int = 0) -> list[str]:
@@ -394,31 +410,44 @@ class DESFollowerExpert:
 class ShieldedPolicy:
     """Any batched policy behind the DES shield (SPEC §6, issue item 5).
 
+    The expert runs alongside the policy every step (its automata and echo memory stay
+    current). In the obstacle and wall states (where the supervisor enables β4/β5) the
+    expert's action replaces the policy's; in every state the policy's speed passes
+    through the expert's braking-distance governor.
+
     Args:
         policy: ``act_batch(obs (B, A, D)) -> actions (B, A, 2)`` or a callable of the same.
-        expert: The :class:`DESFollowerExpert` of the same env (it tracks the DES states).
-        enabled: Shield on (override in obstacle and wall states) or off.
+        expert: The :class:`DESFollowerExpert` of the same env.
+        enabled: Override in obstacle and wall states (False: the policy's actions).
+        govern: Also govern the policy's speed in the other states.
+
+    Attributes:
+        overrides: Follower-steps whose action the expert replaced, so far.
     """
 
-    def __init__(self, policy: Any, expert: DESFollowerExpert, enabled: bool = True) -> None:
+    def __init__(
+        self, policy: Any, expert: DESFollowerExpert, enabled: bool = True, govern: bool = True
+    ) -> None:
         self.policy = getattr(policy, "act_batch", policy)
         self.expert = expert
         self.enabled = enabled
+        self.govern = govern
+        self.overrides = 0
 
     def act_batch(self, obs: NDArray, done: NDArray | None = None) -> NDArray[np.float32]:
-        """The policy's actions, the expert's where the follower's DES avoids or follows."""
+        """The policy's actions, shielded."""
         expert_act = self.expert.act_batch(obs, done)
         act = np.asarray(self.policy(obs), dtype=np.float32).copy()
         if not self.enabled:
             return act
         N = self.expert.N
-        for u, _ in enumerate(self.expert.des.state[: obs.shape[0] * N]):
+        for u in range(obs.shape[0] * N):
             b, k = divmod(u, N)
             row = self.expert.rows[k]
-            act[b, row] = self.expert.des.shield(u, act[b, row], expert_act[b, row]).astype(
-                np.float32
-            )
-        return act
+            shielded = self.expert.des.shield(u, act[b, row], expert_act[b, row])
+            self.overrides += int(not np.array_equal(shielded, act[b, row]))
+            act[b, row] = shielded
+        return self.expert.govern(obs, act) if self.govern else act
 
 
 def des_expert(env: Any, **settings: Any) -> DESFollowerExpert:
