@@ -1,7 +1,8 @@
 """Chapter 5 runner: DES leader and followers through the ``office`` map (SPEC §8).
 
 For each formation (``line``, ``wedge``, ``diamond``, ``triangle``; 4 followers as in
-Fig. 5.12) it runs ``--seeds`` worlds in one batched simulator (world b has seed b), the
+Fig. 5.12) it runs ``--seeds`` worlds in one batched simulator (world b has seed
+``--base-seed`` + b), the
 leader ``leader="des"`` and the followers ``expert_policy("des", env)``, until every
 leader reaches the goal or ``--max-steps``. Per seed: goal reached, time, collisions
 (contact onsets of the leader and of the followers), minimum clearance (robot body to
@@ -54,7 +55,12 @@ def _pair_min_distance(pose: NDArray) -> NDArray:
 
 
 def run_formation(
-    formation: str, seeds: int, n_followers: int, max_steps: int, progress: Any = None
+    formation: str,
+    seeds: int,
+    n_followers: int,
+    max_steps: int,
+    progress: Any = None,
+    base_seed: int = 0,
 ) -> RunResult:
     """Run one formation over ``seeds`` worlds; see the module docstring for the metrics."""
     from controllers.navigation.follower import des_expert
@@ -72,7 +78,7 @@ def run_formation(
     sim = env.sim
     leader = sim.driver.policy
     expert = des_expert(env)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=base_seed)
     expert.reset()
     B, N, dt, r = seeds, n_followers, env.config.dt, env.config.robot.radius
     walls = world_walls(sim.world)
@@ -129,7 +135,7 @@ def run_formation(
         res.rows.append(
             {
                 "formation": formation,
-                "seed": b,
+                "seed": base_seed + b,
                 "goal_reached": bool(reached[b]),
                 "time_s": round(float(t_end[b]), 1),
                 "leader_collisions": int(coll[b, 0]),
@@ -210,7 +216,7 @@ def plot_results(results: list[RunResult], out: pathlib.Path, dt: float) -> list
         ax.plot(res.path[:, 0, 0], res.path[:, 0, 1], "r-", lw=2, label="leader")
         for j in range(1, res.path.shape[1]):
             ax.plot(res.path[:, j, 0], res.path[:, j, 1], "-", lw=1, label=f"follower {j}")
-        ax.set_title(f"{res.formation} (seed 0)")
+        ax.set_title(f"{res.formation} (seed {res.rows[0]['seed']})")
     axes.ravel()[0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     files.append(out / "nav_paths.png")
@@ -253,9 +259,14 @@ def plot_results(results: list[RunResult], out: pathlib.Path, dt: float) -> list
 
 
 def make_gif(
-    formation: str, n_followers: int, max_steps: int, path: pathlib.Path, every: int = 4
+    formation: str,
+    n_followers: int,
+    max_steps: int,
+    path: pathlib.Path,
+    every: int = 4,
+    seed: int = 0,
 ) -> pathlib.Path:
-    """GIF of seed 0 of one formation (single env, ``render_mode="rgb_array"``)."""
+    """GIF of one seed of one formation (single env, ``render_mode="rgb_array"``)."""
     from controllers import expert_policy
     from formation_env.env import FormationEnv
     from formation_env.render import save_gif
@@ -268,7 +279,7 @@ def make_gif(
         max_cycles=max_steps,
         render_mode="rgb_array",
     )
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=seed)
     expert = expert_policy("des", env)
     frames = [env.render()]
     for k in range(max_steps):  # bounded
@@ -284,13 +295,32 @@ def make_gif(
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--formations", nargs="+", default=list(FORMATIONS), choices=FORMATIONS)
-    parser.add_argument("--n-followers", type=int, default=4)
-    parser.add_argument("--max-steps", type=int, default=1000)
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/navigation"))
+    parser.add_argument("--seeds", type=int, default=20, help="worlds per formation (default: 20)")
+    parser.add_argument(
+        "--base-seed",
+        type=int,
+        default=0,
+        help="seed of world 0; world b gets base + b (default: 0)",
+    )
+    parser.add_argument(
+        "--formations",
+        nargs="+",
+        default=list(FORMATIONS),
+        choices=FORMATIONS,
+        help="formations to run (default: all four)",
+    )
+    parser.add_argument("--n-followers", type=int, default=4, help="followers (default: 4)")
+    parser.add_argument(
+        "--max-steps", type=int, default=1000, help="step limit per run, dt 0.1 s (default: 1000)"
+    )
+    parser.add_argument(
+        "--out",
+        type=pathlib.Path,
+        default=pathlib.Path("results/navigation"),
+        help="output directory (default: results/navigation)",
+    )
     parser.add_argument("--quick", action="store_true", help="4 seeds, line and wedge")
-    parser.add_argument("--no-gif", action="store_true")
+    parser.add_argument("--no-gif", action="store_true", help="skip the GIF of the first run")
     args = parser.parse_args(argv)
     if args.quick:
         args.seeds, args.formations = 4, ["line", "wedge"]
@@ -301,7 +331,11 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     with tqdm(total=args.max_steps * len(args.formations), desc="navigation", unit="step") as bar:
         for form in args.formations:
-            results.append(run_formation(form, args.seeds, args.n_followers, args.max_steps, bar))
+            results.append(
+                run_formation(
+                    form, args.seeds, args.n_followers, args.max_steps, bar, args.base_seed
+                )
+            )
     rows = [r for res in results for r in res.rows]
     with open(args.out / "navigation.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -311,11 +345,18 @@ def main(argv: list[str] | None = None) -> int:
     files = plot_results(results, args.out, 0.1)
     if not args.no_gif:
         files.append(
-            make_gif(args.formations[0], args.n_followers, args.max_steps, args.out / "nav_run.gif")
+            make_gif(
+                args.formations[0],
+                args.n_followers,
+                args.max_steps,
+                args.out / "nav_run.gif",
+                seed=args.base_seed,
+            )
         )
     elapsed = time.time() - start
     text = (
-        f"# Chapter 5 navigation (office, {args.seeds} seeds, {args.n_followers} followers)\n\n"
+        f"# Chapter 5 navigation (office, {args.seeds} seeds from {args.base_seed}, "
+        f"{args.n_followers} followers)\n\n"
         f"{table}\n\nRuntime: {elapsed:.0f} s. Figures: " + ", ".join(str(f) for f in files) + "\n"
     )
     (args.out / "navigation.md").write_text(text)
