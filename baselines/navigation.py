@@ -61,6 +61,7 @@ def run_formation(
     max_steps: int,
     progress: Any = None,
     base_seed: int = 0,
+    form: str = "static",
 ) -> RunResult:
     """Run one formation over ``seeds`` worlds; see the module docstring for the metrics."""
     from controllers.navigation.follower import des_expert
@@ -77,7 +78,7 @@ def run_formation(
     )
     sim = env.sim
     leader = sim.driver.policy
-    expert = des_expert(env)
+    expert = des_expert(env, form=form)
     obs, _ = env.reset(seed=base_seed)
     expert.reset()
     B, N, dt, r = seeds, n_followers, env.config.dt, env.config.robot.radius
@@ -311,6 +312,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--n-followers", type=int, default=4, help="followers (default: 4)")
     parser.add_argument(
+        "--form",
+        choices=("static", "dynamic"),
+        default="static",
+        help="form of the followers' extended controllers, Eq. 5.6/5.8 or 5.10/5.12 "
+        "(default: static)",
+    )
+    parser.add_argument(
         "--max-steps", type=int, default=1000, help="step limit per run, dt 0.1 s (default: 1000)"
     )
     parser.add_argument(
@@ -330,10 +338,16 @@ def main(argv: list[str] | None = None) -> int:
     start = time.time()
     results = []
     with tqdm(total=args.max_steps * len(args.formations), desc="navigation", unit="step") as bar:
-        for form in args.formations:
+        for shape in args.formations:
             results.append(
                 run_formation(
-                    form, args.seeds, args.n_followers, args.max_steps, bar, args.base_seed
+                    shape,
+                    args.seeds,
+                    args.n_followers,
+                    args.max_steps,
+                    bar,
+                    base_seed=args.base_seed,
+                    form=args.form,
                 )
             )
     rows = [r for res in results for r in res.rows]
@@ -356,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.time() - start
     text = (
         f"# Chapter 5 navigation (office, {args.seeds} seeds from {args.base_seed}, "
-        f"{args.n_followers} followers)\n\n"
+        f"{args.n_followers} followers, {args.form} extended controllers)\n\n"
         f"{table}\n\nRuntime: {elapsed:.0f} s. Figures: " + ", ".join(str(f) for f in files) + "\n"
     )
     (args.out / "navigation.md").write_text(text)

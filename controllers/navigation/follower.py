@@ -20,8 +20,10 @@ O1F1 stationary                stop
 
 The leader's pose and velocities come from the measurement through the same α-β
 tracker as the other experts (or from ``leader_state`` / ``leader_estimate`` fields).
-The closed loop uses the static-FL forms (Eq. 5.6, 5.8), which have no singularity at
-v3 = 0; the dynamic forms (Eq. 5.10, 5.12) are in :mod:`controllers.navigation.extended`.
+The closed loop uses the static-FL forms (Eq. 5.6, 5.8) by default, which have no
+singularity at v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with
+the extension ξ = v3 continued from the last command, and the static ones while
+|ξ| < 0.1 m/s, as the hybrid of Ch. 3 does.
 
 :class:`ShieldedPolicy` wraps any batched policy (a learned one) with this expert as a
 safety shield: in obstacle and wall states the expert's action replaces the policy's.
@@ -40,7 +42,9 @@ from controllers.des import FOLLOWER_BEHAVIOURS, SupervisedDES, follower_des
 from controllers.navigation.behaviours import point_control, wall_target
 from controllers.navigation.extended import (
     ExtendedGains,
+    obstacle_dynamic_command,
     obstacle_static_command,
+    wall_dynamic_command,
     wall_static_command,
 )
 from controllers.navigation.perception import (
@@ -54,12 +58,19 @@ from controllers.navigation.safety import EchoMemory, govern_speed
 from controllers.planner import world_walls
 from formation_env.kinematics import scale_velocity
 
-__all__ = ["DESFollowerExpert", "FollowerConfig", "ShieldedPolicy", "des_expert"]
+__all__ = ["FORMS", "DESFollowerExpert", "FollowerConfig", "ShieldedPolicy", "des_expert"]
+
+
+#: Forms of the extended controllers (Sec. 5.3): static or dynamic feedback linearization.
+FORMS = ("static", "dynamic")
+#: Below this |ξ| the dynamic form hands over to the static one: Eq. 5.10 and 5.12 are
+#: singular at ξ = 0 (the hybrid of Ch. 3 switches the same way) [m/s].
+_XI_SWITCH = 0.1
 
 
 def _follower_perception() -> PerceptionConfig:
     return PerceptionConfig(
-        obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.6
+        obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.2, release_angle=0.3
     )
 
 
@@ -69,6 +80,10 @@ class FollowerConfig:
 
     Attributes:
         formation: Expert name of the formation-keeping law (state O1F2).
+        form: ``"static"`` (Eq. 5.6, 5.8: output the offset point) or ``"dynamic"``
+            (Eq. 5.10, 5.12: the origin, with the dynamic extension ξ = v3 integrated
+            from a3 and the wall's virtual robot speed v2 from a2; below |ξ| = 0.1 m/s,
+            where they are singular, the static forms) in O3F2 and O2F2.
         obstacle_clearance: d23^d = obstacle radius + robot radius + this [m].
         d_wall: Distance held from a wall in O2F2 / O2F1 [m].
         wall_speed: Slide speed of the lone wall follower (O2F1) [m/s].
@@ -83,6 +98,7 @@ class FollowerConfig:
     """
 
     formation: str = "hybrid"
+    form: str = "static"
     obstacle_clearance: float = 0.5  # [m]
     d_wall: float = 0.6  # [m]
     wall_speed: float = 0.3  # [m/s]
@@ -96,6 +112,8 @@ class FollowerConfig:
     perception: PerceptionConfig = field(default_factory=_follower_perception)
 
     def __post_init__(self) -> None:
+        if self.form not in FORMS:
+            raise ValueError(f"FollowerConfig.form must be one of {FORMS}, got {self.form!r}")
         for name in (
             "obstacle_clearance",
             "d_wall",
@@ -162,6 +180,8 @@ class DESFollowerExpert:
         n = self.B * self.N
         self.unseen = np.zeros(n)  # time the leader has been invisible [s]
         self.free_for = np.zeros(n)  # time no obstacle has been perceived [s]
+        self.xi = np.zeros(n)  # dynamic extension ξ = v3 of the dynamic forms [m/s]
+        self.v2 = np.zeros(n)  # speed of the wall's virtual robot (dynamic form) [m/s]
         self.obstacle: list[tuple[NDArray, float] | None] = [None] * n
         self.obs_vel = np.zeros((n, 2))
         self.wall: list[tuple[NDArray, NDArray, int] | None] = [None] * n
@@ -175,6 +195,7 @@ class DESFollowerExpert:
             self.wall[u] = None
             self.unseen[u] = 0.0
             self.free_for[u] = 0.0
+            self.xi[u] = self.v2[u] = 0.0
             self.obs_vel[u] = 0.0
         self.des.reset(ids)
         if units is None:
@@ -242,6 +263,7 @@ class DESFollowerExpert:
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
         self.memory.update(own, sonar)
         v = self._govern(own, v, w)
+        self.xi[: B * self.N] = v.reshape(-1)  # the dynamic forms continue from the command
         act = np.zeros((B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
         return act
@@ -278,6 +300,12 @@ class DESFollowerExpert:
         return [self.des.state[world * self.N + k] for k in range(self.N)]
 
     # ------------------------------------------------------------------ one follower
+    def _integrate(self, xi: float, a3: float) -> float:
+        """ξ after one step of a3 within the acceleration and speed limits."""
+        rob = self.robot
+        a3 = float(np.clip(a3, -rob.a_max, rob.a_max))
+        return float(np.clip(xi + a3 * self.dt, -rob.v_max, rob.v_max))
+
     def _step(
         self,
         u: int,
@@ -382,8 +410,15 @@ class DESFollowerExpert:
             p2 = np.array([centre[0], centre[1], np.arctan2(ov[1], ov[0]) if moving else 0.0])
             u2 = np.array([speed if moving else 0.0, 0.0])
             d23 = radius + self.robot.radius + cfg.obstacle_clearance
-            v3, w3 = obstacle_static_command(lp, lv, p2, u2, pose, [slot[0], d23], cfg.gains)
-            return float(v3), float(w3)
+            xi = float(self.xi[u])
+            if cfg.form == "static" or abs(xi) < _XI_SWITCH:
+                v3, w3 = obstacle_static_command(lp, lv, p2, u2, pose, [slot[0], d23], cfg.gains)
+                return float(v3), float(w3)
+            a3, w3 = obstacle_dynamic_command(
+                lp, lv, ps.leader_acc[b, k], p2, u2, np.zeros(2), pose, xi, [slot[0], d23],
+                cfg.gains,
+            )  # fmt: skip
+            return self._integrate(xi, float(a3)), float(w3)
         if beh in ("wall_following_formation", "wall_following") and self.wall[u] is not None:
             point, direction, side = self.wall[u]  # type: ignore[misc]
             if beh == "wall_following":
@@ -397,10 +432,22 @@ class DESFollowerExpert:
                 return float(vv), float(ww)
             p2 = np.array([point[0], point[1], np.arctan2(direction[1], direction[0])])
             z_d = [slot[0], cfg.d_wall, -side * np.pi / 2]
-            v3, w3, v2_cmd = wall_static_command(lp, lv, p2, pose, z_d, cfg.gains)
-            v2 = float(np.clip(v2_cmd, -self.robot.v_max, self.robot.v_max))
+            vmax = self.robot.v_max
+            xi = float(self.xi[u])
+            if cfg.form == "static" or abs(xi) < _XI_SWITCH:
+                vs, ws, v2_cmd = wall_static_command(lp, lv, p2, pose, z_d, cfg.gains)
+                v_out, w_out = float(vs), float(ws)
+                v2 = float(np.clip(v2_cmd, -vmax, vmax))
+                self.v2[u] = v2  # the dynamic form continues from here
+            else:
+                a3, wd, a2 = wall_dynamic_command(
+                    lp, lv, ps.leader_acc[b, k], p2, self.v2[u], pose, xi, z_d, cfg.gains
+                )
+                v_out, w_out = self._integrate(xi, float(a3)), float(wd)
+                v2 = float(np.clip(self.v2[u] + float(a2) * self.dt, -vmax, vmax))
+                self.v2[u] = v2
             self.wall[u] = (point + v2 * self.dt * direction, direction, side)  # slide, ω2 = 0
-            return float(v3), float(w3)
+            return v_out, w_out
         if beh == "reactive_avoidance":
             left, right = ranges[0:3].min(), ranges[5:8].min()
             return 0.1 * float(ranges[2:6].min() > 0.6), 0.5 * (1.0 if left > right else -1.0)

@@ -9,9 +9,9 @@ import pytest
 
 from controllers.navigation.perception import (
     PerceptionConfig,
+    Wall,
     fit_circle,
     perceive_obstacle,
-    Wall,
     perceive_wall,
     sonar_hits,
     track_wall,
