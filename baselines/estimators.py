@@ -62,7 +62,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -185,6 +185,9 @@ class ExperimentConfig:
         dt: Sampling and control period [s] (thesis: 0.5).
         motion_noise: Wheel slip at the env default (False: none, the thesis's leader).
         particles: Particles per SPPF.
+        sensor_scale: The simulated leader measurement's σ (range, bearing, relative
+            orientation) as a multiple of the thesis's; the filters keep the thesis's R.
+            Below 1 it asks what the thesis's sensor must have been (an ablation).
         formation: Also run the closed loops (hybrid expert fed by each filter).
     """
 
@@ -198,6 +201,7 @@ class ExperimentConfig:
     dt: float = 0.5  # [s]
     motion_noise: bool = False
     particles: int = 25
+    sensor_scale: float = 1.0
     formation: bool = True
 
     def __post_init__(self) -> None:
@@ -230,6 +234,10 @@ class ExperimentConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ValueError(f"ExperimentConfig.{name} must be an int >= {low}, got {value!r}")
+        if not (isinstance(self.sensor_scale, (int, float)) and self.sensor_scale > 0):
+            raise ValueError(
+                f"ExperimentConfig.sensor_scale must be > 0, got {self.sensor_scale!r}"
+            )
         if not (isinstance(self.dt, (int, float)) and self.dt > 0):
             raise ValueError(f"ExperimentConfig.dt must be > 0 [s], got {self.dt!r}")
 
@@ -257,8 +265,19 @@ class ExperimentConfig:
             "warmup_steps": self.warmup_steps,
             "max_cycles": self.total_steps + 1,  # no auto-reset inside a run
             "motion_noise": self.motion_noise,
-            "sensor_noise": True,
+            "sensor_noise": True if self.sensor_scale == 1.0 else self._scaled_sensor(),
         }
+
+    def _scaled_sensor(self) -> Any:
+        from formation_env.config import SensorNoise
+
+        base, k = SensorNoise(), float(self.sensor_scale)
+        return replace(
+            base,
+            range_std=k * base.range_std,
+            bearing_std=k * base.bearing_std,
+            orientation_std=k * base.orientation_std,
+        )
 
     def filter_params(self, name: str, seed: int) -> dict[str, Any]:
         """Options of :func:`estimators.make_filter` for ``name`` (SPPF: particles, rng)."""
@@ -485,12 +504,12 @@ def closed_loop(name: str, noise: str, cfg: ExperimentConfig, progress: Any = No
     """
     import formation_env
     from controllers import expert_policy
-    from estimators import VectorLeaderStateEstimator
+    from estimators import NOISE_PRESETS, VectorLeaderStateEstimator
 
     env = VectorLeaderStateEstimator(
         formation_env.vector_env(num_envs=cfg.num_worlds, **cfg.env_kwargs("measured")),
         filter=name,
-        noise=noise,
+        noise=NOISE_PRESETS[noise],  # the thesis's R even when --sensor-scale changes the sensor
         **cfg.filter_params(name, cfg.base_seed),
     )
     expert = expert_policy("hybrid", env)
@@ -965,6 +984,13 @@ def _parser() -> argparse.ArgumentParser:
         help="seed of world 0; world p*S+k gets base+p*S+k (default: %(default)s)",
     )
     p.add_argument(
+        "--sensor-scale",
+        type=float,
+        default=1.0,
+        help="simulate the leader measurement at this multiple of the thesis's sigma; the "
+        "filters keep the thesis's R (ablation; default: 1)",
+    )
+    p.add_argument(
         "--motion-noise",
         action="store_true",
         help="keep the env's wheel slip (default: off, the leader drives its profile exactly)",
@@ -1020,6 +1046,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             noises=tuple(args.noises),
             base_seed=args.base_seed,
             motion_noise=args.motion_noise,
+            sensor_scale=args.sensor_scale,
             formation=not args.no_formation,
             **overrides,
         )
@@ -1034,6 +1061,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"## Tables 4.1–4.4 — {len(cfg.filters)} filters × {len(cfg.profiles)} profiles × "
         f"5 followers × {cfg.seeds} seed(s); dt {cfg.dt} s, warm-up {cfg.warmup_steps} steps, "
         f"{cfg.steps} profile steps, wheel slip {'on' if cfg.motion_noise else 'off'}, "
+        f"leader measurement σ × {cfg.sensor_scale:g} (filters: the thesis's R), "
         f"SPPF {cfg.particles} particles\n\n"
         "Ours: mean ± std over seeds of the follower-averaged RMS over the profile phase; "
         "ω in rad/s. d, β: range and formation bearing (SPEC §3) of the estimated leader pose "

@@ -133,3 +133,23 @@ def test_estimation_errors_definition() -> None:
     assert np.allclose(e["beta"], -(np.pi - 0.1))
     raw = estimation_errors(est, rec, has_velocity=False)
     assert np.isnan(raw["v"]).all() and np.isnan(raw["w"]).all()
+
+
+def test_sensor_scale_ablation_shrinks_the_steady_error_and_is_validated() -> None:
+    """With R fixed at the thesis's, a quieter simulated sensor gives smaller vc_wc errors."""
+    from baselines.estimators import ExperimentConfig, record, run_filter
+
+    def theta_rms(scale: float) -> float:
+        cfg = ExperimentConfig(
+            filters=("ukf",), profiles=("vc_wc",), noises=("thesis",), seeds=1,
+            warmup_steps=40, steps=160, formation=False, sensor_scale=scale,
+        )  # fmt: skip
+        rec = record(cfg)
+        run = run_filter("ukf", "thesis", rec, cfg)
+        e = run.mean[..., 4] - rec.leader[..., 4]
+        e = (e + np.pi) % (2 * np.pi) - np.pi
+        return float(np.sqrt(np.mean(e[rec.time >= 0] ** 2)))
+
+    assert theta_rms(0.25) < 0.5 * theta_rms(1.0)
+    with pytest.raises(ValueError, match=r"ExperimentConfig\.sensor_scale must be > 0"):
+        ExperimentConfig(sensor_scale=0.0)
