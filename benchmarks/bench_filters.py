@@ -142,8 +142,9 @@ def main() -> None:
         ratio = ref / t_sr
         verdict = "meets" if ratio >= 50 else "MISSES"
         print(f"SRUKF x {args.batch} vs {label}: {ratio:.0f}x ({verdict} the >= 50x target)")
-    t_nb = time_batched("srukf", args.batch, steps, kernel="numba")
-    print(f"  srukf, kernel='numba' (compiled at any batch): {t_nb:.2f} µs per filter-step")
+    t_np = time_batched("srukf", args.batch, steps, kernel="numpy")
+    print(f"  srukf, kernel='numpy' (the numpy path): {t_np:.2f} µs per filter-step, "
+          f"{fp_plain / t_np:.0f}x the bare filterpy UKF")  # fmt: skip
     rounds = args.rounds
     print(
         f"single env, 5 followers, env-steps/s, median (min-max) of {rounds} interleaved "

@@ -15,12 +15,10 @@ operations, so the two paths agree to rounding (tests: 1e-10 on the same data):
 as :func:`estimators.linalg.tria` does); ``cholupdate`` is the same Givens recursion as
 :func:`estimators.linalg.cholupdate`. Only the leader model of
 :func:`estimators.models.leader_model` is compiled (its Eqs. 4.1–4.2 are written out
-below); any other model takes the numpy path, and so do batches above
-:data:`COMPILED_MAX_BATCH` under ``kernel="auto"``: the numpy path stays the batched
-one, the one every model shares. Measured here (predict + update, µs per filter):
-5 filters 76 numpy vs 9.2 compiled, 64: 13.9 vs 3.8, 1024: 10.0 vs 3.4, so
-``kernel="numba"`` is the faster choice for large leader-model batches too.
-``cache=True`` compiles once per machine.
+below), and ``kernel="auto"`` takes it at every batch size; any other model takes the
+numpy path, the one every model shares (``kernel="numpy"`` forces it). Measured here
+(predict + update, µs per filter): 5 filters 76 numpy vs 9.2 compiled, 125: 18.7 vs
+5.9, 1024: 10.7 vs 3.1, 4096: 8.5 vs 3.5. ``cache=True`` compiles once per machine.
 """
 
 from __future__ import annotations
@@ -33,10 +31,8 @@ from numpy.typing import NDArray
 
 from formation_env.kinematics import wrap_scalar
 
-__all__ = ["COMPILED_MAX_BATCH", "srukf_predict", "srukf_update"]
+__all__ = ["srukf_predict", "srukf_update"]
 
-#: Largest batch (filters per call) the compiled path takes under ``kernel="auto"``.
-COMPILED_MAX_BATCH = 64
 _TWO_PI = 2.0 * math.pi
 _N, _M = 5, 3  # state and measurement dimensions of the leader model
 

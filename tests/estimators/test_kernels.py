@@ -65,18 +65,17 @@ def test_compiled_path_keeps_the_batch_shape(shape):
     np.testing.assert_allclose(a.cov, b.cov, rtol=0, atol=1e-12)
 
 
-def test_auto_compiles_small_batches_of_the_leader_model_only(monkeypatch):
+def test_auto_compiles_the_leader_model_only(monkeypatch):
     calls = []
     real = srukf.srukf_predict
     monkeypatch.setattr(srukf, "srukf_predict", lambda *a: calls.append(a[0].shape[0]) or real(*a))
     f = estimators.make_filter("srukf")
-    big = kernels.COMPILED_MAX_BATCH + 1
-    for batch in (5, kernels.COMPILED_MAX_BATCH, big):
+    for batch in (5, 1024):
         f.predict(f.initial_belief(np.zeros((batch, 5)), np.eye(5)))
-    assert calls == [5, kernels.COMPILED_MAX_BATCH]  # above the limit: numpy
-    forced = estimators.make_filter("srukf", kernel="numba")
-    forced.predict(forced.initial_belief(np.zeros((big, 5)), np.eye(5)))
-    assert calls[-1] == big
+    assert calls == [5, 1024]
+    forced = estimators.make_filter("srukf", kernel="numpy")
+    forced.predict(forced.initial_belief(np.zeros((7, 5)), np.eye(5)))
+    assert calls == [5, 1024]  # numpy forced: not compiled
     assert not estimators.make_filter("srukf", kernel="numpy")._compiled(
         forced.initial_belief(np.zeros(5), np.eye(5))
     )
