@@ -26,21 +26,25 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def office(formation: str) -> dict[str, Any]:
+    """The env settings of both runs: four followers behind the DES leader."""
+    return {
+        "scenario": "office",
+        "leader": "des",
+        "formation": formation,
+        "n_followers": 4,
+        "leader_info": "communicated",
+        "max_cycles": 600,
+    }
+
+
 def run(model: Path, worlds: int, formation: str, seed: int, shield: bool, bar: Any) -> dict:
     """One batch of office runs; metrics are counted until each world's episode ends."""
     from controllers.navigation.follower import ShieldedPolicy, des_expert
     from formation_env.sb3 import SB3Policy
     from formation_env.vector import FormationVectorEnv
 
-    env = FormationVectorEnv(
-        worlds,
-        scenario="office",
-        leader="des",
-        formation=formation,
-        n_followers=4,
-        leader_info="communicated",
-        max_cycles=600,
-    )
+    env = FormationVectorEnv(worlds, **office(formation))
     obs, _ = env.reset(seed=seed)
     policy = ShieldedPolicy(SB3Policy.load(model, env), des_expert(env), enabled=shield)
     live, reached = np.ones(worlds, bool), np.zeros(worlds, bool)
@@ -70,15 +74,7 @@ def record_gif(model: Path, formation: str, seed: int, path: Path) -> Path:
     from formation_env.render import save_gif
     from formation_env.sb3 import SB3Policy
 
-    env = FormationEnv(
-        scenario="office",
-        leader="des",
-        formation=formation,
-        n_followers=4,
-        leader_info="communicated",
-        max_cycles=600,
-        render_mode="rgb_array",
-    )
+    env = FormationEnv(**office(formation), render_mode="rgb_array")
     obs, _ = env.reset(seed=seed)
     policy = ShieldedPolicy(SB3Policy.load(model, env), des_expert(env))
     agents = list(env.possible_agents)
