@@ -300,6 +300,22 @@ class DESFollowerExpert:
         return [self.des.state[world * self.N + k] for k in range(self.N)]
 
     # ------------------------------------------------------------------ one follower
+    def _passed(self, u: int, pose: NDArray) -> bool:
+        """The remembered obstacle is behind the robot (as it drives) or beyond its clearance.
+
+        Free space ahead alone is not enough to leave O3F2: abeam of the obstacle the
+        formation law would cut back toward a slot on its far side.
+        """
+        mem = self.obstacle[u]
+        if mem is None:
+            return True
+        centre, radius = mem
+        rel = centre - pose[:2]
+        gap = float(np.linalg.norm(rel)) - radius - self.robot.radius
+        travel = 1.0 if self.xi[u] >= 0.0 else -1.0  # the way the robot is driving
+        heading = travel * np.array([np.cos(pose[2]), np.sin(pose[2])])
+        return bool(rel @ heading < -radius or gap >= self.config.obstacle_clearance)
+
     def _integrate(self, xi: float, a3: float) -> float:
         """ξ after one step of a3 within the acceleration and speed limits."""
         rob = self.robot
@@ -380,7 +396,7 @@ class DESFollowerExpert:
             self.obstacle[u] = (ob.centre.copy(), ob.radius)
         self.free_for[u] = self.free_for[u] + self.dt if ob is None else 0.0
         if q.startswith("O3"):
-            if self.free_for[u] >= pc.release_after:
+            if self.free_for[u] >= pc.release_after and self._passed(u, pose):
                 events.append("beta3")
         elif ob is not None:
             events.append("beta1")
@@ -412,7 +428,12 @@ class DESFollowerExpert:
             d23 = radius + self.robot.radius + cfg.obstacle_clearance
             xi = float(self.xi[u])
             if cfg.form == "static" or abs(xi) < _XI_SWITCH:
-                v3, w3 = obstacle_static_command(lp, lv, p2, u2, pose, [slot[0], d23], cfg.gains)
+                # the static law holds the offset point o ahead of the centre: heading at
+                # the obstacle, the body trails it by o, so the point keeps o more
+                d_point = d23 + cfg.gains.offset
+                v3, w3 = obstacle_static_command(
+                    lp, lv, p2, u2, pose, [slot[0], d_point], cfg.gains
+                )
                 return float(v3), float(w3)
             a3, w3 = obstacle_dynamic_command(
                 lp, lv, ps.leader_acc[b, k], p2, u2, np.zeros(2), pose, xi, [slot[0], d23],

@@ -91,6 +91,50 @@ def test_obstacle_avoidance_keeps_its_clearance(form):
     assert min_gap > 0.05
 
 
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("geometry", ["sonar", "map"])
+def test_follower_keeps_its_clearance_from_a_lone_obstacle(form, geometry):
+    """One follower whose slot line runs through a post: while it avoids the post (its
+    first O3F2 episode) its body keeps the clearance it was given, less the reaction
+    after the event fires, and it never touches it."""
+    import dataclasses
+    import math
+
+    from controllers.navigation.follower import _follower_perception
+
+    leader = lambda state, t: (np.full(len(t), 0.3), np.zeros(len(t)))  # noqa: E731
+    post, radius, clearance = np.array([6.0, 1.5]), 0.4, 0.5
+    for seed in range(3):
+        env = FormationVectorEnv(
+            1,
+            scenario="obstacles",
+            leader=leader,
+            formation=[[2.5, math.pi - math.asin(1.5 / 2.5)]],  # 1.5 m left of the leader
+            max_cycles=400,
+            warmup_steps=0,
+        )
+        env.reset(seed=seed)
+        sim = env.sim
+        sim.pose[0, :2] = [[0.0, 0.0, 0.0], [-2.0, 1.5, 0.0]]
+        sim.circles[0] = [[100.0 + 5.0 * i, 100.0, 0.1] for i in range(sim.circles.shape[1])]
+        sim.circles[0, 0] = [*post, radius]  # the only obstacle, on the follower's line
+        perception = dataclasses.replace(_follower_perception(), geometry=geometry)
+        ex = expert_policy(
+            "des", env, form=form, perception=perception, obstacle_clearance=clearance
+        )
+        obs, episodes, first, was = sim.observations(), 0, [], False
+        for _ in range(300):  # bounded; the leader reaches the arena wall at ~390
+            obs = sim.step(ex.act_batch(obs)).obs
+            avoiding = ex.des.state[0].startswith("O3")
+            episodes += avoiding and not was
+            was = avoiding
+            if avoiding and episodes == 1:
+                first.append(np.linalg.norm(sim.pose[0, 1, :2] - post) - radius - 0.3)
+        assert len(first) > 10
+        assert min(first) > clearance - 0.1, (seed, min(first))
+        assert sim.collisions[0, 1] == 0
+
+
 def test_follower_config_errors_name_the_field():
     env = FormationVectorEnv(1, scenario="corridor", n_followers=1)
     with pytest.raises(ValueError, match=r"FollowerConfig\.form must be one of"):
