@@ -14,14 +14,12 @@ learned model, and writes:
   policy (right), same seed, same noise.
 
 Every policy runs all its (profile, seed) worlds in one vector env seeded like the
-experts' (world ``w`` gets ``base_seed + w``), so the comparison is paired. The metric
-code is :func:`baselines.controllers.metrics` and :func:`~baselines.controllers.summarize`.
+experts' (:func:`baselines.experiment.run_policy`), so the comparison is paired; the
+metrics are :func:`baselines.controllers.metrics` and :func:`~baselines.controllers.summarize`.
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
 import sys
 import time
 from collections.abc import Sequence
@@ -31,129 +29,43 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.controllers import (
-    COLUMNS,
+from baselines import report
+from baselines.controllers import COLUMNS, OFFSET_ROW, QUICK, metrics, run_experts
+from baselines.experiment import (
     CONTROLLERS,
-    OFFSET_ROW,
-    PROFILES,
     ExperimentConfig,
+    ProfileSchedule,
     Results,
-    Run,
-    metrics,
-    run_controller,
-    summarize,
+    make_policy_env,
+    progress_bar,
+    run_policy,
 )
 
 __all__ = [
-    "Comparison",
     "best_expert",
     "compare",
     "main",
     "make_policy_env",
     "markdown",
     "run_policy",
+    "write_csv",
 ]
 
 #: Metrics whose learned/best-expert ratio the table reports.
 RATIO_METRICS: tuple[str, ...] = ("e_d", "e_beta", "e_theta", "e_p")
 
 
-def make_policy_env(cfg: ExperimentConfig, estimator: str | None = None) -> Any:
-    """The experiment's vector env (``cfg.num_worlds`` worlds), optionally with an estimator."""
-    import formation_env
-
-    env: Any = formation_env.vector_env(num_envs=cfg.num_worlds, **cfg.env_kwargs())
-    if estimator is not None:
-        from estimators.wrappers import VectorLeaderStateEstimator
-
-        env = VectorLeaderStateEstimator(env, filter=estimator)
-    return env
-
-
-def run_policy(
-    name: str,
-    policy: Any,
-    cfg: ExperimentConfig,
-    env: Any | None = None,
-    progress: Any = None,
-) -> Run:
-    """Run any batched policy on every (profile, seed) world of ``cfg``.
-
-    The same loop as :func:`baselines.controllers.run_controller`, for a policy object
-    instead of an expert name.
-
-    Args:
-        name: Row label.
-        policy: ``act_batch(obs (B, A, D), done=None) -> (B, A, 2)`` and ``reset()``.
-        cfg: The experiment.
-        env: The vector env (default :func:`make_policy_env`); its worlds must be
-            ``cfg.num_worlds``.
-        progress: A tqdm-like bar advanced once per step, or None.
-
-    Returns:
-        The recorded :class:`baselines.controllers.Run`.
-
-    Raises:
-        ValueError: ``env`` has another number of worlds than ``cfg``.
-    """
-    t0 = time.perf_counter()
-    env = make_policy_env(cfg) if env is None else env
-    if env.num_envs != cfg.num_worlds:
-        raise ValueError(f"env must have {cfg.num_worlds} worlds (P·S), got {env.num_envs}")
-    policy.reset()
-    total = cfg.warmup_steps + cfg.steps
-    W, N = cfg.num_worlds, len(env.config.slots)
-    leader = np.empty((total + 1, W, 5))
-    pose = np.empty((total + 1, W, N, 3))
-    vel = np.empty((total + 1, W, N, 2))
-    err = np.empty((total + 1, W, N, 3))
-
-    def record(i: int, info: dict[str, NDArray]) -> None:
-        leader[i] = info["leader_state"][:, 0]
-        pose[i], vel[i], err[i] = info["pose"], info["velocity"], info["formation_error"]
-
-    obs, info = env.reset(seed=cfg.base_seed)
-    record(0, info)
-    for i in range(1, total + 1):  # bounded: warm-up + profile steps
-        obs, _, _, _, info = env.step(policy.act_batch(obs))
-        if info["done"].any():
-            raise RuntimeError(f"world reset inside the run at step {i}")
-        record(i, info)
-        if progress is not None:
-            progress.update(1)
-    return Run(
-        controller=name,
-        time=(np.arange(total + 1) - cfg.warmup_steps) * cfg.dt,
-        leader=leader,
-        pose=pose,
-        vel=vel,
-        err=err,
-        slots=np.asarray(env.config.slots, dtype=float),
-        seconds=time.perf_counter() - t0,
-    )
-
-
-class Comparison(Results):
-    """:class:`baselines.controllers.Results` plus which rows are learned."""
-
-    learned: tuple[str, ...] = ()
-
-
 def best_expert(res: Results, profile: str = "avg", metric: str = "e_d") -> str:
     """The expert row with the smallest mean ``metric`` on ``profile`` (origin rows only)."""
-    learned = set(getattr(res, "learned", ()))
-    rows = [r for r in res.summary if r not in learned and r != OFFSET_ROW]
+    rows = [r for r in res.summary if r not in res.learned and r != OFFSET_ROW]
     if not rows:
         raise ValueError("the results hold no expert rows")
     return min(rows, key=lambda r: res.summary[r][profile][metric][0])
 
 
 def compare(
-    models: Sequence[str | Path],
-    cfg: ExperimentConfig,
-    *,
-    progress: bool = True,
-) -> Comparison:
+    models: Sequence[str | Path], cfg: ExperimentConfig, *, progress: bool = True
+) -> Results:
     """Run every expert of ``cfg`` and every model on the same worlds.
 
     Args:
@@ -162,125 +74,88 @@ def compare(
         progress: Show a tqdm bar on stderr.
 
     Returns:
-        The :class:`Comparison`; learned rows are named after the model files' stems.
+        The :class:`~baselines.experiment.Results`; learned rows (``learned``) are named
+        after the model files' stems.
     """
-    from tqdm import tqdm
-
     from formation_env.sb3 import SB3Policy, load_metadata
 
     t0 = time.perf_counter()
-    runs: dict[str, Run] = {}
-    per_follower: dict[str, dict[str, NDArray]] = {}
+    total = (len(cfg.controllers) + len(models)) * cfg.total_steps
     learned: list[str] = []
-    steps = cfg.warmup_steps + cfg.steps
-    with tqdm(
-        total=(len(cfg.controllers) + len(models)) * steps,
-        desc="compare",
-        unit="step",
-        disable=not progress,
-        mininterval=0.5,
-        file=sys.stderr,
-    ) as bar:
-        for name in cfg.controllers:
-            bar.set_postfix_str(name)
-            runs[name] = run_controller(name, cfg, bar)
-            per_follower[name] = metrics(runs[name], cfg)
-            if runs[name].offset is not None:  # static_fl, also at its offset point
-                per_follower[OFFSET_ROW] = metrics(runs[name], cfg, at_offset=True)
+    with progress_bar(total, "compare", progress) as bar:
+        res = run_experts(cfg, bar)
         for path in models:
-            meta = load_metadata(path)
-            env = make_policy_env(cfg, meta.get("estimator"))
+            env = make_policy_env(cfg, load_metadata(path).get("estimator"))
             policy = SB3Policy.load(path, env)
             label = Path(path).stem
-            if label in runs:
+            if label in res.runs:
                 label = f"learned:{label}"
             bar.set_postfix_str(label)
-            runs[label] = run_policy(label, policy, cfg, env, bar)
-            per_follower[label] = metrics(runs[label], cfg)
+            run = run_policy(label, policy, cfg, env, bar)
+            res.add(label, metrics(run, cfg), run)
             learned.append(label)
-    summary = {row: summarize(m) for row, m in per_follower.items()}
-    res = Comparison(cfg, runs, per_follower, summary, time.perf_counter() - t0)
     res.learned = tuple(learned)
+    res.seconds = time.perf_counter() - t0
     return res
 
 
 def _sections(cfg: ExperimentConfig) -> list[tuple[str, str]]:
-    return [(str(p), name) for p, name in enumerate(cfg.profiles)] + [("avg", "average")]
+    return [(key, "average" if key == "avg" else name) for key, name in cfg.sections()]
 
 
-def markdown(res: Comparison) -> str:
+def markdown(res: Results) -> str:
     """Markdown: per profile and the average, every row, then learned/best-expert ratios."""
     cfg = res.config
-    cols = [(k, h, d) for k, h, d in COLUMNS]
     lines: list[str] = []
     for key, title in _sections(cfg):
         best = best_expert(res, key)
         lines += [
             f"#### {title} (best expert by e_d: {best})",
             "",
-            "| policy | " + " | ".join(h for _, h, _ in cols) + " |",
-            "|" + "---|" * (len(cols) + 1),
+            *report.table_head(["policy", *(h for _, h, _ in COLUMNS)]),
         ]
         for row, by_profile in res.summary.items():
-            s = by_profile[key]
-            cells = [
-                f"{s[k][0]:.{d}f}" if cfg.seeds == 1 else f"{s[k][0]:.{d}f} ± {s[k][1]:.{d}f}"
-                for k, _, d in cols
-            ]
+            cells = [report.cell(by_profile[key][k], d, cfg.seeds) for k, _, d in COLUMNS]
             label = f"**{row}** (learned)" if row in res.learned else row
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+            lines.append(report.row([label, *cells]))
         for row in res.learned:
+            ours, ref = res.summary[row][key], res.summary[best][key]
             ratios = ", ".join(
-                f"{k} {res.summary[row][key][k][0] / max(res.summary[best][key][k][0], 1e-12):.2f}×"
-                for k in RATIO_METRICS
+                f"{k} {ours[k][0] / max(ref[k][0], 1e-12):.2f}×" for k in RATIO_METRICS
             )
-            lines.append("")
-            lines.append(f"ratio {row} / {best}: {ratios}")
+            lines += ["", f"ratio {row} / {best}: {ratios}"]
         lines.append("")
     return "\n".join(lines)
 
 
-def write_csv(res: Comparison, path: Path) -> Path:
+def write_csv(res: Results, path: Path) -> Path:
     """One row per (policy, profile): mean and std of each metric, learned flag, ratio."""
     cfg = res.config
     keys = [k for k, _, _ in COLUMNS]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(
-            [
-                "policy",
-                "learned",
-                "profile",
-                "seeds",
-                *(f"{k}_{s}" for k in keys for s in ("mean", "std")),
-                "e_d_ratio_to_best_expert",
-            ]
-        )
-        for key, name in _sections(cfg):
-            best = res.summary[best_expert(res, key)][key]["e_d"][0]
-            for row, by_profile in res.summary.items():
-                s = by_profile[key]
-                w.writerow(
-                    [
-                        row,
-                        row in res.learned,
-                        name,
-                        cfg.seeds,
-                        *(f"{v:.6g}" for k in keys for v in s[k]),
-                        f"{s['e_d'][0] / max(best, 1e-12):.4g}",
-                    ]
-                )
-    return path
+    rows = []
+    for key, name in _sections(cfg):
+        best = res.summary[best_expert(res, key)][key]["e_d"][0]
+        for row, by_profile in res.summary.items():
+            s = by_profile[key]
+            ratio = f"{s['e_d'][0] / max(best, 1e-12):.4g}"
+            rows.append(
+                [row, row in res.learned, name, cfg.seeds, *report.summary_values(s, keys), ratio]
+            )
+    head = [
+        "policy",
+        "learned",
+        "profile",
+        "seeds",
+        *(f"{k}_{s}" for k in keys for s in ("mean", "std")),
+    ]
+    return report.write_csv(path, [*head, "e_d_ratio_to_best_expert"], rows)
 
 
-def plot_e_d(res: Comparison, path: Path) -> Path:
+def plot_e_d(res: Results, path: Path) -> Path:
     """Bar chart of RMS e_d (mean ± std over seeds) per profile and policy (log scale)."""
-    from baselines.controller_plots import _pyplot
-
-    plt = _pyplot()
-    cfg = res.config
+    plt = report.pyplot()
     rows = [r for r in res.summary if r != OFFSET_ROW]
-    keys = _sections(cfg)
+    keys = _sections(res.config)
     fig, ax = plt.subplots(figsize=(1.6 + 1.1 * len(keys) * len(rows) / 4, 3.6))
     width = 0.8 / len(rows)
     for j, row in enumerate(rows):
@@ -301,7 +176,7 @@ def plot_e_d(res: Comparison, path: Path) -> Path:
 
 
 def side_by_side_gif(
-    res: Comparison,
+    res: Results,
     left: str,
     right_model: str | Path,
     path: Path,
@@ -323,7 +198,6 @@ def side_by_side_gif(
         every: Draw every ``every``-th step.
     """
     import formation_env
-    from baselines.controllers import ProfileSchedule
     from controllers import expert_policy
     from formation_env.render import save_gif
     from formation_env.sb3 import SB3Policy, load_metadata
@@ -340,7 +214,7 @@ def side_by_side_gif(
         else:
             est = load_metadata(right_model).get("estimator")
             if est is not None:
-                from estimators.wrappers import VectorLeaderStateEstimator
+                from estimators import VectorLeaderStateEstimator
 
                 env = VectorLeaderStateEstimator(env, filter=est)
             policies.append(SB3Policy.load(right_model, env))
@@ -348,7 +222,7 @@ def side_by_side_gif(
     obs = [e.reset(seed=cfg.base_seed)[0] for e in envs]
     for p in policies:
         p.reset()
-    total = cfg.warmup_steps + cfg.steps
+    total = cfg.total_steps
     frames = []
     for i in range(total):  # bounded
         for k in range(2):
@@ -377,61 +251,38 @@ def _caption(frame: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
     return np.concatenate([np.asarray(bar, dtype=np.uint8), frame], axis=0)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m baselines.compare",
-        description="Learned SB3 models against every expert on the Table 3.2 experiment "
-        "(same seeds, start poses and noise). Writes compare.md/.csv, PNGs and a GIF.",
-    )
-    p.add_argument("--model", nargs="+", required=True, type=Path, help="SB3 .zip model(s)")
-    p.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory")
-    p.add_argument("--seeds", type=int, default=3, help="seeds per profile (default: 3)")
-    p.add_argument("--steps", type=int, default=600, help="profile steps (default: 600)")
-    p.add_argument("--warmup", type=int, default=400, help="warm-up steps (default: 400)")
-    p.add_argument("--base-seed", type=int, default=0, help="seed of world 0 (default: 0)")
-    p.add_argument(
-        "--profiles",
-        nargs="+",
-        default=list(PROFILES),
-        metavar="NAME",
-        help=f"leader profiles (default: {' '.join(PROFILES)})",
-    )
-    p.add_argument(
-        "--controllers",
-        nargs="+",
-        default=list(CONTROLLERS),
-        metavar="NAME",
-        help="experts compared (default: all)",
-    )
-    p.add_argument("--no-plots", action="store_true", help="skip PNGs")
-    p.add_argument("--no-gif", action="store_true", help="skip the side-by-side GIF")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    return p
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
-    args = _parser().parse_args(argv)
+    parser = report.experiment_parser(
+        "python -m baselines.compare",
+        "Learned SB3 models against every expert on the Table 3.2 experiment (same seeds, "
+        "start poses and noise). Writes compare.md/.csv, PNGs and a GIF.",
+        ExperimentConfig(),
+        out=Path("results/compare"),
+        quick="small run: 1 seed, 150 warm-up + 200 profile steps "
+        "(--seeds/--steps/--warmup still override)",
+    )
+    parser.add_argument("--model", nargs="+", required=True, type=Path, help="SB3 .zip model(s)")
+    report.add_names(parser, "--controllers", CONTROLLERS, "experts compared")
+    parser.add_argument("--no-gif", action="store_true", help="skip the side-by-side GIF")
+    args = parser.parse_args(argv)
     for m in args.model:
         if not m.exists():
-            _parser().error(f"--model {m} does not exist")
-    try:
-        cfg = ExperimentConfig(
-            controllers=tuple(args.controllers),
-            profiles=tuple(args.profiles),
-            seeds=args.seeds,
-            steps=args.steps,
-            warmup_steps=args.warmup,
-            base_seed=args.base_seed,
-        )
-    except ValueError as exc:
-        _parser().error(str(exc))
+            parser.error(f"--model {m} does not exist")
+    t0 = time.perf_counter()
+    cfg = report.config_from_args(
+        parser,
+        args,
+        ExperimentConfig,
+        QUICK,
+        controllers=tuple(args.controllers),
+        profiles=tuple(args.profiles),
+        base_seed=args.base_seed,
+    )
     import torch
 
     torch.set_num_threads(1)
     res = compare(args.model, cfg, progress=not args.no_progress)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     cmd = " ".join(sys.argv[1:] if argv is None else argv)
     header = (
         f"### Learned vs experts — {len(cfg.profiles)} profile(s) × 5 followers × {cfg.seeds} "
@@ -439,21 +290,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         "noise on, leader communicated; RMS over the profile phase, mean ± std over seeds\n\n"
         f"command: `python -m baselines.compare {cmd}`\n"
     )
-    table = markdown(res)
-    (out / "compare.md").write_text(header + "\n" + table)
-    write_csv(res, out / "compare.csv")
-    written = [out / "compare.md", out / "compare.csv"]
-    if not args.no_plots:
+
+    def files(out: Path) -> list[Path]:
+        written = [write_csv(res, out / "compare.csv")]
+        if not args.no_gif:
+            best = best_expert(res, "0")
+            written.append(side_by_side_gif(res, best, args.model[0], out / "side_by_side.gif"))
+        return written
+
+    def plots(out: Path) -> list[Path]:
         from baselines.controller_plots import plot_all
 
-        written += plot_all(res, out)
-        written.append(plot_e_d(res, out / "compare_e_d.png"))
-    if not args.no_gif:
-        best = best_expert(res, "0")
-        written.append(side_by_side_gif(res, best, args.model[0], out / "side_by_side.gif"))
-    print(header)
-    print(table)
-    print(f"wrote {len(written)} files to {out} in {res.seconds:.1f} s")
+        return [*plot_all(res, out), plot_e_d(res, out / "compare_e_d.png")]
+
+    report.publish(
+        args.out,
+        "compare.md",
+        header,
+        markdown(res),
+        t0=t0,
+        files=files,
+        plots=None if args.no_plots else plots,
+    )
     return 0
 
 
