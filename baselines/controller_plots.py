@@ -17,28 +17,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from baselines.report import pyplot
+
 if TYPE_CHECKING:
-    from baselines.controllers import Results
+    from baselines.experiment import Results
 
 __all__ = ["plot_all"]
 
 _SNAPSHOT = 20.0  # [s] between formation snapshots on the trajectory plots
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise ImportError("the plots need matplotlib: pip install matplotlib") from exc
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_all(res: Results, out: Path) -> list[Path]:
     """Write every plot of ``res`` into ``out``; returns the PNG paths."""
-    plt = _pyplot()
+    plt = pyplot()
     paths: list[Path] = []
     try:
         for name in res.runs:

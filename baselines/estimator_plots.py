@@ -18,52 +18,40 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from baselines.report import pyplot
+
 if TYPE_CHECKING:
-    from baselines.estimators import Results
+    from baselines.estimators import FilterBench
 
 __all__ = ["plot_all"]
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise ImportError("the plots need matplotlib: pip install matplotlib") from exc
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_all(res: Results, out: Path) -> list[Path]:
+def plot_all(res: FilterBench, out: Path) -> list[Path]:
     """Write every plot of ``res`` into ``out``; returns the PNG paths."""
-    plt = _pyplot()
+    plt = pyplot()
     paths: list[Path] = []
     try:
-        for noise, runs in res.runs.items():
-            for name in runs:
+        for noise, table in res.estimation.items():
+            for name in table.runs:
                 paths.append(_figure(plt, res, noise, name, out))
     finally:
         plt.close("all")
     return paths
 
 
-def _figure(plt: Any, res: Results, noise: str, name: str, out: Path) -> Path:
-    from baselines.estimators import _measured_pose, estimation_errors
+def _figure(plt: Any, res: FilterBench, noise: str, name: str, out: Path) -> Path:
+    from baselines.estimators import estimation_errors, measurement_errors
 
     cfg, rec = res.config, res.recording
     prof = "vd_wd" if "vd_wd" in cfg.profiles else cfg.profiles[0]
     w, f = cfg.profiles.index(prof) * cfg.seeds, 0
     win = slice(cfg.warmup_steps + 1, None)
     t = rec.time[win]
-    run = res.runs[noise][name]
+    run = res.estimation[noise].runs[name]
     est, tru = run.mean[win, w, f], rec.leader[win, w, f]
     sd = np.sqrt(run.var[win, w, f])
     err = estimation_errors(run.mean, rec)
-    meas = _measured_pose(rec.z, rec.pose_meas)
-    m_err = estimation_errors(
-        np.concatenate([np.zeros((*meas.shape[:-1], 2)), meas], -1), rec, has_velocity=False
-    )
+    m_err = measurement_errors(rec)
     fig, ax = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
     for i, (lab, unit) in enumerate((("v", "m/s"), ("ω", "rad/s"))):
         ax[i].plot(t, tru[:, i], "k-", lw=1.5, label=f"true {lab}")
@@ -85,7 +73,7 @@ def _figure(plt: Any, res: Results, noise: str, name: str, out: Path) -> Path:
     ax[2].axhline(0.0, color="k", lw=0.5)
     ax[2].set_ylabel("estimation error")
     ax[2].legend(loc="upper right", fontsize=8, ncol=2)
-    loop = res.loops.get(noise, {}).get(name)
+    loop = res.formation[noise].runs.get(name)
     if loop is not None:
         ax[3].plot(t, loop[win, w, f, 0], "C0-", lw=1.0, label=f"e_d [m], fed by {name}")
         ax[3].plot(t, loop[win, w, f, 1], "C4-", lw=1.0, label=f"e_β [rad], fed by {name}")
