@@ -7,18 +7,11 @@ import csv
 import numpy as np
 import pytest
 
-from baselines.controllers import (
-    CONTROLLERS,
-    OFFSET_ROW,
-    ExperimentConfig,
-    ProfileSchedule,
-    main,
-    run_controller,
-    run_experiment,
-)
+from baselines.controllers import CONTROLLERS, OFFSET_ROW, main, run_experiment
+from baselines.experiment import ExperimentConfig, run_controller
+from baselines.thesis import TABLE3_2, TABLE3_2_PROFILES
 from controllers import achievable_heading
 from formation_env.config import FormationConfig
-from formation_env.profiles import profile_command
 
 
 def test_quick_cli_runs_end_to_end(tmp_path, capsys) -> None:
@@ -27,21 +20,29 @@ def test_quick_cli_runs_end_to_end(tmp_path, capsys) -> None:
     for row in (*CONTROLLERS, OFFSET_ROW):
         assert f"| {row} |" in printed
     assert "thesis e_d" in printed and "elapsed" in printed
-    assert "| approx_linearization | " in printed and "| 0.1434 |" in printed  # thesis beside
+    thesis = TABLE3_2["avg"]["controller 1"][0]
+    assert f"| {thesis:.4f} |" in printed  # the thesis beside ours
     with (tmp_path / "table3_2.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     got = {(r["controller"], r["profile"]) for r in rows}
-    want = {(c, p) for c in (*CONTROLLERS, OFFSET_ROW) for p in ("vc_wc", "vc_wd", "vd_wd", "avg")}
+    want = {(c, p) for c in (*CONTROLLERS, OFFSET_ROW) for p in (*TABLE3_2_PROFILES, "avg")}
     assert got == want
     assert all(np.isfinite(float(r["e_d_mean"])) for r in rows)
     with (tmp_path / "table3_2_per_follower.csv").open() as fh:
         assert (
             len(list(csv.DictReader(fh))) == len(want) // 4 * 3 * 5
         )  # rows × profiles × followers
-    assert (tmp_path / "table3_2.md").read_text().count("| static_fl @ offset |") == 4
+    md = (tmp_path / "table3_2.md").read_text()
+    assert md.count("| static_fl @ offset |") == 4
+    # the offset row sits beside the thesis's controller 3, as static_fl does
+    avg = md.split("#### profile 1", 1)[0]
+    c3 = f"| {TABLE3_2['avg']['controller 3'][0]:.4f} |"
+    for row in ("static_fl", OFFSET_ROW):
+        assert c3 in next(r for r in avg.splitlines() if r.startswith(f"| {row} |")), row
+    assert "| – | – | – | – |" in next(r for r in avg.splitlines() if r.startswith("| hybrid |"))
     pngs = {p.name for p in tmp_path.glob("*.png")}
     assert {f"errors_{c}.png" for c in CONTROLLERS} <= pngs
-    for prof in ("vc_wc", "vc_wd", "vd_wd"):
+    for prof in TABLE3_2_PROFILES:
         assert {f"velocities_{prof}.png", f"trajectories_{prof}.png"} <= pngs
     assert all((tmp_path / p).stat().st_size > 10_000 for p in pngs)
 
@@ -53,7 +54,8 @@ def test_noise_off_vc_wc_bounds() -> None:
         seeds=1,
         warmup_steps=300,
         steps=100,
-        noise=False,
+        motion_noise=False,
+        sensor_noise=False,
     )
     s = {row: by["avg"] for row, by in run_experiment(cfg, progress=False).summary.items()}
     for row in ("dynamic_fl", "hybrid", "blended_hybrid", OFFSET_ROW):
@@ -77,15 +79,6 @@ def test_every_controller_starts_from_the_same_poses() -> None:
     np.testing.assert_array_equal(runs[0].pose[0], runs[1].pose[0])
     np.testing.assert_array_equal(runs[0].leader[0], runs[1].leader[0])
     assert not np.array_equal(runs[0].pose[0, 0], runs[0].pose[0, 1])  # seeds differ
-
-
-def test_profile_schedule_drives_each_block_of_worlds() -> None:
-    sched = ProfileSchedule(("vc_wc", "vd_wd"), seeds=2)
-    t = np.full(4, 7.0)
-    v, w = sched(np.zeros((4, 5)), t)
-    v2, w2 = profile_command("vd_wd", t[:2])
-    np.testing.assert_allclose(v, [0.3, 0.3, *v2])
-    np.testing.assert_allclose(w, [0.05, 0.05, *w2])
 
 
 def test_bad_arguments_are_refused(capsys) -> None:

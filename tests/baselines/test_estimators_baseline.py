@@ -9,20 +9,9 @@ import io
 import numpy as np
 import pytest
 
-from baselines.estimators import (
-    FILTER_ROWS,
-    MEAS_ROW,
-    NOISES,
-    PROFILES,
-    SIGMA_METRICS,
-    THESIS_TABLES,
-    TRUTH_ROW,
-    Recording,
-    estimation_errors,
-    main,
-)
-
-SIGMA_POINT = ("ukf", "cdkf", "srukf", "srcdkf", "ckf")
+from baselines.estimator_tables import MEAS_ROW, SIGMA_METRICS, SIGMA_POINT, TRUTH_ROW
+from baselines.estimators import FILTER_ROWS, NOISES, PROFILES, Recording, estimation_errors, main
+from baselines.thesis import TABLES4
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +33,8 @@ def test_quick_cli_writes_every_row_and_file(quick) -> None:
         assert f"process noise `{noise}`" in printed
     for row in (*FILTER_ROWS, MEAS_ROW, TRUTH_ROW):
         assert f"| {row} |" in printed
-    assert "| 0.0313 |" in printed and "| 0.04178 |" in printed  # the thesis's beside ours
+    for f in ("ekf", "sppf"):  # the thesis's averages beside ours
+        assert f"| {TABLES4['avg'][f][0]:.4g} |" in printed, f
     assert "elapsed" in printed and "load average" in printed
     for heading in ("#### Goal check", "#### Ranking", "#### Predicted σ vs RMS error"):
         assert printed.count(heading) == len(NOISES), heading
@@ -71,7 +61,7 @@ def test_quick_cli_writes_every_row_and_file(quick) -> None:
         section = md.split(f"#### profile {p}\n", 1)[1].split("####", 1)[0]
         for f in ("ekf", "ukf", "cdkf", "sppf"):
             row = next(r for r in section.splitlines() if r.startswith(f"| {f} |"))
-            assert f"| {THESIS_TABLES[p][f][0]:.4g} |" in row, (p, f)
+            assert f"| {TABLES4[p][f][0]:.4g} |" in row, (p, f)
     pngs = {p.name for p in out.glob("*.png")}
     assert pngs == {f"fig4_{f}_{n}.png" for f in FILTER_ROWS for n in NOISES}
     assert all((out / p).stat().st_size > 10_000 for p in pngs)
@@ -137,10 +127,10 @@ def test_estimation_errors_definition() -> None:
 
 def test_sensor_scale_ablation_shrinks_the_steady_error_and_is_validated() -> None:
     """With R fixed at the thesis's, a quieter simulated sensor gives smaller vc_wc errors."""
-    from baselines.estimators import ExperimentConfig, record, run_filter
+    from baselines.estimators import EstimationConfig, record, run_filter
 
     def theta_rms(scale: float) -> float:
-        cfg = ExperimentConfig(
+        cfg = EstimationConfig(
             filters=("ukf",), profiles=("vc_wc",), noises=("thesis",), seeds=1,
             warmup_steps=40, steps=160, formation=False, sensor_scale=scale,
         )  # fmt: skip
@@ -151,5 +141,27 @@ def test_sensor_scale_ablation_shrinks_the_steady_error_and_is_validated() -> No
         return float(np.sqrt(np.mean(e[rec.time >= 0] ** 2)))
 
     assert theta_rms(0.25) < 0.5 * theta_rms(1.0)
-    with pytest.raises(ValueError, match=r"ExperimentConfig\.sensor_scale must be > 0"):
-        ExperimentConfig(sensor_scale=0.0)
+    with pytest.raises(ValueError, match=r"EstimationConfig\.sensor_scale must be > 0"):
+        EstimationConfig(sensor_scale=0.0)
+
+
+def test_estimation_config_is_chapter_4s_and_is_validated() -> None:
+    from baselines.estimators import EstimationConfig
+    from baselines.experiment import ExperimentConfig
+
+    cfg = EstimationConfig()
+    assert isinstance(cfg, ExperimentConfig)
+    assert (cfg.dt, cfg.motion_noise, cfg.sensor_noise, cfg.expert) == (0.5, False, True, "hybrid")
+    assert cfg.profiles == PROFILES and cfg.filters == FILTER_ROWS and cfg.noises == NOISES
+    assert cfg.filter_params("sppf", 3) == {"n_particles": 25, "rng": 3}
+    assert cfg.filter_params("ukf", 3) == {}
+    with pytest.raises(ValueError, match=r"EstimationConfig\.filters must be a non-empty subset"):
+        EstimationConfig(filters=("kf",))
+    with pytest.raises(ValueError, match=r"EstimationConfig\.noises must be a non-empty subset"):
+        EstimationConfig(noises=())
+    with pytest.raises(ValueError, match=r"EstimationConfig\.controllers must name one expert"):
+        EstimationConfig(controllers=("hybrid", "lyapunov"))
+    with pytest.raises(ValueError, match=r"EstimationConfig\.particles must be an int >= 2, got 1"):
+        EstimationConfig(particles=1)
+    with pytest.raises(ValueError, match=r"EstimationConfig\.profiles must be deterministic"):
+        EstimationConfig(profiles=("random",))
