@@ -96,7 +96,9 @@ def test_env_kwargs_scale_the_sensor_only_when_it_is_on() -> None:
     assert kw["sensor_noise"].range_std == pytest.approx(0.5 * base.range_std)
     assert kw["sensor_noise"].bearing_std == pytest.approx(0.5 * base.bearing_std)
     assert kw["sensor_noise"].orientation_std == pytest.approx(0.5 * base.orientation_std)
-    assert ExperimentConfig(sensor_noise=False, sensor_scale=0.5).env_kwargs()["sensor_noise"] is False
+    assert (
+        ExperimentConfig(sensor_noise=False, sensor_scale=0.5).env_kwargs()["sensor_noise"] is False
+    )
     assert SMALL.env_kwargs()["max_cycles"] == SMALL.total_steps + 1  # no reset inside a run
 
 

@@ -30,7 +30,14 @@ def test_follower_rows_number_the_seeds_and_leave_missing_metrics_blank(tmp_path
     path = report.write_csv(tmp_path / "f.csv", ["row", "profile", "seed", "f", "x", "y"], rows)
     with path.open() as fh:
         got = list(csv.DictReader(fh))
-    assert len(got) == 8 and got[5] == {"row": "r", "profile": "vd_wd", "seed": "12", "f": "1", "x": "5", "y": ""}
+    assert len(got) == 8 and got[5] == {
+        "row": "r",
+        "profile": "vd_wd",
+        "seed": "12",
+        "f": "1",
+        "x": "5",
+        "y": "",
+    }
 
 
 def _parser(quick: bool = True):
@@ -42,7 +49,9 @@ def _parser(quick: bool = True):
 def test_quick_sizes_yield_to_the_sizes_given() -> None:
     p = _parser()
     quick = {"seeds": 1, "steps": 200, "warmup_steps": 150}
-    cfg = report.config_from_args(p, p.parse_args(["--quick", "--steps", "7"]), ExperimentConfig, quick)
+    cfg = report.config_from_args(
+        p, p.parse_args(["--quick", "--steps", "7"]), ExperimentConfig, quick
+    )
     assert (cfg.seeds, cfg.steps, cfg.warmup_steps) == (1, 7, 150)
     cfg = report.config_from_args(p, p.parse_args(["--warmup", "3"]), ExperimentConfig, quick)
     assert (cfg.seeds, cfg.steps, cfg.warmup_steps) == (3, 600, 3)  # the config's defaults
@@ -58,7 +67,11 @@ def test_a_bad_value_exits_with_the_config_message(capsys) -> None:
 
 @pytest.mark.parametrize(
     ("runner", "cfg"),
-    [(controllers, ExperimentConfig()), (estimators, EstimationConfig()), (compare, ExperimentConfig())],
+    [
+        (controllers, ExperimentConfig()),
+        (estimators, EstimationConfig()),
+        (compare, ExperimentConfig()),
+    ],
     ids=["controllers", "estimators", "compare"],
 )
 def test_help_states_the_defaults_the_runner_uses(runner, cfg, capsys) -> None:
