@@ -2,8 +2,8 @@
 
 ``python -m baselines.compare --model examples/models/ppo_follower.zip`` runs the Table 3.2
 experiment of :mod:`baselines.controllers` (five followers in ``table3_1``, 400-step
-warm-up, then the profiles, leader communicated, noise on) for each expert *and* each
-learned model, and writes:
+warm-up, then the profiles, leader communicated, noise on unless ``--noise-off``) for
+each expert *and* each learned model, and writes:
 
 * ``compare.md``: the Table 3.2-style RMS table (mean ± std over seeds) with the learned
   policies as extra rows, and the ratio learned / best expert per metric;
@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines import report
-from baselines.controllers import COLUMNS, OFFSET_ROW, QUICK, metrics, run_experts
+from baselines import controllers, report
+from baselines.controller_plots import plot_all
+from baselines.controllers import COLUMNS, OFFSET_ROW, metrics, run_experts
 from baselines.experiment import (
-    CONTROLLERS,
     ExperimentConfig,
     ProfileSchedule,
     Results,
@@ -253,32 +253,20 @@ def _caption(frame: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
-    parser = report.experiment_parser(
+    parser = controllers.parser(
         "python -m baselines.compare",
         "Learned SB3 models against every expert on the Table 3.2 experiment (same seeds, "
         "start poses and noise). Writes compare.md/.csv, PNGs and a GIF.",
-        ExperimentConfig(),
-        out=Path("results/compare"),
-        quick="small run: 1 seed, 150 warm-up + 200 profile steps "
-        "(--seeds/--steps/--warmup still override)",
+        Path("results/compare"),
     )
     parser.add_argument("--model", nargs="+", required=True, type=Path, help="SB3 .zip model(s)")
-    report.add_names(parser, "--controllers", CONTROLLERS, "experts compared")
     parser.add_argument("--no-gif", action="store_true", help="skip the side-by-side GIF")
     args = parser.parse_args(argv)
     for m in args.model:
         if not m.exists():
             parser.error(f"--model {m} does not exist")
     t0 = time.perf_counter()
-    cfg = report.config_from_args(
-        parser,
-        args,
-        ExperimentConfig,
-        QUICK,
-        controllers=tuple(args.controllers),
-        profiles=tuple(args.profiles),
-        base_seed=args.base_seed,
-    )
+    cfg = controllers.config(parser, args)
     import torch
 
     torch.set_num_threads(1)
@@ -287,7 +275,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     header = (
         f"### Learned vs experts — {len(cfg.profiles)} profile(s) × 5 followers × {cfg.seeds} "
         f"seed(s); warm-up {cfg.warmup_steps} steps, {cfg.steps} profile steps, dt {cfg.dt} s, "
-        "noise on, leader communicated; RMS over the profile phase, mean ± std over seeds\n\n"
+        f"noise {controllers.noise_text(cfg)}, leader communicated; RMS over the profile phase, "
+        "mean ± std over seeds\n\n"
         f"command: `python -m baselines.compare {cmd}`\n"
     )
 
@@ -299,18 +288,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return written
 
     def plots(out: Path) -> list[Path]:
-        from baselines.controller_plots import plot_all
-
         return [*plot_all(res, out), plot_e_d(res, out / "compare_e_d.png")]
 
     report.publish(
-        args.out,
+        args,
         "compare.md",
         header,
         markdown(res),
         t0=t0,
         files=files,
-        plots=None if args.no_plots else plots,
+        plots=plots,
     )
     return 0
 

@@ -27,6 +27,7 @@ The experiment (choices the thesis leaves open are marked *ours*):
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines import report
+from baselines.controller_plots import plot_all
 from baselines.experiment import (
     CONTROLLERS,
     ExperimentConfig,
@@ -59,9 +61,12 @@ __all__ = [
     "ProfileSchedule",
     "Results",
     "Run",
+    "config",
     "main",
     "markdown_table",
     "metrics",
+    "noise_text",
+    "parser",
     "run_controller",
     "run_experiment",
     "run_experts",
@@ -225,61 +230,71 @@ def write_csv(res: Results, out: Path) -> tuple[Path, Path]:
     return summ, raw
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry point (``formation-baselines``); returns the exit status."""
-    parser = report.experiment_parser(
-        "formation-baselines",
-        "Reproduce the thesis's Table 3.2: the formation-keeping controllers on five followers "
-        "in table3_1, warm-up then profiles vc_wc, vc_wd, vd_wd, with the leader state "
-        "communicated. Prints a Markdown table beside the thesis's values and writes CSVs and "
-        "PNG plots to --out.",
+def parser(prog: str, description: str, out: Path) -> argparse.ArgumentParser:
+    """The options of a Table 3.2 experiment (shared with :mod:`baselines.compare`)."""
+    p = report.experiment_parser(
+        prog,
+        description,
         ExperimentConfig(),
-        out=Path("results/controllers"),
+        out=out,
         quick="small run for demos and tests: 1 seed, 150 warm-up + 200 profile steps "
         "(--seeds/--steps/--warmup still override)",
     )
-    parser.add_argument(
-        "--noise-off", action="store_true", help="switch motion and sensor noise off"
-    )
-    report.add_names(parser, "--controllers", CONTROLLERS, "experts to compare")
-    args = parser.parse_args(argv)
-    t0 = time.perf_counter()
-    cfg = report.config_from_args(
+    p.add_argument("--noise-off", action="store_true", help="switch motion and sensor noise off")
+    report.add_names(p, "--controllers", CONTROLLERS, "experts to compare")
+    return p
+
+
+def config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> ExperimentConfig:
+    """The experiment of the options of :func:`parser` (a bad value exits, status 2)."""
+    return report.config_from_args(
         parser,
         args,
         ExperimentConfig,
         QUICK,
         controllers=tuple(args.controllers),
-        profiles=tuple(args.profiles),
-        base_seed=args.base_seed,
         motion_noise=not args.noise_off,
         sensor_noise=not args.noise_off,
     )
-    res = run_experiment(cfg, progress=not args.no_progress)
+
+
+def noise_text(cfg: ExperimentConfig) -> str:
+    """``"on"``, ``"off"`` or ``"motion on, sensor off"`` (and the reverse)."""
     m, s = ("on" if n else "off" for n in (cfg.motion_noise, cfg.sensor_noise))
-    noise = m if m == s else f"motion {m}, sensor {s}"
+    return m if m == s else f"motion {m}, sensor {s}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point (``formation-baselines``); returns the exit status."""
+    p = parser(
+        "formation-baselines",
+        "Reproduce the thesis's Table 3.2: the formation-keeping controllers on five followers "
+        "in table3_1, warm-up then profiles vc_wc, vc_wd, vd_wd, with the leader state "
+        "communicated. Prints a Markdown table beside the thesis's values and writes CSVs and "
+        "PNG plots to --out.",
+        Path("results/controllers"),
+    )
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    cfg = config(p, args)
+    res = run_experiment(cfg, progress=not args.no_progress)
     header = (
         f"### Table 3.2 — {len(cfg.controllers)} controllers × {len(cfg.profiles)} profiles × "
         f"5 followers × {cfg.seeds} seed(s); warm-up {cfg.warmup_steps} steps, "
-        f"{cfg.steps} profile steps, dt {cfg.dt} s, noise {noise}, leader communicated\n\n"
+        f"{cfg.steps} profile steps, dt {cfg.dt} s, noise {noise_text(cfg)}, "
+        "leader communicated\n\n"
         "Ours: mean ± std over seeds of the follower-averaged RMS, over the profile phase, at "
         "the robot's origin (`static_fl @ offset`: at its offset point). Thesis values from "
         "SPEC §8 (only the average and profile 1 are known).\n"
     )
-
-    def plots(out: Path) -> list[Path]:
-        from baselines.controller_plots import plot_all
-
-        return plot_all(res, out)
-
     report.publish(
-        args.out,
+        args,
         "table3_2.md",
         header,
         markdown_table(res),
         t0=t0,
         files=lambda out: write_csv(res, out),
-        plots=None if args.no_plots else plots,
+        plots=lambda out: plot_all(res, out),
     )
     return 0
 

@@ -485,9 +485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         EstimationConfig,
         QUICK,
         filters=tuple(args.filters),
-        profiles=tuple(args.profiles),
         noises=tuple(args.noises),
-        base_seed=args.base_seed,
         motion_noise=args.motion_noise,
         sensor_scale=args.sensor_scale,
         formation=not args.no_formation,
@@ -511,18 +509,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
 
     def plots(out: Path) -> list[Path]:
-        from baselines.estimator_plots import plot_all
+        from baselines.estimator_plots import plot_all  # it reads this module's error functions
 
         return plot_all(bench, out)
 
     report.publish(
-        args.out,
+        args,
         "estimators.md",
         header,
         markdown(bench),
         t0=t0,
         files=lambda out: write_csv(bench, out),
-        plots=None if args.no_plots else plots,
+        plots=plots,
     )
     return 0
 

@@ -186,7 +186,9 @@ def config_from_args(
     quick: Mapping[str, int],
     **fields: Any,
 ) -> C:
-    """The runner's config: ``fields``, ``--quick``'s sizes, then the sizes given.
+    """The runner's config: ``--profiles``, ``--base-seed``, ``fields``, then the sizes.
+
+    The sizes are ``--quick``'s (with ``--quick``), then those given, which win.
 
     Args:
         parser: Its parser (a bad value exits through ``parser.error``, status 2).
@@ -194,49 +196,50 @@ def config_from_args(
         cls: The config class.
         quick: Sizes of ``--quick`` by field (``seeds``, ``steps``, ``warmup_steps`` …);
             every key is also an option whose value, when given, wins.
-        **fields: The other config fields.
+        **fields: The runner's other config fields.
     """
     sizes = {"seeds", "steps", "warmup_steps", *quick}
     chosen = {k: getattr(args, k) for k in sizes if getattr(args, k, None) is not None}
-    base = dict(quick) if getattr(args, "quick", False) else {}
+    sized: dict[str, Any] = {**(quick if getattr(args, "quick", False) else {}), **chosen}
     try:
-        return cls(**fields, **{**base, **chosen})
+        return cls(profiles=tuple(args.profiles), base_seed=args.base_seed, **fields, **sized)
     except ValueError as exc:
         parser.error(str(exc))
 
 
 # --------------------------------------------------------------- the report
 def publish(
-    out: Path,
+    args: argparse.Namespace,
     name: str,
     header: str,
     body: str,
     *,
     t0: float,
     files: Callable[[Path], Sequence[Path]],
-    plots: Callable[[Path], Sequence[Path]] | None,
+    plots: Callable[[Path], Sequence[Path]],
 ) -> None:
-    """Write ``out/name`` (``header``, a blank line, ``body``), the files and the plots.
+    """Write ``args.out/name`` (``header``, a blank line, ``body``), the files and the plots.
 
     Then print the header, the body, what was written and the elapsed time since ``t0``
     (``perf_counter``), split into runs + files and plots, with the load average.
 
     Args:
-        out: Output directory (made if missing).
+        args: The parsed options (``out``; ``no_plots`` skips the plots).
         name: File name of the Markdown report.
         header: Its heading paragraph.
         body: Its tables.
         t0: Start of the run [s], ``time.perf_counter()``.
-        files: Writes the other files into ``out``; returns their paths.
-        plots: Writes the plots into ``out``; returns their paths (None: no plots).
+        files: Writes the other files into a directory; returns their paths.
+        plots: Writes the plots into a directory; returns their paths.
     """
+    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     md = out / name
     md.write_text(header + "\n" + body)
     written = [*files(out), md]
     t_sim = time.perf_counter() - t0
-    pngs = plots(out) if plots is not None else []
+    pngs = [] if args.no_plots else plots(out)
     elapsed = time.perf_counter() - t0
     print(header)
     print(body)
