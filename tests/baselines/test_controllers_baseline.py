@@ -92,3 +92,25 @@ def test_bad_arguments_are_refused(capsys) -> None:
         main(["--controllers", "pid"])
     assert exc.value.code == 2
     assert "controllers must be" in capsys.readouterr().err
+
+
+def test_noise_text_names_a_mixed_setting() -> None:
+    from baselines.controllers import noise_text
+
+    assert noise_text(ExperimentConfig()) == "on"
+    assert noise_text(ExperimentConfig(motion_noise=False, sensor_noise=False)) == "off"
+    assert noise_text(ExperimentConfig(sensor_noise=False)) == "motion on, sensor off"
+
+
+def test_compare_takes_the_table3_2_options(capsys) -> None:
+    from baselines import compare
+
+    with pytest.raises(SystemExit) as exc:
+        compare.main(["--model", "missing.zip", "--noise-off", "--controllers", "lyapunov"])
+    assert exc.value.code == 2
+    assert "--model missing.zip does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        compare.main(["--help"])
+    text = capsys.readouterr().out
+    for flag in ("--noise-off", "--controllers", "--model", "--no-gif", "--quick"):
+        assert flag in text, flag
