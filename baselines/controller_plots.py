@@ -42,6 +42,12 @@ def plot_all(res: Results, out: Path) -> list[Path]:
     return paths
 
 
+def _save(plt: Any, fig: Any, path: Path) -> Path:
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def _world(res: Results, p: int) -> int:
     return p * res.config.seeds
 
@@ -67,10 +73,7 @@ def _errors(plt: Any, res: Results, name: str, out: Path) -> Path:
     axes[0, 0].legend(ncol=5, fontsize=7, loc="upper right")
     fig.suptitle(f"{name}: formation errors at the origin (seed {cfg.base_seed + _world(res, 0)})")
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.22, hspace=0.12)
-    path = out / f"errors_{name}.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / f"errors_{name}.png")
 
 
 def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
@@ -96,10 +99,7 @@ def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
     axes[0, 0].legend(ncol=2, fontsize=7)
     fig.suptitle(f"follower velocities, profile {p + 1}: {cfg.profiles[p]}")
     fig.subplots_adjust(left=0.06, right=0.99, bottom=0.1, top=0.87, wspace=0.08, hspace=0.1)
-    path = out / f"velocities_{cfg.profiles[p]}.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / f"velocities_{cfg.profiles[p]}.png")
 
 
 def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
@@ -133,7 +133,4 @@ def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
         f"formation every {_SNAPSHOT:.0f} s"
     )
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.91, wspace=0.3, hspace=0.3)
-    path = out / f"trajectories_{cfg.profiles[p]}.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / f"trajectories_{cfg.profiles[p]}.png")
