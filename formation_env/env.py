@@ -11,6 +11,7 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from gymnasium.utils import seeding
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
@@ -99,6 +100,11 @@ class FormationEnv(ParallelEnv):
     ``terminate_on_collision=True``. Stepping after the end raises ``RuntimeError``
     asking for ``reset()``.
 
+    ## Seeding
+    ``reset(seed=s)`` fixes the episode (spawn, obstacles, noise, leader profile); an
+    unseeded ``reset()`` continues that seed's stream. :attr:`np_random` is the
+    generator wrappers may draw from (PettingZoo's convention), seeded by the same ``s``.
+
     ## Infos
     ``infos[agent]`` holds ground truth: ``pose`` (x, y, θ), ``velocity`` (v, ω),
     ``leader_state`` (x, y, θ, v, ω of its leader), ``formation_error``
@@ -146,6 +152,8 @@ class FormationEnv(ParallelEnv):
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.state_space = _state_space(self.sim)
         self._done = True
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
         self._expert: Any = None
         self._renderer: Any = None
         self._trails: list[list[NDArray]] = []
@@ -168,6 +176,10 @@ class FormationEnv(ParallelEnv):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray], dict[str, dict[str, Any]]]:
         self.sim.reset(seeds=[seed])
+        if seed is not None or self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random(
+                None if seed is None else int(seed)
+            )
         self.agents = list(self.possible_agents)
         self._done = False
         self._trails = [[p.copy()] for p in self.sim.pose[0, :, :2]]
@@ -251,6 +263,30 @@ class FormationEnv(ParallelEnv):
                 raise ValueError("config.expert is None: set expert=<name> to get expert actions")
             self._expert = expert_policy(self.config.expert, self)
         return self._expert
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's own generator, for wrappers that draw per env (SuperSuit's ``frame_skip``).
+
+        Seeded by ``reset(seed=s)`` with Gymnasium's ``seeding.np_random(s)``; an unseeded
+        ``reset()`` keeps it running (OS entropy before the first seed). The simulation
+        never draws from it: its noise comes from the episode seed's own streams.
+        """
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._np_random, self._np_random_seed = value, -1
+
+    @property
+    def np_random_seed(self) -> int:
+        """The seed of :attr:`np_random` (-1 when it was set by hand), Gymnasium's convention."""
+        if self._np_random_seed is None:
+            _ = self.np_random
+        assert self._np_random_seed is not None
+        return self._np_random_seed
 
     def state(self) -> NDArray[np.float32]:
         """Global state: x, y, θ, v, ω of every robot (leader first), shape (5 (N+1),)."""

@@ -6,21 +6,34 @@ The usual recipe for PettingZoo + SB3 is::
     venv = ss.concat_vec_envs_v1(venv, 8, num_cpus=0, base_class="stable_baselines3")
 
 Tested with SuperSuit 3.11.0, Stable-Baselines3 2.9.2, PettingZoo 1.28.0 and Gymnasium
-1.2–1.4, where that recipe trains but has three defects:
+1.2–1.4, where that recipe trains but has four defects:
 
 1. ``PPO(seed=…)`` and ``venv.seed()`` raise: SuperSuit's ``SB3VecEnvWrapper`` forwards
    ``seed`` to ``ConcatVecEnv``, which has none, and its ``reset()`` ignores SB3's seeds.
-2. The copies are ``cloudpickle`` clones of one env, so an env reset before the copy
-   (or any RNG state it carries) is duplicated: every copy replays the same episode.
+2. The copies are ``cloudpickle`` clones of one env. An unseeded ``reset()`` continues
+   the env's seed stream (which is what keeps a copy bit-equal to its original), so an
+   env reset before the copy is cloned with its stream: every copy replays the same
+   episodes.
 3. Truncations arrive without ``infos[i]["TimeLimit.truncated"]``, so SB3 treats the time
    limit as a terminal state and never bootstraps the value there.
+4. When a copy's episode ends, SuperSuit resets it inside ``step`` and merges the reset's
+   infos over the last step's: ``pose``, ``formation_error``, … of the last step read
+   the next episode's first values.
 
 :class:`SuperSuitVecEnv` wraps the ``ConcatVecEnv`` (or SuperSuit's SB3 wrapper around
-one) as an SB3 ``VecEnv`` and fixes all three: ``seed(s)`` seeds the next reset, copy
-``k`` is always reset with seed ``s + k`` (a fresh base seed from OS entropy when none
-was given), so copies differ and copy ``k`` equals world ``k`` of
-``vector_env(...).reset(seed=s)``; and ended sub-envs get ``TimeLimit.truncated`` (and
-``episode`` statistics). The same observation transforms as the native bridge apply.
+one) as an SB3 ``VecEnv`` and fixes all four. ``seed(s)`` seeds the next reset, and
+every ``reset()`` seeds copy ``k`` with ``s + k`` (a fresh base seed from OS entropy
+when none was given; ``step`` before ``reset()`` raises), so each copy runs its own
+seed stream, through its auto-resets too, and copy ``k`` equals world ``k`` of
+``vector_env(...).reset(seed=s)``. An ended sub-env's info is its last step's (with
+``terminal_observation``, ``TimeLimit.truncated`` and ``episode`` statistics) and the new
+episode's first infos go to ``reset_infos[i]``, as SB3's own vector envs do. The same
+observation transforms as the native bridge apply. The recipe, corrected::
+
+    par = formation_env.parallel_env()
+    concat = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par), 8, num_cpus=0,
+                                   base_class="stable_baselines3")
+    venv = SuperSuitVecEnv(concat, par)   # or supersuit_vec_env(8) for all three lines
 
 Only ``num_cpus=0`` is supported: with worker processes, SuperSuit 3.11.0 seeds worker
 ``i`` with ``s + i`` and its copies ``j`` again with ``+ j``, so copies of neighbouring
@@ -37,6 +50,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from numpy.typing import NDArray
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 try:
     import supersuit
@@ -84,12 +98,19 @@ class SuperSuitVecEnv(VecEnv):
         self.concat = inner
         self.copies = len(inner.vec_envs)
         self.A = inner.vec_envs[0].num_envs
+        self._pars = [v.par_env for v in inner.vec_envs]  # the PettingZoo copies
+        self._agents = list(self._pars[0].possible_agents)
+        self._kept: list[_KeepInfos] = []
+        for v in inner.vec_envs:  # SuperSuit merges the reset infos over the last step's
+            v.par_env = _KeepInfos(v.par_env)
+            self._kept.append(v.par_env)
         self.transform = ObsTransform.for_env(features, par_env)
         self.features = features
         self.render_mode = inner.render_mode
         super().__init__(inner.num_envs, self.transform.space, inner.action_space)
         self._next_seed: int | None = None
         self._actions: NDArray | None = None
+        self._started = False
         self._ep_return = np.zeros(self.num_envs)
         self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
         self._t0 = time.perf_counter()
@@ -111,6 +132,7 @@ class SuperSuitVecEnv(VecEnv):
         self._next_seed = None
         obs, infos = self.concat.reset(seed=seed)  # ConcatVecEnv: copy k gets seed + k
         self.reset_infos = list(infos)
+        self._started = True
         self._reset_seeds()
         self._reset_options()
         self._ep_return[:] = 0.0
@@ -128,6 +150,8 @@ class SuperSuitVecEnv(VecEnv):
         """Step every copy → (obs, rewards, dones, infos) with SB3's info keys."""
         if self._actions is None:
             raise RuntimeError("call step_async() (or step()) before step_wait()")
+        if not self._started:  # the copies would run on the RNG state they were cloned with
+            raise RuntimeError("call reset() before step()")
         obs, rew, term, trunc, infos = self.concat.step(self._actions)
         self._actions = None
         term = np.asarray(term, dtype=bool)
@@ -142,9 +166,10 @@ class SuperSuitVecEnv(VecEnv):
             if not dones[i]:
                 out.append(info)
                 continue
-            info = dict(info)
-            if "terminal_observation" in info:
-                info["terminal_observation"] = self.transform(info["terminal_observation"])
+            kept, agent = self._kept[i // self.A], self._agents[i % self.A]
+            self.reset_infos[i] = dict(kept.reset_infos[agent])
+            info = {**kept.step_infos[agent], "terminal_observation": info["terminal_observation"]}
+            info["terminal_observation"] = self.transform(info["terminal_observation"])
             info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             info["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]), "t": now}
             out.append(info)
@@ -164,7 +189,7 @@ class SuperSuitVecEnv(VecEnv):
         return [int(i) for i in indices]
 
     def _par(self, i: int) -> Any:
-        return self.concat.vec_envs[i // self.A].par_env
+        return self._pars[i // self.A]
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """An attribute of the PettingZoo copy holding each sub-env."""
@@ -175,7 +200,7 @@ class SuperSuitVecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
         """Set an attribute on the PettingZoo copies holding the sub-envs."""
         for k in sorted({i // self.A for i in self._indices(indices)}):
-            setattr(self.concat.vec_envs[k].par_env, attr_name, value)
+            setattr(self._pars[k], attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
@@ -185,7 +210,7 @@ class SuperSuitVecEnv(VecEnv):
         for i in self._indices(indices):
             k = i // self.A
             if k not in done:
-                par = self.concat.vec_envs[k].par_env
+                par = self._pars[k]
                 done[k] = getattr(par, method_name)(*method_args, **method_kwargs)
         return [done[i // self.A] for i in self._indices(indices)]
 
@@ -197,7 +222,32 @@ class SuperSuitVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[NDArray | None]:
         """One frame per copy when ``render_mode="rgb_array"``."""
-        return [v.par_env.render() for v in self.concat.vec_envs]
+        return [par.render() for par in self._pars]
+
+
+class _KeepInfos(BaseParallelWrapper):
+    """Keeps the infos of a PettingZoo copy's last reset and last step.
+
+    SuperSuit's ``MarkovVectorEnv`` resets a copy whose episode ended inside ``step`` and
+    merges the reset's infos over the last step's, so ``pose``, ``formation_error``, …
+    of the last step would read the next episode's first values.
+    """
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        self.reset_infos: dict[str, dict[str, Any]] = {}
+        self.step_infos: dict[str, dict[str, Any]] = {}
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        obs, self.reset_infos = self.env.reset(seed=seed, options=options)
+        return obs, self.reset_infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[Any, Any, Any, Any, Any]:
+        out = self.env.step(actions)
+        self.step_infos = {a: dict(info) for a, info in out[4].items()}
+        return out
 
 
 def supersuit_vec_env(
