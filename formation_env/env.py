@@ -90,6 +90,12 @@ class FormationEnv(ParallelEnv):
     | ``goal`` | 2 | range and bearing to the map's goal (zeros if none) | m, rad |
     | ``leader_state`` | 7 | received x, y, θ, v, ω, a, α of own leader (communicated) | SI |
 
+    The Box's bounds come from the map and the sensors, so bound-based normalisers
+    work: positions lie in the map's bounds widened by 6 σ of their noise (``open``,
+    unbounded: the start ± the farthest a robot gets in one episode,
+    :func:`position_box`), the leader range up to the sonar's ``max_range`` + 6 σ, the
+    goal range up to the widened map's diagonal, angles in [-π, π].
+
     ## Rewards
     See :class:`formation_env.config.RewardConfig`: the negative weighted squared
     formation error, a collision penalty and a control-rate penalty per follower.
@@ -353,34 +359,77 @@ def frame_arrays(
     }
 
 
-#: Position bound of the spaces [m]: unbounded maps need one; no episode gets near it.
-POSITION_LIMIT = 1e5
+#: Noise in the spaces' bounds is taken up to this many standard deviations: a Gaussian
+#: draw beyond it has probability 2e-9.
+NOISE_SIGMAS = 6.0
+
+
+def position_box(sim: Simulator) -> tuple[float, float, float, float]:
+    """The box ``(xmin, xmax, ymin, ymax)`` [m] the robots' true positions stay in.
+
+    A bounded map's own bounds (its outer walls; a robot's centre stays a radius
+    inside). An unbounded map (``open``): the leader's start ± the farthest a robot can
+    get in one episode, the formation's extent at the spawn (Σ d^d plus 6 spawn σ per
+    follower) plus ``(v_max + 6 σ_v) · max_cycles · dt`` of driving plus a robot
+    diameter per robot for pushes.
+    """
+    bounds = sim.world.bounds
+    if bounds is not None:
+        return bounds
+    cfg = sim.config
+    n_sig = NOISE_SIGMAS
+    spawn = float(np.sum(sim.slots[:, 0])) + sim.N * n_sig * cfg.spawn_xy_std
+    drive = (cfg.robot.v_max + n_sig * cfg.motion.v_std) * cfg.max_cycles * cfg.dt
+    reach = spawn + drive + 2.0 * cfg.robot.radius * sim.R
+    x0, y0 = float(sim.world.start[0]), float(sim.world.start[1])
+    return (x0 - reach, x0 + reach, y0 - reach, y0 + reach)
 
 
 def _observation_space(sim: Simulator) -> gymnasium.spaces.Box:
-    """The shared observation Box, with finite per-field bounds."""
+    """The shared observation Box, its bounds taken from the map, the sensors and the noise.
+
+    Every bound is finite and every field's ``high > low`` (bound-based normalisers
+    divide by ``high - low``). Positions: :func:`position_box` widened by
+    ``NOISE_SIGMAS`` pose σ (measured pose) or channel σ (``leader_state``); the goal
+    range up to that box's diagonal; the leader range up to the sonar's ``max_range``
+    (the visibility range) plus 6 range σ; received velocities and accelerations up to
+    the robot's limits plus 6 channel σ.
+    """
     D = sim.obs_dim
     low = np.zeros(D, dtype=np.float32)
     high = np.zeros(D, dtype=np.float32)
-    rob, son, pi, big = sim.config.robot, sim.config.sonar, np.pi, POSITION_LIMIT
+    cfg, pi, n_sig = sim.config, np.pi, NOISE_SIGMAS
+    rob, son, sen, com = cfg.robot, cfg.sonar, cfg.sensor, cfg.comm
+    xmin, xmax, ymin, ymax = position_box(sim)
+    m = n_sig * sen.pose_xy_std
+    diagonal = float(np.hypot(xmax - xmin + 2 * m, ymax - ymin + 2 * m))
 
     def put(field: str, lo: list[float], hi: list[float]) -> None:
         low[sim.layout[field]], high[sim.layout[field]] = lo, hi
 
     put("sonar", [son.min_range], [son.max_range])
-    put("leader_measurement", [0.0, -pi, -pi], [big, pi, pi])
+    put("leader_measurement", [0.0, -pi, -pi], [son.max_range + n_sig * sen.range_std, pi, pi])
     put("leader_visible", [0.0], [1.0])
-    put("pose", [-big, -big, -pi], [big, big, pi])
+    put("pose", [xmin - m, ymin - m, -pi], [xmax + m, ymax + m, pi])
     put("velocity", [-rob.v_max, -rob.w_max], [rob.v_max, rob.w_max])
-    put("slot", [0.0, -pi, -pi], [big, pi, pi])
-    put("goal", [0.0, -pi], [big, pi])
-    if "leader_state" in sim.layout:  # broadcast values carry channel noise: loose bounds
-        put("leader_state", [-big, -big, -pi, -big, -big, -big, -big], [big] * 2 + [pi] + [big] * 4)
+    put("slot", [0.0, -pi, -pi], [float(np.max(sim.slots[:, 0])), pi, pi])
+    put("goal", [0.0, -pi], [diagonal, pi])
+    if "leader_state" in sim.layout:  # a follower's received copy of its leader's state
+        c = n_sig * com.pos_std  # the leader agent's row holds zeros
+        v = rob.v_max + n_sig * com.v_std
+        w = rob.w_max + n_sig * com.w_std
+        a = rob.a_max + n_sig * com.acc_std
+        alpha = rob.alpha_max + n_sig * com.acc_std
+        lo = [min(xmin - c, 0.0), min(ymin - c, 0.0), -pi, -v, -w, -a, -alpha]
+        hi = [max(xmax + c, 0.0), max(ymax + c, 0.0), pi, v, w, a, alpha]
+        put("leader_state", lo, hi)
     return gymnasium.spaces.Box(low, high, (D,), np.float32)
 
 
 def _state_space(sim: Simulator) -> gymnasium.spaces.Box:
-    """Box of :meth:`Simulator.state`: x, y, θ, v, ω per robot."""
-    rob, big = sim.config.robot, POSITION_LIMIT
-    lo = np.tile([-big, -big, -np.pi, -rob.v_max, -rob.w_max], sim.R).astype(np.float32)
-    return gymnasium.spaces.Box(lo, -lo, (5 * sim.R,), np.float32)
+    """Box of :meth:`Simulator.state`: x, y, θ, v, ω per robot (positions: :func:`position_box`)."""
+    rob = sim.config.robot
+    xmin, xmax, ymin, ymax = position_box(sim)
+    lo = np.tile([xmin, ymin, -np.pi, -rob.v_max, -rob.w_max], sim.R).astype(np.float32)
+    hi = np.tile([xmax, ymax, np.pi, rob.v_max, rob.w_max], sim.R).astype(np.float32)
+    return gymnasium.spaces.Box(lo, hi, (5 * sim.R,), np.float32)
