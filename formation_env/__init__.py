@@ -42,25 +42,45 @@ __all__ = [
 ]
 
 
-#: Id in PettingZoo's registry (``pettingzoo.make("parallel", REGISTRY_ID)``).
+#: PettingZoo registry ids, one line per env version: id -> (parallel, AEC) entry points.
+PETTINGZOO_ENVS: dict[str, tuple[str, str]] = {
+    "formation_env/formation-v0": (
+        "formation_env.formation_v0:parallel_env",
+        "formation_env.formation_v0:env",
+    ),
+}
+#: Gymnasium registry ids of the one-robot view, one line per env version.
+GYMNASIUM_ENVS: dict[str, str] = {
+    "formation_env/Follower-v0": "formation_env.single:SingleAgentEnv",
+}
+#: The current PettingZoo id (``pettingzoo.make("parallel", REGISTRY_ID)``).
 REGISTRY_ID = "formation_env/formation-v0"
 
 
 def _register() -> None:
-    """Register the env in PettingZoo's registries where the installed version has them."""
+    """Register the envs with Gymnasium's registry and, where it has one, PettingZoo's.
+
+    Neither registry loads plugins: Gymnasium 1.0 removed its ``gymnasium.envs``
+    entry-point group and PettingZoo 1.28's registry reads none, so the ids exist once
+    ``formation_env`` is imported. ``gymnasium.make("formation_env:formation_env/Follower-v0")``
+    imports it first (Gymnasium's ``module:id`` form); PettingZoo has no such form.
+    """
+    import gymnasium
     import pettingzoo
 
+    for gym_id, entry_point in GYMNASIUM_ENVS.items():
+        if gym_id not in gymnasium.registry:
+            gymnasium.register(gym_id, entry_point=entry_point)
     register = getattr(pettingzoo, "register", None)
     if register is None:  # PettingZoo < 1.28 has no registry
         return
-    registries = {"parallel": pettingzoo.parallel_registry, "aec": pettingzoo.aec_registry}
-    entry = {
-        "parallel": "formation_env.formation_v0:parallel_env",
-        "aec": "formation_env.formation_v0:env",
-    }
-    for kind, registry in registries.items():
-        if REGISTRY_ID not in registry:
-            register(kind, REGISTRY_ID, entry_point=entry[kind])
+    for pz_id, (parallel, aec) in PETTINGZOO_ENVS.items():
+        for kind, registry, entry_point in (
+            ("parallel", pettingzoo.parallel_registry, parallel),
+            ("aec", pettingzoo.aec_registry, aec),
+        ):
+            if pz_id not in registry:
+                register(kind, pz_id, entry_point=entry_point)
 
 
 _register()
