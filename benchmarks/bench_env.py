@@ -1,7 +1,8 @@
 """Env throughput: formation_env single and batched, against MPE2 and VMAS in the same run.
 
-    python benchmarks/bench_env.py            # full (about 2 minutes)
-    python benchmarks/bench_env.py --quick    # fewer steps, no VMAS at 1024 envs
+    python benchmarks/bench_env.py                # full (about 2 minutes)
+    python benchmarks/bench_env.py --quick        # fewer steps, no VMAS at 1024 envs
+    python benchmarks/bench_env.py --leader des   # the office rows with its default leader
 
 Targets (issue #2), 1 leader + 5 followers with 16 sonars each:
 single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
@@ -20,9 +21,10 @@ import numpy as np
 
 import formation_env
 
-#: The simulator is measured with scripted leaders: the open map's default profile, the
-#: office's waypoint route. The office's default DES leader plans and steps per world in
-#: Python (controllers/navigation); that is the expert's cost, not the simulator's.
+#: The simulator is measured with scripted leaders: the open map's default profile and,
+#: unless ``--leader`` says otherwise, the office's waypoint route. The office's default
+#: DES leader (``--leader des``) plans and steps per world in Python
+#: (controllers/navigation): that is the navigation layer's cost, not the simulator's.
 LEADERS = {"open": "vc_wc", "office": "route"}
 
 
@@ -36,13 +38,13 @@ def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 
     return steps * per_step / (time.perf_counter() - t0)
 
 
-def single(scenario: str, formation: str, steps: int) -> float:
+def single(scenario: str, formation: str, steps: int, leader: str) -> float:
     env = formation_env.parallel_env(
         scenario=scenario,
         formation=formation,
         n_followers=5,
         max_cycles=10**6,
-        leader=LEADERS[scenario],
+        leader=leader,
     )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -57,9 +59,9 @@ def single(scenario: str, formation: str, steps: int) -> float:
     return rate(step, steps)
 
 
-def batched(scenario: str, formation: str, num_envs: int, steps: int) -> float:
+def batched(scenario: str, formation: str, num_envs: int, steps: int, leader: str) -> float:
     venv = formation_env.vector_env(
-        num_envs, scenario=scenario, formation=formation, n_followers=5, leader=LEADERS[scenario]
+        num_envs, scenario=scenario, formation=formation, n_followers=5, leader=leader
     )
     venv.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (num_envs, venv.num_agents, 2))
@@ -102,15 +104,23 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="formation_env throughput vs MPE2 and VMAS")
     parser.add_argument("--quick", action="store_true", help="fewer steps, skip VMAS at 1024")
     parser.add_argument("--num-envs", type=int, default=1024)
+    parser.add_argument(
+        "--leader",
+        default="route",
+        help="leader of the office rows: route (its waypoints, default), des (the map's "
+        "default: planner + DES) or any FormationConfig.leader name",
+    )
     args = parser.parse_args(argv)
+    lead = {**LEADERS, "office": args.leader}
     n1, nb = (500, 10) if args.quick else (4000, 60)
     B = args.num_envs
 
     fig: dict[str, float | None] = {}
-    fig["formation open, single"] = single("open", "table3_1", n1)
-    fig["formation office, single"] = single("office", "wedge", n1)
-    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb)
-    fig[f"formation office, B={B}"] = batched("office", "wedge", B, nb)
+    fig["formation open, single"] = single("open", "table3_1", n1, lead["open"])
+    office = f"formation office (leader={args.leader})"
+    fig[f"{office}, single"] = single("office", "wedge", n1, lead["office"])
+    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, lead["open"])
+    fig[f"{office}, B={B}"] = batched("office", "wedge", B, nb, lead["office"])
     fig["MPE2 simple_spread_v4 (6 agents), single"] = mpe2(n1)
     fig["VMAS navigation (6 agents), 1 env"] = vmas(1, max(n1 // 10, 50))
     fig[f"VMAS navigation (6 agents), {B} envs"] = None if args.quick else vmas(B, 20)
@@ -135,8 +145,8 @@ def main(argv: list[str] | None = None) -> None:
     ratio("formation open, single", "MPE2 simple_spread_v4 (6 agents), single", 5)
     ratio(f"formation open, B={B}", f"VMAS navigation (6 agents), {B} envs", 10)
     ratio("formation open, single", "VMAS navigation (6 agents), 1 env", 5)
-    ratio(f"formation open, B={B}", f"formation office, B={B}", 3, better="lower")
-    ratio("formation open, single", "formation office, single", 3, better="lower")
+    ratio(f"formation open, B={B}", f"{office}, B={B}", 3, better="lower")
+    ratio("formation open, single", f"{office}, single", 3, better="lower")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,9 @@
 
 ``env()`` is the AEC form, ``vector_env(num_envs=B)`` steps B worlds in one call.
 Configuration: :class:`FormationConfig` (keyword overrides are accepted by every factory).
+Importing the package registers ``formation_env/formation-v0`` with PettingZoo
+(``pettingzoo.make("parallel", ...)``) and ``formation_env/Follower-v0``, the one-robot
+:class:`~formation_env.single.SingleAgentEnv`, with Gymnasium.
 """
 
 from __future__ import annotations

@@ -8,7 +8,14 @@ per-agent Python envs, no SuperSuit). Sub-env ``i`` is agent ``i % A`` of world
 >>> from formation_env.sb3 import sb3_vec_env
 >>> from stable_baselines3 import PPO
 >>> venv = sb3_vec_env(16, leader="vc_wc", leader_info="communicated", features="tracking")
->>> model = PPO("MlpPolicy", venv, seed=0).learn(10_000)
+>>> venv.num_envs  # 16 worlds x 5 followers
+80
+>>> model = PPO("MlpPolicy", venv, n_steps=125, batch_size=500, seed=0).learn(10_000)
+>>> model.num_timesteps  # one rollout of 125 steps x 80 sub-envs
+10000
+
+(SB3 collects whole rollouts of ``n_steps × num_envs`` steps: with PPO's default
+``n_steps=2048`` one rollout here is 163,840 steps, whatever ``learn`` was asked for.)
 
 What SB3 needs and gets:
 

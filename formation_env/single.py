@@ -4,6 +4,10 @@ For single-agent tools (Gymnasium's and SB3's ``check_env``, single-agent RL): t
 learning agent is one follower; every other agent is driven by ``others``, a callable
 mapping the parallel env's observation dict to an action dict (e.g. an expert policy),
 or holds zero actions when ``others`` is None.
+
+Registered with Gymnasium as ``formation_env/Follower-v0`` on ``import formation_env``;
+``gymnasium.make("formation_env:formation_env/Follower-v0", **config)`` (and
+``gymnasium.make_vec``) import it first. Keyword arguments are :class:`SingleAgentEnv`'s.
 """
 
 from __future__ import annotations
