@@ -2,7 +2,7 @@
 
     python benchmarks/bench_env.py                # full (about 2 minutes)
     python benchmarks/bench_env.py --quick        # fewer steps, no VMAS at 1024 envs
-    python benchmarks/bench_env.py --leader des   # the office rows with its default leader
+    python benchmarks/bench_env.py --leader route des   # office rows for both leaders
 
 Targets (issue #2), 1 leader + 5 followers with 16 sonars each:
 single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
@@ -106,21 +106,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument(
         "--leader",
-        default="route",
-        help="leader of the office rows: route (its waypoints, default), des (the map's "
-        "default: planner + DES) or any FormationConfig.leader name",
+        nargs="+",
+        default=[LEADERS["office"]],
+        help="leader(s) of the office rows, one pair of rows each: route (its waypoints, "
+        "default), des (the map's default: planner + DES) or any FormationConfig.leader",
     )
     args = parser.parse_args(argv)
-    lead = {**LEADERS, "office": args.leader}
     n1, nb = (500, 10) if args.quick else (4000, 60)
     B = args.num_envs
 
     fig: dict[str, float | None] = {}
-    fig["formation open, single"] = single("open", "table3_1", n1, lead["open"])
-    office = f"formation office (leader={args.leader})"
-    fig[f"{office}, single"] = single("office", "wedge", n1, lead["office"])
-    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, lead["open"])
-    fig[f"{office}, B={B}"] = batched("office", "wedge", B, nb, lead["office"])
+    office = {lead: f"formation office (leader={lead})" for lead in args.leader}
+    fig["formation open, single"] = single("open", "table3_1", n1, LEADERS["open"])
+    for lead, name in office.items():
+        fig[f"{name}, single"] = single("office", "wedge", n1, lead)
+    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, LEADERS["open"])
+    for lead, name in office.items():
+        fig[f"{name}, B={B}"] = batched("office", "wedge", B, nb, lead)
     fig["MPE2 simple_spread_v4 (6 agents), single"] = mpe2(n1)
     fig["VMAS navigation (6 agents), 1 env"] = vmas(1, max(n1 // 10, 50))
     fig[f"VMAS navigation (6 agents), {B} envs"] = None if args.quick else vmas(B, 20)
@@ -145,8 +147,9 @@ def main(argv: list[str] | None = None) -> None:
     ratio("formation open, single", "MPE2 simple_spread_v4 (6 agents), single", 5)
     ratio(f"formation open, B={B}", f"VMAS navigation (6 agents), {B} envs", 10)
     ratio("formation open, single", "VMAS navigation (6 agents), 1 env", 5)
-    ratio(f"formation open, B={B}", f"{office}, B={B}", 3, better="lower")
-    ratio("formation open, single", f"{office}, single", 3, better="lower")
+    for name in office.values():
+        ratio(f"formation open, B={B}", f"{name}, B={B}", 3, better="lower")
+        ratio("formation open, single", f"{name}, single", 3, better="lower")
 
 
 if __name__ == "__main__":
