@@ -20,7 +20,7 @@ BLOCKS = re.findall(r"^```python\n(.*?)^```$", README.read_text(), flags=re.S | 
 def _heading(code: str) -> str:
     """The README section a block sits in (for the test id)."""
     text = README.read_text()
-    before = text[: text.index(code)]
+    before = re.sub(r"^```.*?^```$", "", text[: text.index(code)], flags=re.S | re.M)
     titles = re.findall(r"^#+ (.+)$", before, flags=re.M)
     return titles[-1] if titles else "intro"
 
