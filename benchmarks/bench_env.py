@@ -1,8 +1,8 @@
 """Env throughput: formation_env single and batched, against MPE2 and VMAS in the same run.
 
-    python benchmarks/bench_env.py                # full (about 2 minutes)
+    python benchmarks/bench_env.py                # full (about 3 minutes)
     python benchmarks/bench_env.py --quick        # fewer steps, no VMAS at 1024 envs
-    python benchmarks/bench_env.py --leader route des   # office rows for both leaders
+    python benchmarks/bench_env.py --leader route # the office rows with one leader only
 
 Targets (issue #2), 1 leader + 5 followers with 16 sonars each:
 single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
@@ -21,11 +21,12 @@ import numpy as np
 
 import formation_env
 
-#: The simulator is measured with scripted leaders: the open map's default profile and,
-#: unless ``--leader`` says otherwise, the office's waypoint route. The office's default
-#: DES leader (``--leader des``) plans and steps per world in Python
-#: (controllers/navigation): that is the navigation layer's cost, not the simulator's.
-LEADERS = {"open": "vc_wc", "office": "route"}
+#: The open map runs its default profile leader. The office runs with its waypoint
+#: route (a scripted leader: the simulator's own cost) and with its default DES leader,
+#: which plans and steps per world in Python (controllers/navigation): the navigation
+#: layer's cost on top.
+OPEN_LEADER = "vc_wc"
+OFFICE_LEADERS = ("route", "des")
 
 
 def rate(step: Callable[[], None], steps: int, per_step: int = 1, warmup: int = 5) -> float:
@@ -107,9 +108,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--leader",
         nargs="+",
-        default=[LEADERS["office"]],
-        help="leader(s) of the office rows, one pair of rows each: route (its waypoints, "
-        "default), des (the map's default: planner + DES) or any FormationConfig.leader",
+        default=list(OFFICE_LEADERS),
+        help="leader(s) of the office rows, one pair of rows each (default: route des): "
+        "route (its waypoints), des (the map's default: planner + DES) or any "
+        "FormationConfig.leader name",
     )
     args = parser.parse_args(argv)
     n1, nb = (500, 10) if args.quick else (4000, 60)
@@ -117,10 +119,10 @@ def main(argv: list[str] | None = None) -> None:
 
     fig: dict[str, float | None] = {}
     office = {lead: f"formation office (leader={lead})" for lead in args.leader}
-    fig["formation open, single"] = single("open", "table3_1", n1, LEADERS["open"])
+    fig["formation open, single"] = single("open", "table3_1", n1, OPEN_LEADER)
     for lead, name in office.items():
         fig[f"{name}, single"] = single("office", "wedge", n1, lead)
-    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, LEADERS["open"])
+    fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, OPEN_LEADER)
     for lead, name in office.items():
         fig[f"{name}, B={B}"] = batched("office", "wedge", B, nb, lead)
     fig["MPE2 simple_spread_v4 (6 agents), single"] = mpe2(n1)
