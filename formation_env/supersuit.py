@@ -98,12 +98,13 @@ class SuperSuitVecEnv(VecEnv):
         self.concat = inner
         self.copies = len(inner.vec_envs)
         self.A = inner.vec_envs[0].num_envs
-        self._pars = [v.par_env for v in inner.vec_envs]  # the PettingZoo copies
-        self._agents = list(self._pars[0].possible_agents)
         self._kept: list[_KeepInfos] = []
         for v in inner.vec_envs:  # SuperSuit merges the reset infos over the last step's
-            v.par_env = _KeepInfos(v.par_env)
+            if not isinstance(v.par_env, _KeepInfos):  # (not twice for a second adapter)
+                v.par_env = _KeepInfos(v.par_env)
             self._kept.append(v.par_env)
+        self._pars = [kept.env for kept in self._kept]  # the PettingZoo copies
+        self._agents = list(self._pars[0].possible_agents)
         self.transform = ObsTransform.for_env(features, par_env)
         self.features = features
         self.render_mode = inner.render_mode
