@@ -13,13 +13,19 @@ name                      class                                   thesis
 ``hybrid``                :class:`ThesisHybrid`                   Ch. 4 intro
 ``blended_hybrid``        :class:`BlendedHybrid`                  this project
 ========================  ======================================  ==============
+
+:func:`expert_policy` (``name`` one of :data:`EXPERT_NAMES`: these and ``"des"``, the
+Chapter 5 DES-supervised followers) drives env agents from their observations.
+Importing this package registers every expert name in :mod:`formation_env.registry`,
+so ``FormationConfig(expert=name)`` accepts it (:mod:`controllers.factories`).
 """
 
 from __future__ import annotations
 
 from controllers.approx_linearization import ApproxLinearization, ApproxLinearizationGains
 from controllers.dynamic_fl import DynamicFL, DynamicFLGains
-from controllers.expert import EXPERTS, ExpertPolicy, LeaderTracker, expert_policy
+from controllers.expert import EXPERT_NAMES, EXPERTS, ExpertPolicy, LeaderTracker, expert_policy
+from controllers.factories import register_experts
 from controllers.feedforward import (
     FeedForward,
     achievable_heading,
@@ -32,6 +38,8 @@ from controllers.posture import PostureGains, posture_command
 from controllers.state import P3AT_LIMITS, PairState, RobotLimits, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from controllers.tracking import tracking_errors
+
+register_experts()  # FormationConfig(expert=name) accepts them from now on
 
 #: Controller classes by name.
 CONTROLLERS = {
@@ -46,6 +54,7 @@ CONTROLLERS = {
 __all__ = [
     "CONTROLLERS",
     "EXPERTS",
+    "EXPERT_NAMES",
     "P3AT_LIMITS",
     "ApproxLinearization",
     "ApproxLinearizationGains",

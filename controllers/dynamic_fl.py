@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.state import P3AT_LIMITS, PairState, RobotLimits
+from controllers.state import MIN_SEPARATION, P3AT_LIMITS, PairState, RobotLimits
 from formation_env.geometry import formation_geometry, pair_kinematics
 from formation_env.kinematics import wrap_angle
 
@@ -124,7 +124,8 @@ def dynamic_model(
     """The terms of ``z̈ = G2 û_s + F2 û_l + L`` (Eq. 3.21) and ż (Eq. 3.20).
 
     Args:
-        d, beta, gamma: Pair geometry, shape (...) [m, rad, rad].
+        d, beta, gamma: Pair geometry, shape (...) [m, rad, rad]; d > 0 (the terms
+            divide by d and d²).
         xi: Follower speed ξ = v_s, shape (...) [m/s].
         v_l, w_l: Leader velocities, shape (...) [m/s, rad/s].
         alpha_l: Leader angular acceleration ω̇_l, shape (...) [rad/s²].
@@ -170,10 +171,13 @@ def dynamic_fl_accel(
         gains: Controller gains.
 
     Returns:
-        ``(a_s, omega_s)``, each shape (...) [m/s², rad/s], unclipped.
+        ``(a_s, omega_s)``, each shape (...) [m/s², rad/s], unclipped; finite for any
+        finite state (d is floored at :data:`~controllers.state.MIN_SEPARATION` in the
+        1/d terms).
     """
     xi = np.asarray(xi, dtype=float)
     d, beta, _, gamma = formation_geometry(state.leader_pose, state.follower_pose)
+    d = np.maximum(d, MIN_SEPARATION)  # G2 is singular at d = 0 (Eq. 3.21)
     v_l, w_l = state.leader_vel[..., 0], state.leader_vel[..., 1]
     a_l, alpha_l = state.leader_acc[..., 0], state.leader_acc[..., 1]
     _, F2, L, z_dot = dynamic_model(d, beta, gamma, xi, v_l, w_l, alpha_l)  # G2 inverted below

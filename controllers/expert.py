@@ -12,7 +12,17 @@ Where the leader's state comes from, in order of preference:
 * otherwise the measurement (range, bearing, θ_l − θ_f) and the follower's own
   measured pose give the leader's pose, and a unicycle α-β tracker
   (:class:`LeaderTracker`) differentiates it into (v, ω). While the leader is not
-  visible the tracker predicts it forward with its last velocities.
+  visible the tracker predicts it forward with its last velocities. A follower that
+  has not seen its leader since the last reset has no estimate of it: its action is
+  (0, 0), it holds still, and the dynamic laws' extension ξ restarts from the applied
+  speed at the first sighting. A non-finite ``leader_measurement`` counts as "not
+  measured this step" (a sensor dropout); the tracker predicts through it.
+
+Every other field an expert reads (``pose``, ``velocity``, ``slot``, and
+``leader_state`` / ``leader_estimate`` when used) must be finite: NaN or inf raises
+``ValueError`` naming the agent (and the world in :meth:`ExpertPolicy.act_batch`) and
+the field, before any state of the expert changes, so the next valid observation is
+acted on as if the bad one had not come.
 
 Leader accelerations not supplied by a field are taken as zero (the thesis's ω^f = ω_l
 regime). Actions are ``(v / v_max, ω / ω_max)`` after the curvature-keeping scaling of
@@ -38,7 +48,14 @@ from controllers.state import PairState, RobotLimits, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
 
-__all__ = ["EXPERTS", "ExpertPolicy", "LeaderTracker", "LeaderTrackerGains", "expert_policy"]
+__all__ = [
+    "EXPERTS",
+    "EXPERT_NAMES",
+    "ExpertPolicy",
+    "LeaderTracker",
+    "LeaderTrackerGains",
+    "expert_policy",
+]
 
 #: Expert names → (controller class, gains class).
 EXPERTS: dict[str, tuple[type, type]] = {
@@ -49,6 +66,9 @@ EXPERTS: dict[str, tuple[type, type]] = {
     "hybrid": (ThesisHybrid, ThesisHybridGains),
     "blended_hybrid": (BlendedHybrid, BlendedHybridGains),
 }
+#: Every name :func:`expert_policy` accepts: the formation controllers and ``"des"``
+#: (the Chapter 5 DES-supervised followers, :mod:`controllers.navigation.follower`).
+EXPERT_NAMES: tuple[str, ...] = (*EXPERTS, "des")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,7 +99,10 @@ class LeaderTracker:
         pose += α r,   v += β r_a / dt,   ω += β r_θ / dt
 
     Holds one state per follower of the batch; the first measurement initializes it
-    with (v, ω) = 0. Missing measurements (``visible`` False) only predict.
+    with (v, ω) = 0. Missing measurements (``visible`` False, or a non-finite ``z``)
+    only predict, so one bad measurement cannot poison the state. :attr:`seen` tells
+    which entries have had a measurement since the last reset; the pose returned for
+    the others is a placeholder (the ``z`` given on the first call), not an estimate.
 
     Args:
         dt: Step [s].
@@ -106,14 +129,18 @@ class LeaderTracker:
         """Fold in one step of measured leader poses.
 
         Args:
-            z: Measured leader poses [x, y, theta], shape (..., 3).
+            z: Measured leader poses [x, y, theta], shape (..., 3); rows with NaN or
+                inf count as not measured.
             visible: Measurement valid, shape (...).
 
         Returns:
-            ``(pose (..., 3), vel (..., 2))`` of the tracked leader.
+            ``(pose (..., 3), vel (..., 2))`` of the tracked leader, finite.
         """
         z = np.asarray(z, dtype=float)
-        visible = np.asarray(visible, dtype=bool)
+        measured = np.isfinite(z).all(axis=-1)
+        visible = np.asarray(visible, dtype=bool) & measured
+        if not measured.all():  # a dropout: keep the arithmetic finite, predict only
+            z = np.where(measured[..., None], z, 0.0)
         if self.pose is None or self.pose.shape != z.shape:
             self.pose = z.copy()
             self.vel = np.zeros((*z.shape[:-1], 2))
@@ -138,6 +165,10 @@ class LeaderTracker:
 
 class ExpertPolicy:
     """A formation controller acting on env observations.
+
+    A follower without a leader estimate yet (measured leader, not seen since the last
+    reset) gets the action (0, 0) and its controller state is forgotten (see the
+    module docstring); NaN/inf in the fields the expert reads raise ``ValueError``.
 
     Args:
         controller: A controller instance (``reset()``, ``__call__(state, dt)``).
@@ -164,32 +195,70 @@ class ExpertPolicy:
                 )
         self.controller = controller
         self.layout = dict(obs_layout)
+        self.obs_dim = max(s.stop for s in self.layout.values())
         self.agents = list(agents)
         self.followers = [a for a in self.agents if a.startswith("follower_")]
         self.rows = np.array([self.agents.index(a) for a in self.followers], dtype=np.int64)
         self.limits = limits
         self.dt = dt
         self.tracker = LeaderTracker(dt, tracker_gains)
+        if "leader_estimate" in self.layout:
+            self.leader_source = "leader_estimate"
+        elif "leader_state" in self.layout:
+            self.leader_source = "leader_state"
+        else:
+            self.leader_source = "leader_measurement"
 
     def reset(self) -> None:
         """Forget the controller's and the tracker's state (call at each env reset)."""
         self.controller.reset()
         self.tracker.reset()
 
+    def _check_finite(self, rows: NDArray) -> None:
+        """Raise ``ValueError`` naming the agent and field of the first non-finite input."""
+        fields = ("pose", "velocity", "slot")
+        if self.leader_source != "leader_measurement":
+            fields = (*fields, self.leader_source)
+        for field in fields:
+            values = rows[..., self.layout[field]]
+            bad = ~np.isfinite(values).all(axis=-1)  # (..., N)
+            if bad.any():
+                idx = tuple(int(i) for i in np.argwhere(bad)[0])
+                k = idx[-1]
+                agent = self.followers[k] if rows.shape[-2] == len(self.followers) else f"row {k}"
+                world = f" in world {idx[0]}" if len(idx) == 2 else ""
+                raise ValueError(
+                    f"observation of {agent!r}{world}: field {field!r} must be finite, "
+                    f"got {values[idx].tolist()}"
+                )
+
     def pair_state(self, rows: NDArray) -> PairState:
-        """The controller input from follower observation rows, shape (..., N, D)."""
+        """The controller input from follower observation rows, shape (..., N, D).
+
+        Folds the rows' leader measurements into the tracker (measured leader). Rows of
+        followers that have not seen their leader yet get the tracker's placeholder
+        (see :class:`LeaderTracker`); :meth:`waiting` names them.
+
+        Raises:
+            ValueError: If ``pose``, ``velocity``, ``slot`` or the leader-state field
+                used holds NaN or inf (nothing is updated then).
+        """
         L = self.layout
         rows = np.asarray(rows, dtype=float)
+        self._check_finite(rows)
         own = rows[..., L["pose"]]
-        if "leader_estimate" in L:
+        if self.leader_source == "leader_estimate":
             est = rows[..., L["leader_estimate"]]
             lp, lv, la = est[..., :3], est[..., 3:5], np.zeros((*est.shape[:-1], 2))
-        elif "leader_state" in L:
+        elif self.leader_source == "leader_state":
             st = rows[..., L["leader_state"]]
             lp, lv, la = st[..., :3], st[..., 3:5], st[..., 5:7]
         else:
             m = rows[..., L["leader_measurement"]]
-            visible = rows[..., L["leader_visible"]][..., 0] > 0.5
+            measured = np.isfinite(m).all(axis=-1)  # NaN/inf: not measured this step
+            visible = (rows[..., L["leader_visible"]][..., 0] > 0.5) & measured
+            if not measured.all():
+                m = np.where(measured[..., None], m, 0.0)
             ang = own[..., 2] + m[..., 1]
             z = np.stack(
                 [
@@ -205,24 +274,41 @@ class ExpertPolicy:
             lp, lv, own, rows[..., L["slot"]], leader_acc=la, follower_vel=rows[..., L["velocity"]]
         )
 
+    def waiting(self) -> NDArray[np.bool_] | None:
+        """Followers with no leader estimate yet, shape (..., N), after :meth:`pair_state`;
+        None when the leader comes from a ``leader_state``/``leader_estimate`` field."""
+        if self.leader_source != "leader_measurement" or self.tracker.seen is None:
+            return None
+        return ~self.tracker.seen
+
     def _act(self, rows: NDArray) -> NDArray:
         lim = self.limits
         v, w = self.controller(self.pair_state(rows), self.dt)
         v, w = scale_velocity(v, w, lim.v_max, lim.w_max)
-        act = np.stack([v / lim.v_max, w / lim.w_max], -1)
-        return np.clip(act, -1.0, 1.0).astype(np.float32)
+        act = np.clip(np.stack([v / lim.v_max, w / lim.w_max], -1), -1.0, 1.0).astype(np.float32)
+        waiting = self.waiting()
+        if waiting is not None and waiting.any():
+            act[waiting] = 0.0  # no leader estimate yet: hold still
+            self.controller.reset(waiting)  # ξ restarts from the applied speed when seen
+        return act
 
     def __call__(self, obs: Mapping[str, NDArray]) -> dict[str, NDArray[np.float32]]:
         """Actions of the followers of one env: {agent: (2,) float32 in [-1, 1]}.
 
         Raises:
-            ValueError: If a follower's observation is missing.
+            ValueError: If a follower's observation is missing, is not of shape (D,),
+                or holds NaN/inf in a field the expert reads (see the module docstring).
         """
         missing = [a for a in self.followers if a not in obs]
         if missing:
             raise ValueError(f"obs lacks the followers {missing}")
-        rows = np.stack([np.asarray(obs[a]) for a in self.followers])
-        act = self._act(rows)
+        rows = [np.asarray(obs[a]) for a in self.followers]
+        for a, row in zip(self.followers, rows):
+            if row.shape != (self.obs_dim,):
+                raise ValueError(
+                    f"observation of {a!r} must have shape ({self.obs_dim},), got {row.shape}"
+                )
+        act = self._act(np.stack(rows))
         return {a: act[i] for i, a in enumerate(self.followers)}
 
     def act_batch(self, obs: NDArray, done: NDArray | None = None) -> NDArray[np.float32]:
@@ -230,19 +316,26 @@ class ExpertPolicy:
 
         Args:
             obs: Observations of every agent of every world, shape (B, A, D).
-            done: Worlds that were just reset, shape (B,); their tracker restarts.
+            done: Worlds that were just reset, shape (B,); their tracker and controller
+                state restart.
 
         Returns:
             Actions, shape (B, A, 2); rows of non-follower agents are zero.
 
         Raises:
-            ValueError: If ``obs`` does not have shape (B, A, D) with A agents.
+            ValueError: If ``obs`` does not have shape (B, A, D) with the env's A and
+                D, ``done`` not shape (B,), or a field the expert reads holds NaN/inf.
         """
         obs = np.asarray(obs)
-        if obs.ndim != 3 or obs.shape[1] != len(self.agents):
-            raise ValueError(f"obs must have shape (B, {len(self.agents)}, D), got {obs.shape}")
+        A, D = len(self.agents), self.obs_dim
+        if obs.ndim != 3 or obs.shape[1:] != (A, D):
+            raise ValueError(f"obs must have shape (B, {A}, {D}), got {obs.shape}")
         if done is not None:
-            mask = np.broadcast_to(np.asarray(done, bool)[:, None], (obs.shape[0], len(self.rows)))
+            done = np.asarray(done, dtype=bool)
+            if done.shape != obs.shape[:1]:
+                raise ValueError(f"done must have shape ({obs.shape[0]},), got {done.shape}")
+            self._check_finite(obs[:, self.rows].astype(float))  # before any state changes
+            mask = np.broadcast_to(done[:, None], (obs.shape[0], len(self.rows)))
             self.controller.reset(mask)  # ξ of the dynamic laws restarts in reset worlds
             if self.tracker.seen is not None:
                 self.tracker.reset(mask)
@@ -255,14 +348,16 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
     """The expert named ``name`` for ``env`` (a FormationEnv or FormationVectorEnv).
 
     Args:
-        name: One of :data:`EXPERTS`.
+        name: One of :data:`EXPERT_NAMES` (:data:`EXPERTS` and ``"des"``).
         env: The env; its ``obs_layout``, ``config.robot`` (limits) and ``config.dt`` are
             used, and ``possible_agents`` (single env) or ``agents`` (vector env).
         **gains: Fields of the controller's gains dataclass (e.g. ``offset=0.2`` for
-            ``"static_fl"``); unknown fields raise ``TypeError``.
+            ``"static_fl"``), or of :class:`controllers.navigation.follower.FollowerConfig`
+            for ``"des"``; unknown fields raise ``TypeError``.
 
     Returns:
-        The :class:`ExpertPolicy`.
+        The :class:`ExpertPolicy` (a :class:`~controllers.navigation.follower.DESFollowerExpert`
+        for ``"des"``).
 
     Raises:
         ValueError: If ``name`` is unknown.
@@ -272,7 +367,7 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
 
         return des_expert(env, **gains)  # type: ignore[return-value]
     if name not in EXPERTS:
-        raise ValueError(f"expert name must be one of {sorted(EXPERTS)}, got {name!r}")
+        raise ValueError(f"expert name must be one of {list(EXPERT_NAMES)}, got {name!r}")
     cls, gains_cls = EXPERTS[name]
     cfg = env.config
     rob = cfg.robot

@@ -14,7 +14,14 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["P3AT_LIMITS", "PairState", "RobotLimits", "pair_state"]
+__all__ = ["MIN_SEPARATION", "P3AT_LIMITS", "PairState", "RobotLimits", "pair_state"]
+
+#: Floor of the separation d in the 1/d terms of the linearizing laws [m]. Their
+#: decoupling matrices are singular at d = 0 (det G1 = o/d, Eq. 3.17; det G2 = ξ/d,
+#: Eq. 3.21), where the pair's reference points coincide and β is undefined; the laws
+#: use max(d, MIN_SEPARATION) so that the command stays finite there (the robots are
+#: in contact long before, so no reachable formation state is changed).
+MIN_SEPARATION = 1e-3
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controllers.feedforward import feedforward
-from controllers.state import PairState
+from controllers.state import MIN_SEPARATION, PairState
 from formation_env.geometry import formation_geometry
 from formation_env.kinematics import wrap_angle
 
@@ -107,13 +107,16 @@ def static_fl_command(state: PairState, gains: StaticFLGains) -> tuple[NDArray, 
         gains: Controller gains.
 
     Returns:
-        ``(v, omega)``, each shape (...) [m/s, rad/s], before velocity scaling.
+        ``(v, omega)``, each shape (...) [m/s, rad/s], before velocity scaling; finite
+        for any finite state (d is floored at
+        :data:`~controllers.state.MIN_SEPARATION` in the 1/d terms).
     """
     o = gains.offset
     z_d = static_fl_target(state, gains)
     d, beta, _, gamma = formation_geometry(
         state.leader_pose, offset_point(state.follower_pose, o)
     )
+    d = np.maximum(d, MIN_SEPARATION)  # G1 is singular at d = 0 (Eq. 3.17)
     v_l, w_l = state.leader_vel[..., 0], state.leader_vel[..., 1]
     r1 = gains.k1 * (z_d[..., 0] - d) + np.cos(beta) * v_l  # K(z^d − z) − F1 u_l, Eq. (3.18)
     r2 = gains.k2 * wrap_angle(z_d[..., 1] - beta) - np.sin(beta) / d * v_l + w_l

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from formation_env.formations import SHAPES, formation_slots
 from formation_env.profiles import leader_names
+from formation_env.registry import expert_names, unknown_expert_message
 from formation_env.world import MAPS, WorldMap, load_map
 
 __all__ = [
@@ -199,8 +200,11 @@ class FormationConfig:
         spawn_max_tries: Draws allowed to place the robots without overlap.
         goal_radius: The leader reaches the goal within this distance [m].
         terminate_on_collision: End the episode when any robot collides.
-        expert: Name of an expert policy (see ``controllers.expert_policy``) whose
-            action is put in ``infos[agent]["expert_action"]``; None for none.
+        expert: Name of a registered expert policy (:mod:`formation_env.registry`;
+            ``import controllers`` or the installed entry points register the thesis's
+            controllers and ``des``) whose action is put in
+            ``infos[agent]["expert_action"]`` (``infos["expert_action"]`` in the vector
+            env); None for none.
         robot, sonar, comm, reward: Sub-configs.
     """
 
@@ -289,7 +293,14 @@ class FormationConfig:
                     f"FormationConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}"
                 )
         if self.expert is not None and not isinstance(self.expert, str):
-            raise ValueError(f"FormationConfig.expert must be a name or None, got {self.expert!r}")
+            raise ValueError(
+                f"FormationConfig.expert must be a name or None (one of {expert_names()}), "
+                f"got {self.expert!r}"
+            )
+        if self.expert is not None and self.expert not in expert_names():
+            raise ValueError(
+                unknown_expert_message("FormationConfig.expert", self.expert, none_ok=True)
+            )
         slots = self.slots  # validates formation and n_followers
         self._check_slots(slots)
         self._check_leader_ids(len(slots))

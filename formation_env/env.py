@@ -115,8 +115,9 @@ class FormationEnv(ParallelEnv):
     ``infos[agent]`` holds ground truth: ``pose`` (x, y, θ), ``velocity`` (v, ω),
     ``leader_state`` (x, y, θ, v, ω of its leader), ``formation_error``
     (e_d, e_β, e_θ), ``collisions`` (contact onsets this episode), ``leader_visible``,
-    ``goal_reached``; with ``expert=...`` also ``expert_action``. Every step returns
-    fresh arrays and dicts.
+    ``goal_reached``; with ``expert=...`` also ``expert_action``, the expert's action on
+    the observation returned with it (the expert is reset with the env, and copies and
+    pickles carry its state). Every step returns fresh arrays and dicts.
 
     ## Arguments
     ``FormationEnv(config=None, *, render_mode=None, **overrides)``; see
@@ -186,6 +187,8 @@ class FormationEnv(ParallelEnv):
             self._np_random, self._np_random_seed = seeding.np_random(
                 None if seed is None else int(seed)
             )
+        if self._expert is not None:
+            self._expert.reset()  # a new episode: no tracker or ξ carried over
         self.agents = list(self.possible_agents)
         self._done = False
         self._trails = [[p.copy()] for p in self.sim.pose[0, :, :2]]
@@ -257,17 +260,15 @@ class FormationEnv(ParallelEnv):
 
     @property
     def expert(self) -> Any:
-        """The expert policy named by ``config.expert`` (built on first use)."""
+        """The expert policy named by ``config.expert``, from
+        :mod:`formation_env.registry` (built on first use, reset by every
+        :meth:`reset`, and copied and pickled with the env, state included)."""
         if self._expert is None:
-            try:
-                from controllers import expert_policy
-            except ImportError as exc:  # pragma: no cover - ships in the same distribution
-                raise ImportError(
-                    "config.expert needs the 'controllers' package: pip install formation-env"
-                ) from exc
             if self.config.expert is None:
                 raise ValueError("config.expert is None: set expert=<name> to get expert actions")
-            self._expert = expert_policy(self.config.expert, self)
+            from formation_env.registry import make_expert
+
+            self._expert = make_expert(self.config.expert, self)
         return self._expert
 
     @property
@@ -320,8 +321,7 @@ class FormationEnv(ParallelEnv):
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_renderer"] = None
-        state["_expert"] = None
+        state["_renderer"] = None  # the expert stays: a copy acts as the original would
         return state
 
 

@@ -34,7 +34,9 @@ class FormationVectorEnv:
     ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``;
     ``robot_collisions`` (B, R), every robot's, the scripted leader's included; and (B,):
     ``goal_reached``, ``done``, ``step``. They describe the step's end state, before a
-    finished world is reset.
+    finished world is reset. With ``expert=NAME``, ``infos["expert_action"]`` (B, A, 2)
+    holds the expert's action on the returned ``obs`` (zeros for agents it does not
+    drive, ``leader_0``); the expert is reset with every world that resets.
 
     Args:
         num_envs: B.
@@ -71,6 +73,7 @@ class FormationVectorEnv:
         self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._started = False
         self._renderer: Any = None
+        self._expert: Any = None
 
     def reset(self, seed: int | None = None) -> tuple[NDArray[np.float32], dict[str, NDArray]]:
         """Reset every world; world b gets ``seed + b`` (or fresh entropy when None)."""
@@ -78,7 +81,11 @@ class FormationVectorEnv:
         self.sim.reset(seeds=seeds)
         self._started = True
         done = np.zeros(self.num_envs, dtype=bool)
-        return self.sim.observations(), self._infos(done)
+        obs, infos = self.sim.observations(), self._infos(done)
+        if self.config.expert is not None:
+            self.expert.reset()
+            infos["expert_action"] = self.expert.act_batch(obs)
+        return obs, infos
 
     def step(self, actions: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray, dict[str, Any]]:
         """Step all worlds; finished worlds reset alone.
@@ -104,10 +111,24 @@ class FormationVectorEnv:
             self.sim.reset(ids)
             obs = obs.copy()
             obs[ids] = self.sim.observations()[ids]
+        if self.config.expert is not None:  # on the returned obs; reset worlds restart it
+            infos["expert_action"] = self.expert.act_batch(obs, done)
         A = self.num_agents
         term = np.repeat(res.terminated[:, None], A, axis=1)
         trunc = np.repeat(res.truncated[:, None], A, axis=1)
         return obs, res.rewards, term, trunc, infos
+
+    @property
+    def expert(self) -> Any:
+        """The batched expert named by ``config.expert``, from
+        :mod:`formation_env.registry` (built on first use)."""
+        if self._expert is None:
+            if self.config.expert is None:
+                raise ValueError("config.expert is None: set expert=<name> to get expert actions")
+            from formation_env.registry import make_expert
+
+            self._expert = make_expert(self.config.expert, self)
+        return self._expert
 
     def _infos(self, done: NDArray) -> dict[str, Any]:
         infos: dict[str, Any] = self.sim.truth()
