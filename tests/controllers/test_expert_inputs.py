@@ -184,3 +184,25 @@ def test_act_batch_and_call_reject_other_observation_widths(width):
     single["follower_4"] = np.zeros(width, np.float32)
     with pytest.raises(ValueError, match=rf"'follower_4' must have shape \(30,\), got \({width},\)"):
         expert_policy("lyapunov", env)(single)
+
+
+def test_tracker_treats_a_non_finite_measurement_as_missing():
+    from controllers import LeaderTracker
+
+    z = np.array([[1.0, 2.0, 0.1], [3.0, -1.0, 2.0]])
+    runs = []
+    for bad in (np.array([np.nan, 0.0, 0.0]), None):
+        tr = LeaderTracker(0.1)
+        tr.update(z, np.array([True, True]))
+        for k in range(1, 30):
+            step = z + 0.03 * k * np.array([1.0, 0.5, 0.01])
+            visible = np.array([True, True])
+            if k == 10:
+                if bad is None:
+                    visible[0] = False
+                else:
+                    step[0] = bad
+            out = tr.update(step, visible)
+        runs.append(np.concatenate([*out, tr.seen[:, None]], axis=-1))
+    assert np.isfinite(runs[0]).all()
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
+import controllers  # noqa: F401  registers expert="hybrid" (also without entry points)
 import estimators
 from formation_env import formation_v0
 from formation_env.vector import FormationVectorEnv
