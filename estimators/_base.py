@@ -11,9 +11,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.gaussian import Gaussian
+from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
 
-__all__ = ["Innovation", "KalmanFilterBase"]
+__all__ = [
+    "MAX_INNOVATION_SIGMAS",
+    "SYMMETRY_RTOL",
+    "Innovation",
+    "KalmanFilterBase",
+    "check_array",
+    "check_covariance",
+    "check_dt",
+    "check_innovation",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +62,9 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
     """Convert ``a`` to float and check its trailing shape and finiteness.
 
     Raises:
-        ValueError: Naming ``name`` if the trailing shape is wrong or it holds NaN/inf.
+        ValueError: Naming ``name``, and the batch element and its values when one
+            holds NaN or inf (for ``z``: how to pass a missing measurement), if the
+            trailing shape is wrong or a value is not finite.
     """
     arr = np.asarray(a, dtype=float)
     k = len(last)
@@ -61,12 +73,116 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
             f"{name} must have shape (..., {', '.join(map(str, last))}), got {arr.shape}"
         )
     if not np.isfinite(arr).all():  # one pass in the common case; then which one
-        if np.isnan(arr).any():
-            raise ValueError(
-                f"{name} contains NaN; pass z=None or mask=False for a missing measurement"
-            )
-        raise ValueError(f"{name} must be finite, got inf")
+        bad = ~np.isfinite(arr).reshape(*arr.shape[: arr.ndim - k], -1).all(axis=-1)
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        where = f"{name}[{', '.join(map(str, idx))}]" if idx else name
+        what = "NaN" if np.isnan(arr[idx]).any() else "inf"
+        hint = (
+            " (a measured element: pass mask=False for an element that was not measured, "
+            "or z=None when nothing was)"
+            if name == "z"
+            else ""
+        )
+        raise ValueError(f"{where} contains {what}: {arr[idx].tolist()}{hint}")
     return arr
+
+
+def check_dt(dt: object) -> float:
+    """``dt`` as a float.
+
+    Raises:
+        ValueError: If ``dt`` is not a finite real number > 0.
+    """
+    if isinstance(dt, bool) or not (
+        isinstance(dt, (int, float, np.integer, np.floating)) and np.isfinite(dt) and dt > 0
+    ):
+        raise ValueError(f"dt must be a finite float > 0 [s], got {dt!r}")
+    return float(dt)
+
+
+#: Asymmetry of an initial covariance taken as rounding (and symmetrized away),
+#: relative to its largest entry; beyond it ``initial_belief`` raises.
+SYMMETRY_RTOL = 1e-9
+
+
+def check_covariance(
+    cov: ArrayLike, n: int, batch: tuple[int, ...]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A symmetric positive definite covariance per batch element, and its Cholesky factor.
+
+    Args:
+        cov: Covariances, shape (..., n, n) broadcastable to ``batch + (n, n)``.
+        n: State dimension.
+        batch: Batch shape of the belief.
+
+    Returns:
+        ``(cov, chol)``, shape ``batch + (n, n)`` each; ``cov`` exactly symmetric
+        (``½ (P + Pᵀ)``: asymmetry within :data:`SYMMETRY_RTOL` is rounding).
+
+    Raises:
+        ValueError: If ``cov`` has the wrong shape, holds NaN/inf, is not symmetric, or
+            is not positive definite (naming the first such batch element).
+    """
+    cov = check_array("cov", cov, (n, n))
+    try:
+        cov = np.broadcast_to(cov, (*batch, n, n))
+    except ValueError as e:
+        raise ValueError(
+            f"cov must broadcast to the batch shape {(*batch, n, n)}, got {cov.shape}"
+        ) from e
+    asym = np.abs(cov - np.swapaxes(cov, -1, -2)).max(axis=(-2, -1))
+    scale = np.abs(cov).max(axis=(-2, -1))
+    bad = asym > SYMMETRY_RTOL * scale
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        where = f"cov[{', '.join(map(str, idx))}]" if idx else "cov"
+        raise ValueError(
+            f"{where} must be symmetric, got max |P - Pᵀ| = {asym[idx]:.3g} for max |P| = "
+            f"{scale[idx]:.3g}"
+        )
+    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))  # exact for a symmetric cov
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        lam = np.linalg.eigvalsh(cov)[..., 0]
+        idx = tuple(int(i) for i in np.unravel_index(np.argmin(lam), lam.shape))
+        where = f"cov[{', '.join(map(str, idx))}]" if idx else "cov"
+        raise ValueError(
+            f"{where} must be symmetric positive definite, its smallest eigenvalue is "
+            f"{float(lam[idx]):.3g}"
+        ) from None
+    return cov, chol
+
+
+#: Largest innovation, in standard deviations, an update takes: its square (the NIS,
+#: the log-likelihood) must stay a finite float.
+MAX_INNOVATION_SIGMAS = float(np.sqrt(np.finfo(float).max))
+
+
+def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None:
+    """Raise ``ValueError`` naming the first measured element of ``z`` whose update
+    would overflow.
+
+    A finite measurement can be far enough from the prediction (a range of 1e200 m)
+    that its squared innovation is not a float: the NIS, the likelihood and, in the
+    IMM and the SPPF, the weights would be inf or NaN from then on.
+
+    Args:
+        nu: Innovations, shape (..., m).
+        S: Innovation covariances, shape (..., m, m).
+        z: The measurements, shape (..., m).
+        mask: Measured elements, shape (...).
+    """
+    sd = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1))
+    ok = (np.abs(nu) < MAX_INNOVATION_SIGMAS * sd).all(axis=-1) | ~mask
+    if not ok.all():
+        idx = tuple(int(i) for i in np.argwhere(~ok)[0])
+        where = f"z[{', '.join(map(str, idx))}]" if idx else "z"
+        raise ValueError(
+            f"{where} = {z[idx].tolist()} is too far from the prediction to update on: its "
+            f"innovation {nu[idx].tolist()} overflows the NIS (the measurement is far "
+            "outside the model's scale)"
+        )
 
 
 class UpdateFromInnovation:
@@ -105,10 +221,8 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
     keeps_chol: bool = False
 
     def __init__(self, model: StateSpaceModel, dt: float) -> None:
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite float > 0 [s], got {dt!r}")
         self.model = model
-        self.dt = float(dt)
+        self.dt = check_dt(dt)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(dt={self.dt}, {self._params_repr()})"
@@ -123,25 +237,22 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         Args:
             mean: Initial means, shape (..., n).
             cov: Initial covariances, shape (..., n, n) or (n, n) broadcast over the
-                batch; symmetric positive definite.
+                batch; symmetric positive definite (an asymmetry within rounding,
+                :data:`SYMMETRY_RTOL`, is symmetrized away).
 
         Returns:
             The belief (square-root filters also store the Cholesky factor, the only
             factorization of P they ever do).
 
         Raises:
-            ValueError: If shapes disagree or ``cov`` is not positive definite.
+            ValueError: If shapes disagree, or ``cov`` is not symmetric or not positive
+                definite.
         """
         n = self.model.dim_x
         mean = check_array("mean", mean, (n,))
-        cov = check_array("cov", cov, (n, n))
-        cov = np.broadcast_to(cov, (*mean.shape, n)).copy()
+        cov, S = check_covariance(cov, n, mean.shape[:-1])
         mean = self.model.x_wrap(mean)
-        try:
-            S = np.linalg.cholesky(cov).astype(np.float64)
-        except np.linalg.LinAlgError as e:
-            raise ValueError("cov must be symmetric positive definite") from e
-        return Gaussian(mean, cov, S if self.keeps_chol else None)
+        return Gaussian(mean, cov.copy(), S if self.keeps_chol else None)
 
     def predict(self, belief: Gaussian) -> Gaussian:
         """Time update over one step ``dt``.
@@ -150,9 +261,9 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
             belief: Posterior at step k, mean (..., n).
 
         Returns:
-            Prior at step k+1, same shapes.
+            Prior at step k+1, same shapes; P positive definite (see :meth:`_repair`).
         """
-        return self._predict(self._check_belief(belief))
+        return self._repair(self._predict(self._check_belief(belief)))
 
     def update_with_innovation(
         self,
@@ -177,8 +288,9 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
             ``(posterior, innovation)``; the innovation is ``None`` when ``z`` is None.
 
         Raises:
-            ValueError: If ``z`` or ``follower_pose`` holds NaN (in a measured
-                element) or has the wrong trailing shape.
+            ValueError: If ``z`` or ``follower_pose`` holds NaN or inf (in a measured
+                element) or has the wrong trailing shape, or a measurement overflows
+                the update (:func:`check_innovation`, naming the element).
         """
         b = self._check_belief(belief)
         if z is None:
@@ -205,7 +317,8 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         if aux.shape[:-1] != batch:
             aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, nu, S = self._update_masked(b, z, aux, m)
-        return post, innovation_stats(nu, S, m.copy())
+        check_innovation(nu, S, z, m)
+        return self._repair(post), innovation_stats(nu, S, m.copy())
 
     # -- helpers ------------------------------------------------------------------
     def _check_belief(self, b: Any) -> Gaussian:
@@ -220,6 +333,20 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         if self.keeps_chol and b.chol is None:
             raise ValueError(f"{self.name} needs a belief with chol; start it with initial_belief")
         return b
+
+    def _repair(self, b: Gaussian) -> Gaussian:
+        """``b`` with every covariance positive definite.
+
+        The full-covariance forms can lose definiteness: rounding near a singular P,
+        sigma points wrapped across ±π at long ``dt``, or a negative centre weight.
+        Where P has no Cholesky factor its eigenvalues are floored
+        (:func:`estimators.linalg.floor_eigenvalues`); elsewhere it is returned as is.
+        The square-root forms carry a factor and need none of this.
+        """
+        if self.keeps_chol:
+            return b
+        cov = floor_eigenvalues(b.cov)
+        return b if cov is b.cov else Gaussian(b.mean, cov, b.chol)
 
     def _update_masked(
         self, b: Gaussian, z: NDArray, aux: NDArray, m: NDArray

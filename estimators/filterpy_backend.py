@@ -16,7 +16,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators._base import Innovation, UpdateFromInnovation, check_array, innovation_stats
+from estimators._base import (
+    Innovation,
+    UpdateFromInnovation,
+    check_array,
+    check_covariance,
+    check_dt,
+    check_innovation,
+    innovation_stats,
+)
 from estimators.gaussian import Gaussian
 from estimators.models import StateSpaceModel
 
@@ -40,18 +48,24 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
 
     def __init__(self, model: StateSpaceModel, dt: float) -> None:
         self.model = model
-        self.dt = float(dt)
+        self.dt = check_dt(dt)
 
     def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> Gaussian:
-        """One belief: ``mean`` shape (n,), ``cov`` (n, n); batches are not supported."""
+        """One belief: ``mean`` shape (n,), ``cov`` (n, n); batches are not supported.
+
+        Raises:
+            ValueError: As the numpy filters' (shapes, NaN, a covariance that is not
+                symmetric positive definite), and for a batch.
+        """
         n = self.model.dim_x
         mean = check_array("mean", mean, (n,))
-        cov = check_array("cov", cov, (n, n))
-        if mean.ndim != 1 or cov.ndim != 2:
+        cov_in = check_array("cov", cov, (n, n))
+        if mean.ndim != 1 or cov_in.ndim != 2:
             raise ValueError(
                 f"backend='filterpy' runs one filter: mean must be ({n},) and cov ({n}, {n}), "
-                f"got {mean.shape} and {cov.shape}; use backend='numpy' for batches"
+                f"got {mean.shape} and {cov_in.shape}; use backend='numpy' for batches"
             )
+        cov, _ = check_covariance(cov_in, n, ())
         return Gaussian(self.model.x_wrap(mean), cov.copy())
 
     @abc.abstractmethod
@@ -88,6 +102,7 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
             raise ValueError("follower_pose (3,) is required by this model's update")
         fp = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
         post, nu, S = self._fp_update(belief, z, fp)
+        check_innovation(nu, S, z, np.array(True))
         return post, innovation_stats(nu, S, np.array(True))
 
 

@@ -175,6 +175,15 @@ class IMM(UpdateFromInnovation):
             nus.append(inn.nu)
             Ss.append(inn.S)
         ll = np.stack(lls, -1)
+        lost = measured & ~np.isfinite(ll).any(axis=-1)
+        if lost.any():  # no mode explains z: μ would be 0/0
+            idx = tuple(int(i) for i in np.argwhere(lost)[0])
+            zz = np.broadcast_to(np.asarray(z, dtype=float), (*lost.shape, self.model.dim_z))
+            where = f"z[{', '.join(map(str, idx))}]" if idx else "z"
+            raise ValueError(
+                f"{where} = {zz[idx].tolist()} has zero likelihood under every IMM mode "
+                "(its NIS overflows)"
+            )
         logp = np.log(belief.mu) + ll
         mu = np.exp(logp - np.logaddexp.reduce(logp, axis=-1, keepdims=True))
         mu = np.where(measured[..., None], mu, belief.mu)

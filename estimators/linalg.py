@@ -11,12 +11,69 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["cholupdate", "symmetrize", "tria"]
+__all__ = [
+    "EIGEN_FLOOR",
+    "cholupdate",
+    "floor_eigenvalues",
+    "not_positive_definite",
+    "symmetrize",
+    "tria",
+]
+
+#: Smallest eigenvalue, relative to the largest, of a covariance that needs no repair,
+#: and the floor :func:`floor_eigenvalues` lifts the others to (a condition number of
+#: 1e12, far from where a Cholesky factorization fails).
+EIGEN_FLOOR = 1e-12
 
 
 def symmetrize(P: NDArray) -> NDArray:
     """``½ (P + Pᵀ)`` over the last two axes, shape (..., n, n)."""
     return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def not_positive_definite(P: NDArray) -> NDArray[np.bool_] | None:
+    """Which matrices of ``P`` (..., n, n) need repair: None if all have a Cholesky factor.
+
+    The fast path is one batched Cholesky. When it fails, an element needs repair if
+    its smallest eigenvalue is below ``EIGEN_FLOOR · λ_max`` (indefinite, singular, or
+    conditioned beyond 1e12), or if it holds NaN/inf (then the mask is all False:
+    there is nothing to repair and the caller reports it).
+    """
+    try:
+        np.linalg.cholesky(P)
+        return None
+    except np.linalg.LinAlgError:
+        pass
+    if not np.isfinite(P).all():
+        return np.zeros(P.shape[:-2], dtype=bool)
+    lam = np.linalg.eigvalsh(P)
+    return ~(lam[..., 0] >= EIGEN_FLOOR * lam[..., -1]) | ~(lam[..., -1] > 0.0)
+
+
+def floor_eigenvalues(P: NDArray, bad: NDArray[np.bool_] | None = None) -> NDArray:
+    """``P`` (..., n, n) made positive definite where it is not, unchanged elsewhere.
+
+    The elements :func:`not_positive_definite` flags (or ``bad``) get
+    ``V max(λ, f) Vᵀ`` with ``f = EIGEN_FLOOR · λ_max`` (the smallest normal float if
+    λ_max ≤ 0): the nearest matrix in the 2-norm with that floor, symmetric by
+    construction. If no element is flagged, ``P`` itself is returned.
+
+    Args:
+        P: Symmetric matrices, shape (..., n, n).
+        bad: Elements to repair, shape (...); computed when None.
+
+    Returns:
+        ``P`` (the same object) or a repaired copy, shape (..., n, n).
+    """
+    if bad is None:
+        bad = not_positive_definite(P)
+    if bad is None or not bad.any():
+        return P
+    lam, V = np.linalg.eigh(np.where(bad[..., None, None], P, np.eye(P.shape[-1])))
+    top = lam[..., -1:]
+    floor = np.where(top > 0.0, EIGEN_FLOOR * top, np.finfo(float).tiny)
+    fixed = symmetrize((V * np.maximum(lam, floor)[..., None, :]) @ np.swapaxes(V, -1, -2))
+    return np.where(bad[..., None, None], fixed, P)
 
 
 def tria(A: NDArray) -> NDArray:

@@ -30,7 +30,15 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators._base import Innovation, UpdateFromInnovation, check_array, innovation_stats
+from estimators._base import (
+    Innovation,
+    UpdateFromInnovation,
+    check_array,
+    check_covariance,
+    check_dt,
+    check_innovation,
+    innovation_stats,
+)
 from estimators.gaussian import Gaussian
 from estimators.models import StateSpaceModel
 from estimators.ukf import UKF
@@ -176,7 +184,7 @@ class SPPF(UpdateFromInnovation):
         if regularization not in ("none", "liu_west"):
             raise ValueError(f"regularization must be 'none' or 'liu_west', got {regularization!r}")
         self.model = model
-        self.dt = float(dt)
+        self.dt = check_dt(dt)
         self.n_particles = n_particles
         self.regularization = regularization
         self.bandwidth = float(h)
@@ -190,8 +198,7 @@ class SPPF(UpdateFromInnovation):
         """Draw ``n_particles`` from ``N(mean (..., n), cov (..., n, n))``, kernel-smoothed."""
         n, N = self.model.dim_x, self.n_particles
         mean = check_array("mean", mean, (n,))
-        cov = np.broadcast_to(check_array("cov", cov, (n, n)), (*mean.shape, n))
-        L = np.linalg.cholesky(cov)
+        cov, L = check_covariance(cov, n, mean.shape[:-1])
         eps = self.rng.standard_normal((*mean.shape[:-1], N, n))
         parts = self.model.x_wrap(mean[..., None, :] + np.einsum("...ij,...kj->...ki", L, eps))
         if self.regularization == "liu_west":
@@ -284,7 +291,6 @@ class SPPF(UpdateFromInnovation):
         mdl, N = self.model, self.n_particles
         prior = Gaussian(b.particles, b.covs)
         zp, ap = z[..., None, :], aux[..., None, :]
-        prop = self._ukf.update(prior, zp, ap, mask[..., None])
         # innovation of the mixture (for NIS): spread of h(x̄_i) plus the mean H P̄ Hᵀ
         w = b.weights
         zhat = mdl.hx(b.mean, aux)
@@ -293,6 +299,8 @@ class SPPF(UpdateFromInnovation):
         Pbar = np.einsum("...k,...kij->...ij", w, b.covs)
         S = np.einsum("...k,...ki,...kj->...ij", w, d, d) + H @ Pbar @ np.swapaxes(H, -1, -2)
         innov = innovation_stats(mdl.z_residual(z, zhat), S + mdl.R, mask.copy())
+        check_innovation(innov.nu, innov.S, z, mask)  # before the weights could overflow
+        prop = self._ukf.update(prior, zp, ap, mask[..., None])
         # sample x_i ~ q_i and weigh
         L = np.linalg.cholesky(prop.cov)
         step = np.einsum("...ij,...j->...i", L, self.rng.standard_normal(prop.mean.shape))

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from estimators._base import KalmanFilterBase
 from estimators.gaussian import Gaussian
-from estimators.linalg import symmetrize
+from estimators.linalg import not_positive_definite, symmetrize
 from estimators.models import StateSpaceModel
 from estimators.sigma_points import (
     SigmaSet,
@@ -32,7 +32,10 @@ class UKF(KalmanFilterBase):
 
     Predict: ``Y_i = f(X_i)``, ``x⁻ = Σ W^m_i Y_i``, ``P⁻ = Σ W^c_i ΔY_i ΔY_iᵀ + Q(x)``.
     Update: ``Z_i = h(X_i⁻)``, ``P_zz = Σ W^c ΔZ ΔZᵀ + R``, ``P_xz = Σ W^c ΔX ΔZᵀ``,
-    ``K = P_xz P_zz⁻¹``, ``x = x⁻ + K ν``, ``P = P⁻ − K P_zz Kᵀ``.
+    ``K = P_xz P_zz⁻¹``, ``x = x⁻ + K ν``, ``P = P⁻ − K P_zz Kᵀ``; where that P is
+    not positive definite (the points' angle residuals wrapped at long ``dt``), the
+    sigma-point Joseph form ``Σ W^c (ΔX − K ΔZ)(ΔX − K ΔZ)ᵀ + K R Kᵀ``, and any P
+    still not definite has its eigenvalues floored (``KalmanFilterBase._repair``).
 
     Args:
         model: State-space model.
@@ -82,8 +85,18 @@ class UKF(KalmanFilterBase):
         K = self._gain(Pxz, Pzz)
         nu = mdl.z_residual(z, zhat)
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
-        P = b.cov - K @ Pzz @ np.swapaxes(K, -1, -2)
-        return Gaussian(x, symmetrize(P)), nu, Pzz
+        P = symmetrize(b.cov - K @ Pzz @ np.swapaxes(K, -1, -2))
+        bad = not_positive_definite(P)
+        if bad is not None and bad.any():
+            # P⁻ − K P_zz Kᵀ assumes Σ W^c ΔX ΔXᵀ = P⁻, which fails where the points'
+            # wrapped angle residuals span more than π (long dt): there take the
+            # sigma-point Joseph form Σ W^c (ΔX − K ΔZ)(…)ᵀ + K R Kᵀ, which is PSD for
+            # W^c ≥ 0 (the base class floors whatever is still not definite)
+            E = Dx - np.einsum("...ij,...kj->...ki", K, Dz)
+            KT = np.swapaxes(K, -1, -2)
+            joseph = symmetrize(outer_sum(sp.Wc, E, E) + K @ mdl.R @ KT)
+            P = np.where(bad[..., None, None], joseph, P)
+        return Gaussian(x, P), nu, Pzz
 
 
 class CKF(UKF):

@@ -97,7 +97,7 @@ def test_compiled_path_rejects_nan_like_numpy():
     b = f.initial_belief(np.zeros((3, 5)), np.eye(5))
     z = np.ones((3, 3))
     z[1, 0] = np.nan
-    with pytest.raises(ValueError, match="z contains NaN"):
+    with pytest.raises(ValueError, match=r"z\[1\] contains NaN: \[nan, 1.0, 1.0\] \(a measured"):
         f.update(f.predict(b), z, np.zeros(3))
     mask = np.array([True, False, True])  # an unseen row may hold NaN
     assert np.isfinite(f.update(f.predict(b), z, np.zeros(3), mask=mask).mean).all()
