@@ -160,8 +160,8 @@ MAX_INNOVATION_SIGMAS = float(np.sqrt(np.finfo(float).max))
 
 
 def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None:
-    """Raise ``ValueError`` naming the first measured element of ``z`` whose update
-    would overflow.
+    """Raise ``ValueError`` naming the first measured element of ``z`` whose update is
+    undefined (an innovation covariance with a diagonal entry ≤ 0) or would overflow.
 
     A finite measurement can be far enough from the prediction (a range of 1e200 m)
     that its squared innovation is not a float: the NIS, the likelihood and, in the
@@ -173,7 +173,17 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
         z: The measurements, shape (..., m).
         mask: Measured elements, shape (...).
     """
-    sd = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1))
+    var = np.diagonal(S, axis1=-2, axis2=-1)
+    proper = (var > 0.0).all(axis=-1) | ~mask
+    if not proper.all():
+        idx = tuple(int(i) for i in np.argwhere(~proper)[0])
+        where = f"z[{', '.join(map(str, idx))}]" if idx else "z"
+        raise ValueError(
+            f"the innovation covariance of {where} is not positive definite (diagonal "
+            f"{var[idx].tolist()}), so the update is undefined; a sigma-point set with a "
+            "negative centre weight (alpha < 1) can give this at a large spread"
+        )
+    sd = np.sqrt(np.where(mask[..., None], var, 1.0))
     ok = (np.abs(nu) < MAX_INNOVATION_SIGMAS * sd).all(axis=-1) | ~mask
     if not ok.all():
         idx = tuple(int(i) for i in np.argwhere(~ok)[0])

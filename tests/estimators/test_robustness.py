@@ -171,3 +171,24 @@ def test_sppf_raises_value_errors_not_linalg_errors():
         f.initial_belief(M0, np.diag([1.0, 1.0, -1.0, 1.0, 1.0]))
     with pytest.raises(ValueError, match="dt must be a finite float > 0"):
         estimators.make_filter("sppf", dt=-1.0)
+
+
+def test_negative_centre_weight_never_returns_an_indefinite_belief():
+    """alpha = 0.3 (W^c_0 ≈ −7) at dt = 10: the predicted and updated P go indefinite
+    (eigenvalues near −55 without the repair); every belief returned is PD, until the
+    innovation covariance itself turns indefinite, which raises a clear error."""
+    rng = np.random.default_rng(0)
+    f = estimators.make_filter("ukf", dt=10.0, alpha=0.3)
+    mean = np.tile(M0, (64, 1))
+    mean[:, 2:4] += rng.normal(size=(64, 2))
+    b = f.initial_belief(mean, P0)
+    steps = 0
+    with pytest.raises(ValueError, match=r"the innovation covariance of z\[\d+\] is not positive definite"):
+        for _ in range(100):
+            b = f.predict(b)
+            _assert_pd(b.cov)
+            z = np.column_stack([rng.uniform(1, 5, 64), rng.uniform(-3, 3, 64), rng.uniform(-3, 3, 64)])
+            b = f.update(b, z, np.zeros(3))
+            _assert_pd(b.cov)
+            steps += 1
+    assert steps >= 20
