@@ -9,6 +9,7 @@ from leader_scenario import run, simulate_vc_wc
 
 import estimators
 from estimators.linalg import cholupdate, tria
+from estimators.models import LeaderNoise
 
 
 @pytest.mark.parametrize(
@@ -35,9 +36,21 @@ def test_square_root_equals_full_form(sr, full, params):
         np.testing.assert_allclose(a.chol @ a.chol.swapaxes(-1, -2), a.cov, atol=1e-15)
 
 
-def test_square_root_filter_never_refactorizes(monkeypatch):
-    """After initial_belief, the SR filters never call np.linalg.cholesky."""
-    f = estimators.make_filter("srukf")
+SR_PATHS = [
+    ("srukf", {"kernel": "numpy"}),
+    ("srukf", {"kernel": "numpy", "posterior": "qr"}),
+    ("srukf", {"kernel": "numpy", "alpha": 0.5}),  # W_0^c < 0: downdates in the predict
+    ("srukf", {"kernel": "numba"}),
+    ("srukf", {"kernel": "numba", "posterior": "qr"}),
+    ("srcdkf", {}),
+]
+
+
+@pytest.mark.parametrize(("name", "params"), SR_PATHS, ids=str)
+def test_square_root_filter_never_refactorizes(monkeypatch, name, params):
+    """After initial_belief, the SR filters never call np.linalg.cholesky (the numpy
+    paths; the compiled kernel has no numpy call to intercept, the next test covers it)."""
+    f = estimators.make_filter(name, **params)
     b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
 
     def boom(*a, **k):
@@ -47,6 +60,32 @@ def test_square_root_filter_never_refactorizes(monkeypatch):
     for _ in range(5):
         b = f.update(f.predict(b), np.array([2.0, 0.4, 0.1]), np.zeros(3))
     assert np.isfinite(b.chol).all()
+
+
+@pytest.mark.parametrize(
+    ("name", "params"), [p for p in SR_PATHS if "qr" in str(p) or p[0] == "srcdkf"], ids=str
+)
+def test_square_root_update_keeps_a_posterior_below_rounding_of_p(name, params):
+    """A measurement 1e8 times sharper than the prior: the posterior variance of θ is
+    σ² = 1e-18 (θ is measured directly, Eq. 4.2), below the rounding of the prior's
+    0.04. A QR of the compound matrix keeps it; P⁻ − K P_zz Kᵀ loses it to rounding
+    (0 or negative), so a Cholesky of P would fail or be wrong here. (The rank-1
+    downdate form fails too, by design: it raises.)"""
+    sigma = 1e-9
+    sharp = LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
+    f = estimators.make_filter(name, noise=sharp, **params)
+    P0 = np.diag([0.3, 0.2, 0.3, 0.3, 0.2]) ** 2
+    b = f.initial_belief(np.array([[0.3, 0.05, 2.0, 1.0, 0.2]] * 2), P0)
+    for k in range(3):
+        if k:
+            b = f.predict(b)
+        prior_var = b.cov[..., 4, 4]
+        b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
+        exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
+        np.testing.assert_allclose(b.cov[..., 4, 4], exact, rtol=1e-6)
+        np.testing.assert_allclose(b.chol[..., 4, 4] ** 2, exact, rtol=1e-6)
+        assert np.all(np.diagonal(b.chol, axis1=-2, axis2=-1) > 0)
+        assert np.allclose(np.triu(b.chol, 1), 0.0)
 
 
 @pytest.mark.parametrize("weight", [0.7, -0.05, np.array([0.2, -0.1, 1.0])])
