@@ -192,3 +192,21 @@ def test_negative_centre_weight_never_returns_an_indefinite_belief():
             _assert_pd(b.cov)
             steps += 1
     assert steps >= 3  # repaired steps first (without the repair P is indefinite by then)
+
+
+def test_ekf_joseph_form_keeps_a_posterior_below_rounding_of_p():
+    """A measurement 1e8 times sharper than the prior: K H rounds to exactly I on θ,
+    so (I − K H) P⁻ leaves a variance of 0 where the Joseph form
+    (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ keeps the true σ² = 1e-18 (and P stays PD)."""
+    sigma = 1e-9
+    sharp = estimators.LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
+    f = estimators.make_filter("ekf", noise=sharp)
+    b = f.initial_belief(np.tile(M0, (2, 1)), P0)
+    for k in range(3):
+        if k:
+            b = f.predict(b)
+        prior_var = b.cov[..., 4, 4]
+        b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
+        exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
+        np.testing.assert_allclose(b.cov[..., 4, 4], exact, rtol=1e-6)
+        _assert_pd(b.cov)
