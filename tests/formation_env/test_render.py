@@ -137,10 +137,19 @@ def test_human_mode_headless_and_close_idempotent() -> None:
     renderer.close()
 
 
-def test_close_without_draw_is_idempotent() -> None:
-    renderer = Renderer(None)
+def test_close_without_draw_is_idempotent(monkeypatch: pytest.MonkeyPatch) -> None:
+    renderer = Renderer((-3.0, 3.0, -3.0, 3.0), size=64)
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "pygame", None)  # nothing was opened: close needs no pygame
+        renderer.close()
+        renderer.close()
+    frame = renderer.draw(**_scene())  # and the renderer still works, as a fresh one
+    with Renderer((-3.0, 3.0, -3.0, 3.0), size=64) as fresh:
+        expected = fresh.draw(**_scene())
     renderer.close()
-    renderer.close()
+    assert frame is not None and frame.shape == (64, 64, 3)
+    assert _count(frame, PAL.leader) > 0
+    np.testing.assert_array_equal(frame, expected)
 
 
 def test_save_gif_roundtrip(tmp_path: pathlib.Path) -> None:
