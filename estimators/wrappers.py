@@ -9,9 +9,12 @@ flag (invisible: predict only) and its measured own ``pose``. They append two
 
 | field | size | content | unit |
 |---|---|---|---|
-| ``leader_estimate`` | 5 | estimated x, y, θ, v, ω of own leader | m, m, rad, m/s, rad/s |
-| ``leader_estimate_var`` | 5 | their posterior variances | SI² |
+| ``leader_estimate`` | 5 | estimated x, y, θ, v, ω of own leader (±1e6) | m, m, rad, m/s, rad/s |
+| ``leader_estimate_var`` | 5 | their posterior variances, in [0, 1e6] | SI² |
 
+Both stay inside the declared observation space: a variance past 1e6 (x of a leader
+unseen for about 48 minutes, at the tuned noise) is published as 1e6, which reads
+"lost"; ``infos[...]["estimator"]["cov"]`` keeps the filter's own value.
 Agents without a leader (``leader_0`` when the leader learns) get zeros. The filter
 steps at the env's ``dt`` with the measurement noise of its ``sensor_noise`` and the
 tuned process noise unless ``noise="thesis"`` (or a :class:`LeaderNoise`) is given.
@@ -38,6 +41,10 @@ __all__ = ["LeaderStateEstimator", "VectorLeaderStateEstimator"]
 #: filter state [v, ω, x, y, θ] -> published [x, y, θ, v, ω]
 _OUT = np.array([2, 3, 4, 0, 1])
 _BIG = 1.0e6
+#: Bounds of the published estimate [x, y, θ, v, ω] and of its variances (SI²).
+_EST_LOW = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG])
+_EST_HIGH = np.array([_BIG, _BIG, np.pi, _BIG, _BIG])
+_VAR_MAX = _BIG
 #: Initial σ of [v, ω, x, y, θ] when the leader is seen at reset; unseen: x, y get _LOST_STD.
 _INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
 _LOST_STD = 10.0  # [m]
@@ -118,13 +125,17 @@ class _Tracker:
         return belief, np.where(seen, inn.nis, np.nan)
 
     def augment(self, rows: NDArray, belief: Any) -> NDArray[np.float32]:
-        """Rows (..., A, D) with the estimate and its variances appended, (..., A, D + 10)."""
+        """Rows (..., A, D) with the estimate and its variances appended, (..., A, D + 10).
+
+        The estimate is clipped to the space's ±1e6 and the variances saturate at 1e6
+        (a leader unseen for very long), so every row stays in :meth:`space`.
+        """
         est, var = self.estimate(belief)
         D = rows.shape[-1]
         out = np.empty((*rows.shape[:-1], D + 10), np.float32)
         out[..., :D] = rows
-        out[..., D : D + 5] = est
-        out[..., D + 5 :] = var
+        out[..., D : D + 5] = np.clip(est, _EST_LOW, _EST_HIGH)
+        out[..., D + 5 :] = np.clip(var, 0.0, _VAR_MAX)
         if self._leaderless.size:  # agents without a leader get zeros
             out[..., self._leaderless, D:] = 0.0
         return out
@@ -141,10 +152,10 @@ class _Tracker:
         return {"estimate": est, "cov": cov, "nis": nis, "error": err}
 
     def space(self, base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
-        lo_e = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG], np.float32)
-        hi_e = np.array([_BIG, _BIG, np.pi, _BIG, _BIG], np.float32)
-        low = np.concatenate([base.low, lo_e, np.zeros(5, np.float32)])
-        high = np.concatenate([base.high, hi_e, np.full(5, _BIG, np.float32)])
+        low = np.concatenate([base.low, _EST_LOW.astype(np.float32), np.zeros(5, np.float32)])
+        high = np.concatenate(
+            [base.high, _EST_HIGH.astype(np.float32), np.full(5, _VAR_MAX, np.float32)]
+        )
         return gymnasium.spaces.Box(low, high, dtype=np.float32)
 
 

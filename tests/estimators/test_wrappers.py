@@ -90,3 +90,28 @@ def test_wrappers_pickle_mid_episode():
     vclone = pickle.loads(pickle.dumps(venv))
     zero = np.zeros((2, 5, 2), np.float32)
     np.testing.assert_array_equal(venv.step(zero)[0], vclone.step(zero)[0])
+
+
+def test_estimate_stays_in_its_space_when_the_leader_is_never_seen():
+    """30,000 predict-only steps (50 min at dt 0.1 s): the x variance passes 1e6 m²
+    after about 29,000; the published row saturates there and stays in the space."""
+    wrapped = estimators.VectorLeaderStateEstimator(FormationVectorEnv(1, n_followers=2))
+    obs, _ = wrapped.reset(seed=0)
+    space = wrapped.single_observation_space
+    L = wrapped.obs_layout
+    rows = wrapped.env.reset(seed=0)[0].copy()
+    rows[..., L["leader_visible"]] = 0.0
+    rows[..., L["leader_measurement"]] = 0.0
+    tracker = wrapped._tracker
+    belief = tracker.initial(rows)
+    for k in range(1, 30_001):
+        belief, nis = tracker.step(belief, rows)
+        if k % 5000 == 0:
+            out = tracker.augment(rows, belief)
+            assert all(space.contains(row) for row in out[0]), k
+    assert np.isnan(nis).all()  # predict only, never updated
+    var = tracker.estimate(belief)[1]
+    assert var.max() > 1e6  # the filter's own variance has passed the bound ...
+    published = out[0, :, L["leader_estimate_var"]]
+    assert published.max() == np.float32(1e6)  # ... and the observation saturates at it
+    np.testing.assert_array_equal(published[var[0] < 1e6], var[0][var[0] < 1e6].astype(np.float32))
