@@ -216,7 +216,7 @@ class ExpertPolicy:
 
     def _check_finite(self, rows: NDArray) -> None:
         """Raise ``ValueError`` naming the agent and field of the first non-finite input."""
-        fields = ("pose", "velocity", "slot")
+        fields: tuple[str, ...] = ("pose", "velocity", "slot")
         if self.leader_source != "leader_measurement":
             fields = (*fields, self.leader_source)
         for field in fields:

@@ -123,15 +123,15 @@ def check_covariance(
         ValueError: If ``cov`` has the wrong shape, holds NaN/inf, is not symmetric, or
             is not positive definite (naming the first such batch element).
     """
-    cov = check_array("cov", cov, (n, n))
+    arr = check_array("cov", cov, (n, n))
     try:
-        cov = np.broadcast_to(cov, (*batch, n, n))
+        full = np.broadcast_to(arr, (*batch, n, n))
     except ValueError as e:
         raise ValueError(
-            f"cov must broadcast to the batch shape {(*batch, n, n)}, got {cov.shape}"
+            f"cov must broadcast to the batch shape {(*batch, n, n)}, got {arr.shape}"
         ) from e
-    asym = np.abs(cov - np.swapaxes(cov, -1, -2)).max(axis=(-2, -1))
-    scale = np.abs(cov).max(axis=(-2, -1))
+    asym = np.abs(full - np.swapaxes(full, -1, -2)).max(axis=(-2, -1))
+    scale = np.abs(full).max(axis=(-2, -1))
     bad = asym > SYMMETRY_RTOL * scale
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
@@ -140,18 +140,18 @@ def check_covariance(
             f"{where} must be symmetric, got max |P - Pᵀ| = {asym[idx]:.3g} for max |P| = "
             f"{scale[idx]:.3g}"
         )
-    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))  # exact for a symmetric cov
+    sym = 0.5 * (full + np.swapaxes(full, -1, -2))  # exact for a symmetric cov
     try:
-        chol = np.linalg.cholesky(cov)
+        chol = np.linalg.cholesky(sym).astype(np.float64, copy=False)
     except np.linalg.LinAlgError:
-        lam = np.linalg.eigvalsh(cov)[..., 0]
+        lam = np.linalg.eigvalsh(sym)[..., 0]
         idx = tuple(int(i) for i in np.unravel_index(np.argmin(lam), lam.shape))
         where = f"cov[{', '.join(map(str, idx))}]" if idx else "cov"
         raise ValueError(
             f"{where} must be symmetric positive definite, its smallest eigenvalue is "
             f"{float(lam[idx]):.3g}"
         ) from None
-    return cov, chol
+    return sym, chol
 
 
 #: Largest innovation, in standard deviations, an update takes: its square (the NIS,
