@@ -174,6 +174,8 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
         mask: Measured elements, shape (...).
     """
     var = np.diagonal(S, axis1=-2, axis2=-1)
+    if (var > 0.0).all() and (np.abs(nu) < MAX_INNOVATION_SIGMAS * np.sqrt(var)).all():
+        return  # the common case: every element fine, measured or not
     proper = (var > 0.0).all(axis=-1) | ~mask
     if not proper.all():
         idx = tuple(int(i) for i in np.argwhere(~proper)[0])
