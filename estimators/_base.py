@@ -174,8 +174,8 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
         mask: Measured elements, shape (...).
     """
     var = np.diagonal(S, axis1=-2, axis2=-1)
-    if (var > 0.0).all() and (np.abs(nu) < MAX_INNOVATION_SIGMAS * np.sqrt(var)).all():
-        return  # the common case: every element fine, measured or not
+    if var.min() > 1e-100 and np.abs(nu).max() < 1e100:  # then ν²/var < 1e300: fine
+        return  # the common case, every element fine (measured or not) in two reductions
     proper = (var > 0.0).all(axis=-1) | ~mask
     if not proper.all():
         idx = tuple(int(i) for i in np.argwhere(~proper)[0])
@@ -330,7 +330,7 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
             aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
         post, nu, S = self._update_masked(b, z, aux, m)
         check_innovation(nu, S, z, m)
-        return self._repair(post), innovation_stats(nu, S, m.copy())
+        return post, innovation_stats(nu, S, m.copy())
 
     # -- helpers ------------------------------------------------------------------
     def _check_belief(self, b: Any) -> Gaussian:
@@ -347,13 +347,13 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         return b
 
     def _repair(self, b: Gaussian) -> Gaussian:
-        """``b`` with every covariance positive definite.
+        """``b`` with every covariance positive definite (after a predict).
 
         The full-covariance forms can lose definiteness: rounding near a singular P,
-        sigma points wrapped across ±π at long ``dt``, or a negative centre weight.
-        Where P has no Cholesky factor its eigenvalues are floored
-        (:func:`estimators.linalg.floor_eigenvalues`); elsewhere it is returned as is.
-        The square-root forms carry a factor and need none of this.
+        or a negative centre weight. Where P has no Cholesky factor its eigenvalues
+        are floored (:func:`estimators.linalg.floor_eigenvalues`); elsewhere it is
+        returned as is. The square-root forms carry a factor and need none of this;
+        ``_update`` implementations return a definite P themselves.
         """
         if self.keeps_chol:
             return b
@@ -386,4 +386,5 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
 
     @abc.abstractmethod
     def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
-        """Update of a checked belief; returns ``(posterior, nu (..., m), S (..., m, m))``."""
+        """Update of a checked belief; returns ``(posterior, nu (..., m), S (..., m, m))``
+        with a positive definite posterior covariance (see :meth:`_repair`)."""

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from estimators._base import KalmanFilterBase
 from estimators.gaussian import Gaussian
-from estimators.linalg import symmetrize
+from estimators.linalg import floor_eigenvalues, symmetrize
 from estimators.models import StateSpaceModel
 from estimators.sigma_points import cdkf_set, points
 
@@ -58,7 +58,7 @@ class CDKF(KalmanFilterBase):
     Predict: ``Y = f(X)``, ``P⁻ = Σ A Aᵀ + Σ B Bᵀ + Q(x)``. Update with points
     redrawn from (x⁻, P⁻): ``P_zz = Σ A_z A_zᵀ + Σ B_z B_zᵀ + R``,
     ``P_xz = S⁻ A_z`` (``S⁻`` the Cholesky factor of P⁻), ``K = P_xz P_zz⁻¹``,
-    ``P = P⁻ − K P_zz Kᵀ``.
+    ``P = P⁻ − K P_zz Kᵀ`` (where not positive definite, its eigenvalues floored).
 
     Args:
         model: State-space model.
@@ -96,4 +96,4 @@ class CDKF(KalmanFilterBase):
         nu = mdl.z_residual(z, zhat)
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
         P = b.cov - K @ Pzz @ np.swapaxes(K, -1, -2)
-        return Gaussian(x, symmetrize(P)), nu, Pzz
+        return Gaussian(x, floor_eigenvalues(symmetrize(P))), nu, Pzz  # PD even if singular

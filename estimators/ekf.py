@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from estimators._base import KalmanFilterBase
 from estimators.gaussian import Gaussian
-from estimators.linalg import symmetrize
+from estimators.linalg import floor_eigenvalues, symmetrize
 
 __all__ = ["EKF"]
 
@@ -22,7 +22,8 @@ class EKF(KalmanFilterBase):
 
     Predict: ``x⁻ = f(x)``, ``P⁻ = G P Gᵀ + Q(x)``. Update: ``S = H P⁻ Hᵀ + R``,
     ``K = P⁻ Hᵀ S⁻¹``, ``x = x⁻ + K wrap(z − h(x⁻))``,
-    ``P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`` (Joseph form), symmetrized.
+    ``P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ`` (Joseph form), symmetrized (and, should
+    it be numerically singular, its eigenvalues floored).
     """
 
     name = "ekf"
@@ -46,4 +47,4 @@ class EKF(KalmanFilterBase):
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
         I_KH = np.eye(n) - K @ H
         P = I_KH @ b.cov @ np.swapaxes(I_KH, -1, -2) + K @ mdl.R @ np.swapaxes(K, -1, -2)
-        return Gaussian(x, symmetrize(P)), nu, S
+        return Gaussian(x, floor_eigenvalues(symmetrize(P))), nu, S  # PD even if singular

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from estimators._base import KalmanFilterBase
 from estimators.gaussian import Gaussian
-from estimators.linalg import not_positive_definite, symmetrize
+from estimators.linalg import floor_eigenvalues, not_positive_definite, symmetrize
 from estimators.models import StateSpaceModel
 from estimators.sigma_points import (
     SigmaSet,
@@ -35,7 +35,8 @@ class UKF(KalmanFilterBase):
     ``K = P_xz P_zz⁻¹``, ``x = x⁻ + K ν``, ``P = P⁻ − K P_zz Kᵀ``; where that P is
     not positive definite (the points' angle residuals wrapped at long ``dt``), the
     sigma-point Joseph form ``Σ W^c (ΔX − K ΔZ)(ΔX − K ΔZ)ᵀ + K R Kᵀ``, and any P
-    still not definite has its eigenvalues floored (``KalmanFilterBase._repair``).
+    still not definite has its eigenvalues floored
+    (:func:`estimators.linalg.floor_eigenvalues`).
 
     Args:
         model: State-space model.
@@ -87,15 +88,15 @@ class UKF(KalmanFilterBase):
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
         P = symmetrize(b.cov - K @ Pzz @ np.swapaxes(K, -1, -2))
         bad = not_positive_definite(P)
-        if bad is not None and bad.any():
+        if bad is not None:
             # P⁻ − K P_zz Kᵀ assumes Σ W^c ΔX ΔXᵀ = P⁻, which fails where the points'
             # wrapped angle residuals span more than π (long dt): there take the
             # sigma-point Joseph form Σ W^c (ΔX − K ΔZ)(…)ᵀ + K R Kᵀ, which is PSD for
-            # W^c ≥ 0 (the base class floors whatever is still not definite)
+            # W^c ≥ 0, then floor the eigenvalues of whatever is still not definite
             E = Dx - np.einsum("...ij,...kj->...ki", K, Dz)
             KT = np.swapaxes(K, -1, -2)
             joseph = symmetrize(outer_sum(sp.Wc, E, E) + K @ mdl.R @ KT)
-            P = np.where(bad[..., None, None], joseph, P)
+            P = floor_eigenvalues(np.where(bad[..., None, None], joseph, P))
         return Gaussian(x, P), nu, Pzz
 
 
