@@ -210,3 +210,24 @@ def test_ekf_joseph_form_keeps_a_posterior_below_rounding_of_p():
         exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
         np.testing.assert_allclose(b.cov[..., 4, 4], exact, rtol=1e-6)
         _assert_pd(b.cov)
+
+
+def test_predict_with_a_negative_centre_weight_returns_a_definite_prior():
+    """fx = (a², b) with W^c_0 < 0 (alpha 0.3, beta −1): Σ W^c ΔY ΔYᵀ is −σ⁴ along a,
+    an indefinite P⁻; the prior returned has its eigenvalues floored instead."""
+    from estimators.models import StateSpaceModel
+
+    LQ = np.diag([1e-2, 1e-2])
+    model = StateSpaceModel(
+        dim_x=2, dim_z=1, dim_aux=0,
+        fx=lambda x, dt: np.stack([x[..., 0] ** 2, x[..., 1]], -1),
+        F_jac=lambda x, dt: np.broadcast_to(np.eye(2), (*x.shape, 2)),
+        Q_sqrt=lambda x, dt: np.broadcast_to(LQ, (*x.shape, 2)),
+        hx=lambda x, aux: x[..., 1:],
+        H_jac=lambda x, aux: np.broadcast_to(np.array([[0.0, 1.0]]), (*x.shape[:-1], 1, 2)),
+        R_sqrt=np.eye(1),
+    )  # fmt: skip
+    f = estimators.make_filter("ukf", model=model, alpha=0.3, beta=-1.0)
+    b = f.predict(f.initial_belief(np.zeros((3, 2)), np.eye(2)))
+    _assert_pd(b.cov)
+    np.testing.assert_allclose(b.cov[:, 1, 1], 1.0 + 1e-4)  # the linear part is untouched
