@@ -19,6 +19,10 @@ below), and ``kernel="auto"`` takes it at every batch size; any other model take
 numpy path, the one every model shares (``kernel="numpy"`` forces it). Measured here
 (predict + update, µs per filter): 5 filters 76 numpy vs 9.2 compiled, 125: 18.7 vs
 5.9, 1024: 10.7 vs 3.1, 4096: 8.5 vs 3.5. ``cache=True`` compiles once per machine.
+
+:func:`cholesky_ok` is the full-covariance filters' definiteness test (a Cholesky
+attempt per matrix, any n), about a microsecond per call where
+``np.linalg.cholesky`` costs ten.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from numpy.typing import NDArray
 
 from formation_env.kinematics import wrap_scalar
 
-__all__ = ["srukf_predict", "srukf_update"]
+__all__ = ["cholesky_ok", "srukf_predict", "srukf_update"]
 
 _TWO_PI = 2.0 * math.pi
 _N, _M = 5, 3  # state and measurement dimensions of the leader model
@@ -389,3 +393,38 @@ def srukf_update(
             Sb[:, :] = chol[b]
             P_out[b] = cov[b]
     return x_out, S_out, P_out, nu_out, Pzz_out, ok
+
+
+@nb.njit(cache=True)
+def cholesky_ok(P: NDArray) -> NDArray:
+    """Whether each matrix of ``P`` (B, n, n) has a Cholesky factor, with margin.
+
+    Pivot j must exceed ``n·ε·P_jj``: what is left of the diagonal entry after
+    elimination is above its own rounding (NaN fails). Scale-free: a well-determined
+    variance of 1e-18 beside one of 1 passes; a near-singular correlation does not.
+    True here means ``np.linalg.cholesky`` succeeds too. Only the lower triangle is
+    read.
+
+    Returns:
+        Bool, shape (B,).
+    """
+    B, n = P.shape[0], P.shape[1]
+    out = np.ones(B, dtype=np.bool_)
+    L = np.empty((n, n))
+    eps = n * 2.220446049250313e-16
+    for b in range(B):
+        for j in range(n):
+            acc = P[b, j, j]
+            for k in range(j):
+                acc -= L[j, k] * L[j, k]
+            if not acc > eps * P[b, j, j]:  # also catches NaN and P_jj <= 0
+                out[b] = False
+                break
+            d = math.sqrt(acc)
+            L[j, j] = d
+            for i in range(j + 1, n):
+                acc = P[b, i, j]
+                for k in range(j):
+                    acc -= L[i, k] * L[j, k]
+                L[i, j] = acc / d
+    return out

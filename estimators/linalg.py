@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from estimators.kernels import cholesky_ok
+
 __all__ = [
     "EIGEN_FLOOR",
     "cholupdate",
@@ -20,9 +22,9 @@ __all__ = [
     "tria",
 ]
 
-#: Smallest eigenvalue, relative to the largest, of a covariance that needs no repair,
-#: and the floor :func:`floor_eigenvalues` lifts the others to (a condition number of
-#: 1e12, far from where a Cholesky factorization fails).
+#: Smallest eigenvalue, relative to the largest, that :func:`floor_eigenvalues` lifts
+#: a covariance without a Cholesky factor to (a condition number of 1e12, far from
+#: where the factorization fails).
 EIGEN_FLOOR = 1e-12
 
 
@@ -32,22 +34,20 @@ def symmetrize(P: NDArray) -> NDArray:
 
 
 def not_positive_definite(P: NDArray) -> NDArray[np.bool_] | None:
-    """Which matrices of ``P`` (..., n, n) need repair: None if all have a Cholesky factor.
+    """Which matrices of ``P`` (..., n, n) need repair: None if every one has a
+    Cholesky factor.
 
-    The fast path is one batched Cholesky. When it fails, an element needs repair if
-    its smallest eigenvalue is below ``EIGEN_FLOOR · λ_max`` (indefinite, singular, or
-    conditioned beyond 1e12), or if it holds NaN/inf (then the mask is all False:
-    there is nothing to repair and the caller reports it).
+    One compiled Cholesky attempt per matrix (:func:`estimators.kernels.cholesky_ok`:
+    each pivot above the rounding of its diagonal entry). A ``P`` with NaN or inf gives
+    an all-False mask: there is nothing to repair, and the caller reports it.
     """
-    try:
-        np.linalg.cholesky(P)
+    n = P.shape[-1]
+    ok = cholesky_ok(np.ascontiguousarray(P, dtype=float).reshape(-1, n, n))
+    if ok.all():
         return None
-    except np.linalg.LinAlgError:
-        pass
     if not np.isfinite(P).all():
         return np.zeros(P.shape[:-2], dtype=bool)
-    lam = np.linalg.eigvalsh(P)
-    return ~(lam[..., 0] >= EIGEN_FLOOR * lam[..., -1]) | ~(lam[..., -1] > 0.0)
+    return ~ok.reshape(P.shape[:-2])
 
 
 def floor_eigenvalues(P: NDArray, bad: NDArray[np.bool_] | None = None) -> NDArray:
