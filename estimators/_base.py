@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.gaussian import Gaussian
+from estimators.kernels import innovations_ok
 from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
 
@@ -173,9 +174,12 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
         z: The measurements, shape (..., m).
         mask: Measured elements, shape (...).
     """
+    m = nu.shape[-1]
+    flat_nu = np.ascontiguousarray(nu, dtype=float).reshape(-1, m)
+    flat_S = np.ascontiguousarray(S, dtype=float).reshape(-1, m, m)
+    if innovations_ok(flat_nu, flat_S, MAX_INNOVATION_SIGMAS):
+        return  # the common case: every element fine, measured or not (one compiled pass)
     var = np.diagonal(S, axis1=-2, axis2=-1)
-    if var.min() > 1e-100 and np.abs(nu).max() < 1e100:  # then ν²/var < 1e300: fine
-        return  # the common case, every element fine (measured or not) in two reductions
     proper = (var > 0.0).all(axis=-1) | ~mask
     if not proper.all():
         idx = tuple(int(i) for i in np.argwhere(~proper)[0])

@@ -22,7 +22,7 @@ numpy path, the one every model shares (``kernel="numpy"`` forces it). Measured 
 
 :func:`cholesky_ok` is the full-covariance filters' definiteness test (a Cholesky
 attempt per matrix, any n), about a microsecond per call where
-``np.linalg.cholesky`` costs ten.
+``np.linalg.cholesky`` costs ten; :func:`innovations_ok` the updates' overflow test.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from formation_env.kinematics import wrap_scalar
 
-__all__ = ["cholesky_ok", "srukf_predict", "srukf_update"]
+__all__ = ["cholesky_ok", "innovations_ok", "srukf_predict", "srukf_update"]
 
 _TWO_PI = 2.0 * math.pi
 _N, _M = 5, 3  # state and measurement dimensions of the leader model
@@ -428,3 +428,15 @@ def cholesky_ok(P: NDArray) -> NDArray:
                     acc -= L[i, k] * L[j, k]
                 L[i, j] = acc / d
     return out
+
+
+@nb.njit(cache=True)
+def innovations_ok(nu: NDArray, S: NDArray, limit: float) -> bool:
+    """Whether every innovation ``nu`` (B, m) is below ``limit`` standard deviations of
+    its covariance ``S`` (B, m, m), every variance > 0 (NaN fails)."""
+    for b in range(nu.shape[0]):
+        for i in range(nu.shape[1]):
+            var = S[b, i, i]
+            if not (var > 0.0 and abs(nu[b, i]) < limit * math.sqrt(var)):
+                return False
+    return True

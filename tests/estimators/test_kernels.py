@@ -116,3 +116,21 @@ def test_tria_and_cholupdate_kernels_equal_linalg():
             assert kernels._cholupdate(S1, x.copy(), w)
             np.testing.assert_allclose(S1, cholupdate(S, x, w), rtol=0, atol=1e-13)
     assert not kernels._cholupdate(np.eye(2), np.array([2.0, 0.0]), -1.0)  # indefinite
+
+
+def test_cholesky_ok_agrees_with_lapack_and_is_scale_free():
+    from estimators.kernels import cholesky_ok
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((400, 5, 5))
+    P = A @ A.swapaxes(-1, -2) + 1e-3 * np.eye(5)
+    P[::5] -= 4.0 * np.eye(5)  # some indefinite
+    ok = cholesky_ok(P)
+    lapack = np.array([np.linalg.eigvalsh(p).min() > 0 for p in P])
+    assert ok.sum() > 200 and np.array_equal(ok, lapack)
+    for p in P[ok]:
+        np.linalg.cholesky(p)  # True means LAPACK factors it too
+    sharp = np.diag([0.09, 0.04, 1e-18, 1e-18, 1e-18])[None]  # well-determined, tiny
+    near = np.array([[[1.0, 1.0 - 1e-17], [1.0 - 1e-17, 1.0]]])  # singular to rounding
+    assert cholesky_ok(sharp).all() and not cholesky_ok(near).any()
+    assert not cholesky_ok(np.full((1, 3, 3), np.nan)).any()
