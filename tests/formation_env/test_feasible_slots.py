@@ -1,0 +1,169 @@
+"""Feasible slots: the rule of ``geometry.feasible_slots`` against walls, circles, bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formation_env.geometry import (
+    SLOT_MARGIN,
+    _feasible_parallel,
+    _feasible_serial,
+    feasible_slots,
+    slot_candidates,
+)
+from formation_env.world import load_map
+
+R = 0.3  # robot radius [m]
+CLEAR = R + SLOT_MARGIN
+NO_CIRCLES = np.zeros((1, 0, 3))
+WALL = np.array([[0.0, 10.0, 20.0, 10.0]])  # a long wall at y = 10
+
+
+def one(leader, slot, segments=WALL, circles=NO_CIRCLES, bounds=None):
+    xy, found = feasible_slots(
+        np.array([[leader]], float), np.array([[slot]], float), segments, circles, bounds, R
+    )
+    return xy[0, 0], bool(found[0, 0])
+
+
+def segment_distance(p, seg):
+    a, b = seg[:2], seg[2:]
+    u = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(p - (a + u * (b - a)))
+
+
+def crosses(p, q, seg):
+    a, b = seg[:2], seg[2:]
+
+    def side(o, u, v):
+        return np.sign((u[0] - o[0]) * (v[1] - o[1]) - (u[1] - o[1]) * (v[0] - o[0]))
+
+    return side(p, q, a) != side(p, q, b) and side(a, b, p) != side(a, b, q)
+
+
+def test_a_free_slot_is_unchanged():
+    office = load_map("office")
+    leader, slot = np.array([8.0, 7.0]), np.array([7.0, 6.0])  # in the hallway
+    xy, found = one(leader, slot, office.segments, office.circles[None], office.bounds)
+    np.testing.assert_array_equal(xy, slot)
+    assert found
+
+
+def test_a_slot_inside_a_wall_moves_to_the_leaders_side():
+    leader = np.array([5.0, 9.0])
+    xy, found = one(leader, [6.0, 10.0])  # the slot sits on the wall
+    assert found
+    assert xy[1] <= 10.0 - CLEAR + 1e-9  # below the wall, with the clearance
+    assert segment_distance(xy, WALL[0]) >= CLEAR - 1e-9
+    assert not crosses(leader, xy, WALL[0])
+    assert np.linalg.norm(xy - [6.0, 10.0]) < CLEAR + 0.1 + 1e-9  # the nearest ring
+
+
+def test_a_slot_behind_a_wall_comes_back_into_the_leaders_room():
+    leader = np.array([5.0, 9.2])
+    xy, found = one(leader, [5.0, 10.3])  # in the room above, free but unreachable
+    assert found and xy[1] < 10.0 - CLEAR + 1e-9
+    assert not crosses(leader, xy, WALL[0])
+
+
+def test_a_slot_inside_a_circle_moves_out_of_it():
+    circle = np.array([[[3.0, 0.0, 0.5]]])
+    xy, found = one([0.0, 0.0], [3.1, 0.0], np.zeros((0, 4)), circle)
+    assert found
+    assert np.linalg.norm(xy - [3.0, 0.0]) >= 0.5 + CLEAR - 1e-9
+    np.testing.assert_allclose(xy, [3.9, 0.0], atol=1e-9)  # the nearest free point
+    # at the centre every point of the ring is as near: the one nearest the leader wins
+    xy, _ = one([0.0, 0.0], [3.0, 0.0], np.zeros((0, 4)), circle)
+    assert np.linalg.norm(xy - [3.0, 0.0]) == pytest.approx(0.9)
+    assert xy[0] < 2.11 and abs(xy[1]) < 0.06  # within one point spacing of (2.1, 0)
+
+
+def test_bounds_and_leader_clearance():
+    xy, _ = one([1.0, 1.0], [1.0, -0.5], np.zeros((0, 4)), bounds=(0.0, 10.0, 0.0, 10.0))
+    assert xy[1] >= CLEAR - 1e-9
+    xy, _ = one([0.0, 0.0], [0.3, 0.0], np.zeros((0, 4)))  # on top of the leader
+    assert np.linalg.norm(xy) >= 2 * R + SLOT_MARGIN - 1e-9
+
+
+def test_no_feasible_point_returns_the_nominal_slot_flagged():
+    box = np.array(  # a 0.6 m box around the leader: nothing fits inside
+        [
+            [-0.3, -0.3, 0.3, -0.3],
+            [0.3, -0.3, 0.3, 0.3],
+            [0.3, 0.3, -0.3, 0.3],
+            [-0.3, 0.3, -0.3, -0.3],
+        ]
+    )
+    xy, found = one([0.0, 0.0], [1.0, 0.0], box)
+    np.testing.assert_array_equal(xy, [1.0, 0.0])
+    assert not found
+
+
+def test_candidates_are_rings_of_step_spacing_up_to_3_m():
+    offsets, start = slot_candidates()
+    radius = np.linalg.norm(offsets, axis=1)
+    assert len(start) == 31 and radius.max() == pytest.approx(3.0)
+    for k in range(30):
+        ring = offsets[start[k] : start[k + 1]]
+        np.testing.assert_allclose(np.linalg.norm(ring, axis=1), 0.1 * (k + 1))
+        gap = np.linalg.norm(ring - np.roll(ring, 1, axis=0), axis=1)
+        assert gap.max() <= 0.1 + 1e-9
+
+
+def reference(leader, slot, segments, circles, bounds):
+    """The rule written plainly: every candidate of the nearest feasible ring, in numpy."""
+
+    def free(p):
+        if bounds is not None:
+            x0, x1, y0, y1 = bounds
+            if not (x0 + CLEAR <= p[0] <= x1 - CLEAR and y0 + CLEAR <= p[1] <= y1 - CLEAR):
+                return False
+        if np.linalg.norm(p - leader) < 2 * R + SLOT_MARGIN:
+            return False
+        if any(np.linalg.norm(p - c[:2]) < c[2] + CLEAR for c in circles):
+            return False
+        return not any(segment_distance(p, s) < CLEAR or crosses(leader, p, s) for s in segments)
+
+    if free(slot):
+        return slot, True
+    offsets, start = slot_candidates()
+    for k in range(len(start) - 1):
+        cand = slot + offsets[start[k] : start[k + 1]]
+        ok = [free(c) for c in cand]
+        if any(ok):
+            d = np.where(ok, np.linalg.norm(cand - leader, axis=1), np.inf)
+            return cand[np.argmin(d)], True
+    return slot, False
+
+
+@pytest.mark.parametrize("kernel", [_feasible_serial, _feasible_parallel])
+def test_compiled_rule_matches_the_plain_one_on_random_worlds(kernel, monkeypatch):
+    import formation_env.geometry as geometry
+
+    monkeypatch.setattr(geometry, "_feasible_serial", kernel)
+    monkeypatch.setattr(geometry, "_feasible_parallel", kernel)
+    office = load_map("office")
+    rng = np.random.default_rng(0)
+    B, N = 12, 4
+    leader = np.stack([rng.uniform(1, 19, (B, N)), rng.uniform(4.5, 9.5, (B, N))], -1)
+    nominal = leader + rng.normal(0.0, 2.0, (B, N, 2))
+    circles = np.repeat(office.circles[None], B, axis=0)
+    xy, found = feasible_slots(leader, nominal, office.segments, circles, office.bounds, R)
+    moved = 0
+    for b in range(B):
+        for k in range(N):
+            want, ok = reference(
+                leader[b, k], nominal[b, k], office.segments, circles[b], office.bounds
+            )
+            np.testing.assert_allclose(xy[b, k], want, atol=1e-12)
+            assert found[b, k] == ok
+            moved += not np.array_equal(want, nominal[b, k])
+    assert moved >= 5  # the draw exercises the search, not only free slots
+
+
+def test_shape_errors_name_the_argument():
+    with pytest.raises(ValueError, match=r"nominal must have shape \(B, N, 2\)"):
+        feasible_slots(np.zeros((2, 2)), np.zeros((2, 2)), WALL, NO_CIRCLES, None, R)
+    with pytest.raises(ValueError, match=r"circles must have shape \(1, K, 3\)"):
+        feasible_slots(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), WALL, np.zeros((0, 3)), None, R)
