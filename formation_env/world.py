@@ -3,10 +3,37 @@
 A map file is JSON with ``bounds`` ([xmin, xmax, ymin, ymax] [m] or null for an
 unbounded plane), ``walls`` (segments [x1, y1, x2, y2]), ``circles`` ([x, y, r]),
 ``start`` (the leader's pose), ``goal`` ([x, y] or null), ``route`` (waypoints for the
-``route`` leader), ``default_leader``, ``default_formation`` and, for seeded random
-worlds, ``random_circles`` ({count, r_min, r_max, keep_clear: [x, y, radius], min_gap}).
+``route`` leader), ``default_leader``, ``default_formation`` and, optionally:
+
+- ``random_circles`` for seeded random worlds: ``{count, r_min, r_max, min_gap,
+  keep_clear, region}``. ``keep_clear`` is one disc ``[x, y, radius]`` or a list of
+  them that no circle may enter; ``region`` ([xmin, xmax, ymin, ymax], default: the
+  bounds) is the rectangle that holds the circles.
+- ``default_max_cycles``: the episode length when ``FormationConfig.max_cycles`` is
+  None (default 1000 steps).
+- Annotations for the metrics of ``baselines.navigation`` (the simulator ignores
+  them): ``rooms`` (name → axis-aligned rectangle [xmin, xmax, ymin, ymax]),
+  ``doors`` (one segment [x1, y1, x2, y2] across each doorway, jamb to jamb) and
+  ``axis`` (a segment [x1, y1, x2, y2] along a corridor's centre line, pointing the
+  way the leader drives).
+
 Wall geometry is shared by every world of a batch; circles are per world (the
 ``obstacles`` map draws them anew each episode).
+
+The shipped maps:
+
+- ``open``: unbounded and empty.
+- ``corridor``: 30 m × 4 m, the leader from x = 6 m to the goal at x = 27 m along the
+  axis y = 2 m; no rooms or doors.
+- ``office``: 20 m × 14 m, a hallway (y 4–10 m) between three rooms above and three
+  below, joined by 1.6 m doors; start in the hallway's west end, goal in the
+  upper-right room. Rooms ``upper_left``, ``upper_middle``, ``upper_right``,
+  ``lower_left``, ``lower_middle``, ``lower_right``, ``hallway``; six doors.
+- ``obstacles``: a walled 24 m × 24 m arena; the leader starts at the origin heading
+  east (so a ``vc_wc`` circle, radius 6 m about (0, 6), stays inside), the goal (4, 13)
+  lies behind 16 random circles drawn in x ∈ [-5, 9], y ∈ [2, 10], outside discs of
+  4.5 m around the start and 3.5 m around the goal; open lanes pass the field on
+  both sides.
 """
 
 from __future__ import annotations
@@ -14,6 +41,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from importlib import resources
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +67,10 @@ class WorldMap:
         default_leader: Leader policy used when the config names none.
         default_formation: Formation used when the config names none.
         random_circles: Parameters of per-episode random circles, or None.
+        default_max_cycles: Episode length when the config gives none [steps].
+        rooms: Named rooms, name → ``(xmin, xmax, ymin, ymax)`` [m] (metrics only).
+        doors: Segments across the doorways, shape (D, 4) [m] (metrics only).
+        axis: Corridor centre line ``[x1, y1, x2, y2]``, shape (4,) [m], or None.
     """
 
     name: str
@@ -50,19 +82,24 @@ class WorldMap:
     route: NDArray[np.float64]
     default_leader: str
     default_formation: str
-    random_circles: dict[str, float | list[float]] | None = field(default=None)
+    random_circles: dict[str, Any] | None = field(default=None)
+    default_max_cycles: int = 1000
+    rooms: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    doors: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+    axis: NDArray[np.float64] | None = None
 
     @property
     def n_circles(self) -> int:
         """Circles per world: the fixed ones plus the random ones."""
-        extra = int(self.random_circles["count"]) if self.random_circles else 0  # type: ignore[arg-type]
+        extra = int(self.random_circles["count"]) if self.random_circles else 0
         return len(self.circles) + extra
 
     def sample_circles(self, rng: np.random.Generator, max_tries: int = 1000) -> NDArray:
         """Circles of one episode: the fixed ones, then the seeded random ones.
 
-        Random circles are drawn uniformly inside the bounds, kept out of the
-        ``keep_clear`` disc and ``min_gap`` apart from walls and each other.
+        Random circles are drawn uniformly inside ``region`` (default: the bounds),
+        kept out of every ``keep_clear`` disc, and ``min_gap`` apart from the bounds
+        and each other.
 
         Args:
             rng: The episode's spawn generator.
@@ -78,16 +115,17 @@ class WorldMap:
             return self.circles.copy()
         spec = self.random_circles
         assert self.bounds is not None  # checked when the map is loaded
-        xmin, xmax, ymin, ymax = self.bounds
-        cx, cy, cr = (float(v) for v in spec["keep_clear"])  # type: ignore[union-attr]
-        gap = float(spec["min_gap"])  # type: ignore[arg-type]
+        bx0, bx1, by0, by1 = self.bounds
+        rx0, rx1, ry0, ry1 = (float(v) for v in spec.get("region", self.bounds))
+        keep = np.array(spec["keep_clear"], dtype=float).reshape(-1, 3)
+        gap = float(spec["min_gap"])
         placed = [tuple(c) for c in self.circles]
-        for _ in range(int(spec["count"])):  # type: ignore[arg-type]
+        for _ in range(int(spec["count"])):
             for _try in range(max_tries):
-                r = rng.uniform(float(spec["r_min"]), float(spec["r_max"]))  # type: ignore[arg-type]
-                x = rng.uniform(xmin + r + gap, xmax - r - gap)
-                y = rng.uniform(ymin + r + gap, ymax - r - gap)
-                if np.hypot(x - cx, y - cy) < cr + r:
+                r = rng.uniform(float(spec["r_min"]), float(spec["r_max"]))
+                x = rng.uniform(max(rx0 + r, bx0 + r + gap), min(rx1 - r, bx1 - r - gap))
+                y = rng.uniform(max(ry0 + r, by0 + r + gap), min(ry1 - r, by1 - r - gap))
+                if np.any(np.hypot(x - keep[:, 0], y - keep[:, 1]) < keep[:, 2] + r):
                     continue
                 if all(np.hypot(x - px, y - py) >= r + pr + gap for px, py, pr in placed):
                     placed.append((x, y, r))
@@ -115,6 +153,14 @@ def load_map(name: str) -> WorldMap:
     bounds = tuple(float(b) for b in raw["bounds"]) if raw["bounds"] is not None else None
     if raw.get("random_circles") and bounds is None:
         raise ValueError(f"map {name!r}: random_circles need bounds")
+    rooms = {str(k): tuple(float(v) for v in rect) for k, rect in raw.get("rooms", {}).items()}
+    for room, rect in rooms.items():
+        if len(rect) != 4 or not (rect[0] < rect[1] and rect[2] < rect[3]):
+            raise ValueError(
+                f"map {name!r}: room {room!r} must be [xmin, xmax, ymin, ymax] with "
+                f"xmin < xmax and ymin < ymax, got {list(rect)}"
+            )
+    axis = raw.get("axis")
     return WorldMap(
         name=raw["name"],
         bounds=bounds,  # type: ignore[arg-type]
@@ -126,4 +172,8 @@ def load_map(name: str) -> WorldMap:
         default_leader=raw["default_leader"],
         default_formation=raw["default_formation"],
         random_circles=raw.get("random_circles"),
+        default_max_cycles=int(raw.get("default_max_cycles", 1000)),
+        rooms=rooms,  # type: ignore[arg-type]
+        doors=np.array(raw.get("doors", []), dtype=float).reshape(-1, 4),
+        axis=None if axis is None else np.array(axis, dtype=float).reshape(4),
     )
