@@ -54,7 +54,7 @@ def single(scenario: str, formation: str, steps: int, leader: str) -> float:
 
     def step() -> None:
         _, _, term, trunc, _ = env.step(acts[next(k) % 64])
-        if term["follower_0"] or trunc["follower_0"]:  # the office leader reaches its goal
+        if term["follower_0"] or trunc["follower_0"]:  # team arrival or the time limit
             env.reset()
 
     return rate(step, steps)

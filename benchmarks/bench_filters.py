@@ -82,9 +82,9 @@ def time_batched(name: str, batch: int, steps: int, **params: Any) -> float:
 
 
 def _env(filt: str | None, **params: object) -> tuple[object, dict[str, np.ndarray]]:
-    from formation_env import formation_v0
+    from formation_env import formation_v1
 
-    env = formation_v0.parallel_env(leader="vc_wc")
+    env = formation_v1.parallel_env(leader="vc_wc")
     if filt is not None:
         env = estimators.LeaderStateEstimator(env, filt, **params)
     env.reset(seed=0)
@@ -92,7 +92,7 @@ def _env(filt: str | None, **params: object) -> tuple[object, dict[str, np.ndarr
 
 
 def time_env(filt: str | None, steps: int, **params: object) -> float:
-    """Env-steps/s of one ``formation_v0`` env (5 followers, ``vc_wc``), optionally wrapped."""
+    """Env-steps/s of one ``formation_v1`` env (5 followers, ``vc_wc``), optionally wrapped."""
     return time_envs({"case": (filt, params)}, steps, rounds=1)["case"][0]
 
 

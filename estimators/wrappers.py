@@ -158,7 +158,7 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
     """PettingZoo parallel wrapper: per-follower leader-state filters on ``FormationEnv``.
 
     Args:
-        env: A ``FormationEnv`` (``formation_v0.parallel_env(...)``).
+        env: A ``FormationEnv`` (``formation_v1.parallel_env(...)``).
         filter: A name of :data:`estimators.FILTERS` (default ``"srukf"``).
         noise: ``"tuned"`` (default), ``"thesis"`` or a :class:`LeaderNoise`
             (its measurement σ override the env's).

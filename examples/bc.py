@@ -66,7 +66,7 @@ def collect(
     ys: list[NDArray] = []
     for k in range(episodes):
         obs, infos = env.reset(seed=seed + k)
-        for _ in range(env.config.max_cycles):  # bounded by the episode length
+        for _ in range(env.config.episode_cycles):  # bounded by the episode length
             agents = list(env.agents)
             rows = np.stack([obs[a] for a in agents])
             x = transform(rows)

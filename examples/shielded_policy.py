@@ -39,7 +39,7 @@ def office(formation: str) -> dict[str, Any]:
 
 
 def run(model: Path, worlds: int, formation: str, seed: int, shield: bool, bar: Any) -> dict:
-    """One batch of office runs; metrics are counted until each world's episode ends."""
+    """One batch of office runs; metrics are counted until each world's leader arrives."""
     from controllers.navigation.follower import ShieldedPolicy, des_expert
     from formation_env.sb3 import SB3Policy
     from formation_env.vector import FormationVectorEnv
@@ -55,8 +55,8 @@ def run(model: Path, worlds: int, formation: str, seed: int, shield: bool, bar: 
         obs = out.obs
         steps += int(live.sum())
         hits[live] = env.sim.collisions[live, 1:].sum(-1)
-        reached |= live & out.terminated
-        live &= ~(out.terminated | out.truncated)
+        reached |= live & env.sim.goal_reached  # the leader arrived
+        live &= ~(env.sim.goal_reached | out.truncated)
         bar.update(1)
         if not live.any():
             break
@@ -84,7 +84,7 @@ def record_gif(model: Path, formation: str, seed: int, path: Path) -> Path:
         obs, _, term, trunc, _ = env.step({a: act[i] for i, a in enumerate(agents)})
         if k % 4 == 0:
             frames.append(env.render())
-        if any(term.values()) or any(trunc.values()):
+        if any(term.values()) or any(trunc.values()) or env.sim.goal_reached[0]:
             break
     env.close()
     path.parent.mkdir(parents=True, exist_ok=True)

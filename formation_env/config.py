@@ -147,7 +147,8 @@ class RewardConfig:
 
     with e in [m, rad] and a the normalized action. A learning leader gets
     ``w_progress`` × (metres gained toward the goal this step) minus the same collision
-    and rate terms, and ``goal_bonus`` on reaching the goal.
+    and rate terms, and ``goal_bonus`` once per episode, on the first step it is
+    within ``goal_radius`` of the goal.
     """
 
     w_d: float = 1.0
@@ -189,7 +190,9 @@ class FormationConfig:
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
             broadcast leader state, see :class:`CommConfig`).
         dt: Control period [s].
-        max_cycles: Steps per episode before truncation.
+        max_cycles: Steps per episode before truncation; None: the map's
+            ``default_max_cycles`` (1500 on ``office`` and ``obstacles``, 150 s at the
+            default dt; 1000 elsewhere). :attr:`episode_cycles` is the value in force.
         warmup_steps: Steps at v = 0.3 m/s, ω = 0.05 rad/s before the leader's profile
             starts (the thesis's t_p phase); profile time t counts from its end.
         motion_noise: :class:`MotionNoise`, True for the defaults, False for none.
@@ -199,6 +202,9 @@ class FormationConfig:
         spawn_max_tries: Draws allowed to place the robots without overlap.
         goal_radius: The leader reaches the goal within this distance [m].
         terminate_on_collision: End the episode when any robot collides.
+        terminate_on_arrival: End the episode at team arrival in maps with a goal
+            (see ``FormationEnv``'s Episode End). False keeps stepping after the team
+            arrived, e.g. to check that it settles, until ``max_cycles``.
         expert: Name of an expert policy (see ``controllers.expert_policy``) whose
             action is put in ``infos[agent]["expert_action"]``; None for none.
         robot, sonar, comm, reward: Sub-configs.
@@ -212,7 +218,7 @@ class FormationConfig:
     leader: str | Callable[..., Any] | None = None
     leader_info: str = "measured"
     dt: float = 0.1  # [s]
-    max_cycles: int = 1000
+    max_cycles: int | None = None
     warmup_steps: int = 0
     motion_noise: MotionNoise | bool = True
     sensor_noise: SensorNoise | bool = True
@@ -221,6 +227,7 @@ class FormationConfig:
     spawn_max_tries: int = 200
     goal_radius: float = 0.5  # [m]
     terminate_on_collision: bool = False
+    terminate_on_arrival: bool = True
     expert: str | None = None
     robot: RobotConfig = field(default_factory=RobotConfig)
     sonar: SonarConfig = field(default_factory=SonarConfig)
@@ -253,8 +260,15 @@ class FormationConfig:
         _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
         for name in ("max_cycles", "spawn_max_tries"):
             value = getattr(self, name)
+            if name == "max_cycles" and value is None:
+                continue
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"FormationConfig.{name} must be an int >= 1, got {value!r}")
+        if not isinstance(self.terminate_on_arrival, bool):
+            raise ValueError(
+                "FormationConfig.terminate_on_arrival must be a bool, "
+                f"got {self.terminate_on_arrival!r}"
+            )
         if not isinstance(self.warmup_steps, int) or self.warmup_steps < 0:
             raise ValueError(
                 f"FormationConfig.warmup_steps must be an int >= 0, got {self.warmup_steps!r}"
@@ -304,6 +318,11 @@ class FormationConfig:
     def leader_policy(self) -> str | Callable[..., Any]:
         """The leader policy in force (the map's default when ``leader`` is None)."""
         return self.leader if self.leader is not None else self.world.default_leader
+
+    @property
+    def episode_cycles(self) -> int:
+        """Steps per episode in force: ``max_cycles``, or the map's default when None."""
+        return self.world.default_max_cycles if self.max_cycles is None else self.max_cycles
 
     @property
     def leader_learns(self) -> bool:

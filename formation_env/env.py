@@ -101,10 +101,22 @@ class FormationEnv(ParallelEnv):
     formation error, a collision penalty and a control-rate penalty per follower.
 
     ## Episode End
-    All agents end together: truncation after ``max_cycles`` steps; termination when the
-    leader reaches the map's goal, or on any new collision with
-    ``terminate_on_collision=True``. Stepping after the end raises ``RuntimeError``
-    asking for ``reset()``.
+    All agents end together. Termination at *team arrival*, in maps with a goal: the
+    leader is within ``goal_radius`` of the goal, every follower is within 0.75 m of
+    its feasible slot and sees its leader (within sonar range, no wall in between);
+    ``terminate_on_arrival=False`` keeps stepping after it. The leader reaching the
+    goal alone (``goal_reached``) ends nothing. Termination also on any new collision
+    with ``terminate_on_collision=True``. Truncation after ``max_cycles`` steps (None,
+    the default: the map's ``default_max_cycles``, 1500 on ``office`` and
+    ``obstacles``, 1000 elsewhere; ``config.episode_cycles`` is the value in force).
+    Stepping after the end raises ``RuntimeError`` asking for ``reset()``.
+
+    A follower's *feasible slot* is its nominal slot
+    ``p_l + d^d (cos(θ_l + β^d), sin(θ_l + β^d))`` when a disc of the robot radius
+    + 0.1 m there is free of walls and circles, inside the bounds, 2 r + 0.1 m from its
+    leader and in the leader's room (no wall on the segment between them); otherwise
+    the nearest such point on rings of 0.1 m steps around it, up to 3 m (see
+    :func:`formation_env.geometry.feasible_slots`).
 
     ## Seeding
     ``reset(seed=s)`` fixes the episode (spawn, obstacles, noise, leader profile); an
@@ -115,19 +127,37 @@ class FormationEnv(ParallelEnv):
     ``infos[agent]`` holds ground truth: ``pose`` (x, y, θ), ``velocity`` (v, ω),
     ``leader_state`` (x, y, θ, v, ω of its leader), ``formation_error``
     (e_d, e_β, e_θ), ``collisions`` (contact onsets this episode), ``leader_visible``,
-    ``goal_reached``; with ``expert=...`` also ``expert_action``. Every step returns
-    fresh arrays and dicts.
+    ``slot_position`` (its feasible slot, world frame, (2,) [m]), ``slot_error``
+    (distance to it [m]), ``slot_feasible`` (False when no feasible point was found
+    and ``slot_position`` is the nominal slot), ``goal_reached`` (the leader is at the
+    goal) and ``team_arrived`` (team arrival, as above); ``leader_0`` gets zeros and
+    True for the slot fields. With ``expert=...`` also ``expert_action``. Every step
+    returns fresh arrays and dicts.
 
     ## Arguments
     ``FormationEnv(config=None, *, render_mode=None, **overrides)``; see
     :class:`formation_env.config.FormationConfig` for every field.
 
     ## Version History
+    * v1: episode semantics. In maps with a goal the episode terminates at team
+      arrival, no longer when the leader alone reaches the goal (``goal_reached`` keeps
+      meaning the leader arrived); ``terminate_on_arrival`` (default True) is new.
+      ``max_cycles`` defaults to the map's ``default_max_cycles``: 1500 on ``office``
+      and ``obstacles`` (v0: 1000 everywhere). The ``obstacles`` map has a goal, (4, 13),
+      behind its random circles (now 16, drawn in a field between start and goal,
+      clear of both) and the ``des`` leader by default (v0: no goal, 14 circles
+      anywhere, ``vc_wc``). New infos ``team_arrived``, ``slot_position``,
+      ``slot_error``, ``slot_feasible``. A learning leader's ``goal_bonus`` is paid
+      once per episode (in v0 the episode ended on the step it was paid). The
+      registry ids are ``formation_env/formation-v1`` (PettingZoo) and
+      ``formation_env/Follower-v1`` (Gymnasium, the one-robot view); the v0 names
+      raise ``DeprecatedEnv``. The dynamics, observations and the other rewards are
+      those of v0.
     * v0: initial release.
     """
 
     metadata: dict[str, Any] = {
-        "name": "formation_v0",
+        "name": "formation_v1",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 10,
         "is_parallelizable": True,
@@ -236,6 +266,7 @@ class FormationEnv(ParallelEnv):
     def _infos(self, obs: Mapping[str, NDArray]) -> dict[str, dict[str, Any]]:
         truth = self.sim.truth()
         goal = bool(self.sim.goal_reached[0])
+        arrived = bool(self.sim.team_arrived[0])
         infos = {
             a: {
                 "pose": truth["pose"][0, i],
@@ -244,7 +275,11 @@ class FormationEnv(ParallelEnv):
                 "formation_error": truth["formation_error"][0, i],
                 "collisions": int(truth["collisions"][0, i]),
                 "leader_visible": bool(truth["leader_visible"][0, i]),
+                "slot_position": truth["slot_position"][0, i],
+                "slot_error": float(truth["slot_error"][0, i]),
+                "slot_feasible": bool(truth["slot_feasible"][0, i]),
                 "goal_reached": goal,
+                "team_arrived": arrived,
             }
             for i, a in enumerate(self.possible_agents)
         }
@@ -370,7 +405,7 @@ def position_box(sim: Simulator) -> tuple[float, float, float, float]:
     A bounded map's own bounds (its outer walls; a robot's centre stays a radius
     inside). An unbounded map (``open``): the leader's start ± the farthest a robot can
     get in one episode, the formation's extent at the spawn (Σ d^d plus 6 spawn σ per
-    follower) plus ``(v_max + 6 σ_v) · max_cycles · dt`` of driving plus a robot
+    follower) plus ``(v_max + 6 σ_v) · episode_cycles · dt`` of driving plus a robot
     diameter per robot for pushes.
     """
     bounds = sim.world.bounds
@@ -379,7 +414,7 @@ def position_box(sim: Simulator) -> tuple[float, float, float, float]:
     cfg = sim.config
     n_sig = NOISE_SIGMAS
     spawn = float(np.sum(sim.slots[:, 0])) + sim.N * n_sig * cfg.spawn_xy_std
-    drive = (cfg.robot.v_max + n_sig * cfg.motion.v_std) * cfg.max_cycles * cfg.dt
+    drive = (cfg.robot.v_max + n_sig * cfg.motion.v_std) * cfg.episode_cycles * cfg.dt
     reach = spawn + drive + 2.0 * cfg.robot.radius * sim.R
     x0, y0 = float(sim.world.start[0]), float(sim.world.start[1])
     return (x0 - reach, x0 + reach, y0 - reach, y0 + reach)

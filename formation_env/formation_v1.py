@@ -1,9 +1,10 @@
-"""formation_v0: the versioned public env (PettingZoo convention).
+"""formation_v1: the versioned public env (PettingZoo convention).
 
 ``parallel_env`` is the native ParallelEnv, ``raw_env`` its AEC form
 (:class:`FormationAECEnv`, PettingZoo's ``parallel_to_aec`` conversion keeping the
 parallel env's action contract), ``env`` the AEC form behind PettingZoo's
-order-enforcing wrapper. See :class:`formation_env.env.FormationEnv` for the manual.
+order-enforcing wrapper. See :class:`formation_env.env.FormationEnv` for the manual and
+its Version History (v1: episodes end at team arrival; ``formation_v0`` is retired).
 """
 
 from __future__ import annotations

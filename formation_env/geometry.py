@@ -34,6 +34,7 @@ __all__ = [
     "formation_errors",
     "formation_geometry",
     "pair_kinematics",
+    "segment_distance",
     "slot_candidates",
     "slot_position",
 ]
@@ -108,6 +109,23 @@ def slot_position(leader_pose: ArrayLike, slot: ArrayLike) -> NDArray:
         [pl[..., 0] + slot[..., 0] * np.cos(ang), pl[..., 1] + slot[..., 0] * np.sin(ang)],
         axis=-1,
     )
+
+
+def segment_distance(points: ArrayLike, segments: ArrayLike) -> NDArray:
+    """Distance from points to segments.
+
+    Args:
+        points: Points, shape (..., 2) [m].
+        segments: Segments ``[x1, y1, x2, y2]``, shape (S, 4) [m].
+
+    Returns:
+        Distances, shape (..., S) [m].
+    """
+    p = np.asarray(points, dtype=float)[..., None, :]
+    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
+    u = np.clip(np.sum((p - a) * e, -1) / np.maximum(np.sum(e * e, -1), _EPS), 0.0, 1.0)
+    return np.linalg.norm(p - (a + u[..., None] * e), axis=-1)
 
 
 def pair_kinematics(

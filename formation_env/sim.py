@@ -27,11 +27,14 @@ from scipy.special import ndtri
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.geometry import formation_errors
+from formation_env.geometry import feasible_slots, formation_errors, slot_position
 from formation_env.kinematics import wrap_angle
 from formation_env.profiles import LEADER_PLUGINS, WARMUP_COMMAND, LeaderDriver, load_leader_plugin
 
-__all__ = ["NOISE_BLOCK", "Simulator", "StepResult"]
+__all__ = ["ARRIVAL_SLOT_RADIUS", "NOISE_BLOCK", "Simulator", "StepResult"]
+
+#: Team arrival: every follower within this distance of its feasible slot [m].
+ARRIVAL_SLOT_RADIUS = 0.75
 
 #: Steps of Gaussian noise drawn per world and generator call.
 NOISE_BLOCK = 32
@@ -78,6 +81,13 @@ class Simulator:
         step_count: Steps since each world's reset, shape (B,).
         collisions: Collision events (contact onsets) this episode, shape (B, R).
         contact: Robots in contact after this step's resolution, shape (B, R).
+        goal_reached: The leader is within ``goal_radius`` of the goal, shape (B,).
+        team_arrived: Team arrival (see :meth:`step`), shape (B,).
+        slot_xy: Each follower's feasible slot
+            (:func:`~formation_env.geometry.feasible_slots`), shape (B, N, 2) [m].
+        slot_found: False where no feasible point was found (``slot_xy`` is then the
+            nominal slot), shape (B, N).
+        slot_error: Distance of each follower from its feasible slot, shape (B, N) [m].
         sonar: Last true sonar ranges, shape (B, R, 16) [m].
         layout: Observation field → slice.
     """
@@ -138,6 +148,11 @@ class Simulator:
         self.sonar = np.full((B, R, self.n_sonars), cfg.sonar.max_range)
         self.occluded = np.zeros((B, N), dtype=bool)
         self.goal_reached = np.zeros(B, dtype=bool)
+        self.team_arrived = np.zeros(B, dtype=bool)
+        self._bonus_paid = np.zeros(B, dtype=bool)
+        self.slot_xy = np.zeros((B, N, 2))
+        self.slot_found = np.ones((B, N), dtype=bool)
+        self.slot_error = np.zeros((B, N))
         self._goal_dist = np.zeros(B)
         self._hist = np.zeros((B, cfg.comm.delay + 1, R, 7))  # comm ring buffer of true states
         self.received = np.zeros((B, N, 7))
@@ -224,6 +239,8 @@ class Simulator:
         self.contact[ids] = False
         self.prev_action[ids] = 0.0
         self.goal_reached[ids] = False
+        self.team_arrived[ids] = False
+        self._bonus_paid[ids] = False
         if self.driver is not None:
             self.driver.reset(ids, profile_rngs)
         self._hist[ids] = self._true_state()[ids, None]
@@ -284,6 +301,13 @@ class Simulator:
     def step(self, actions: NDArray) -> StepResult:
         """Advance every world by one control period.
 
+        A world terminates at *team arrival* (``team_arrived``, maps with a goal only):
+        the leader is within ``goal_radius`` of the goal, every follower is within
+        :data:`ARRIVAL_SLOT_RADIUS` of its feasible slot and sees its leader (within
+        sonar range, no wall in between); with ``terminate_on_arrival=False`` it steps
+        on. ``goal_reached`` (the leader alone) does not end an episode. A new contact
+        terminates with ``terminate_on_collision``; ``episode_cycles`` steps truncate.
+
         Args:
             actions: Normalized commands in [-1, 1] (already validated and clipped),
                 shape (B, A, 2): ``(v / v_max, ω / ω_max)`` per agent.
@@ -337,13 +361,19 @@ class Simulator:
         dist = self._distance_to_goal()
         reached = dist < cfg.goal_radius if self.world.goal is not None else np.zeros(self.B, bool)
         if self.leader_learns:
-            rewards[:, 0] += rw.w_progress * (self._goal_dist - dist) + rw.goal_bonus * reached
+            bonus = reached & ~self._bonus_paid  # once per episode
+            rewards[:, 0] += rw.w_progress * (self._goal_dist - dist) + rw.goal_bonus * bonus
+        self._bonus_paid |= reached
         self._goal_dist = dist
         self.goal_reached = reached
-        terminated = reached.copy()
+        # team arrival: the leader at the goal, every follower near its feasible slot and
+        # seeing its leader (line of sight within sonar range)
+        near = np.all(self.slot_error < ARRIVAL_SLOT_RADIUS, axis=1)
+        self.team_arrived = reached & near & np.all(self.visible, axis=1)
+        terminated = self.team_arrived & cfg.terminate_on_arrival
         if cfg.terminate_on_collision:
             terminated |= np.any(self.contact & ~was_contact, axis=1)
-        truncated = self.step_count >= cfg.max_cycles
+        truncated = self.step_count >= cfg.episode_cycles
         return StepResult(self._obs.copy(), rewards, terminated, truncated & ~terminated)
 
     # ------------------------------------------------------------------ sensing
@@ -432,6 +462,16 @@ class Simulator:
         )
         self.err = formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
         self.visible = (self.slots[:, 0] - self.err[..., 0] <= cfg.sonar.max_range) & ~self.occluded
+        lead = self.pose[:, self.leader_index, :2]
+        self.slot_xy, self.slot_found = feasible_slots(
+            lead,
+            slot_position(self.pose[:, self.leader_index], self.slots),
+            self.segments,
+            self.circles,
+            self.world.bounds,
+            cfg.robot.radius,
+        )
+        self.slot_error = np.hypot(*(self.pose[:, 1:, :2] - self.slot_xy).transpose(2, 0, 1))
         if not np.all(np.isfinite(self._obs[ids])):
             raise FloatingPointError(
                 "the simulation produced a non-finite observation; this is a bug, please report it "
@@ -456,6 +496,12 @@ class Simulator:
         leader_state[:, 1:] = st[:, self.leader_index, :5]
         visible = np.zeros((self.B, self.R), dtype=bool)
         visible[:, 1:] = self.visible
+        slot_xy = np.zeros((self.B, self.R, 2))
+        slot_xy[:, 1:] = self.slot_xy
+        slot_err = np.zeros((self.B, self.R))
+        slot_err[:, 1:] = self.slot_error
+        found = np.ones((self.B, self.R), dtype=bool)
+        found[:, 1:] = self.slot_found
         a = self.agent_robots
         return {
             "pose": self.pose[:, a].copy(),
@@ -464,6 +510,9 @@ class Simulator:
             "formation_error": err[:, a],
             "collisions": self.collisions[:, a].copy(),
             "leader_visible": visible[:, a],
+            "slot_position": slot_xy[:, a],
+            "slot_error": slot_err[:, a],
+            "slot_feasible": found[:, a],
         }
 
     def state(self) -> NDArray[np.float32]:

@@ -5,8 +5,8 @@ learning agent is one follower; every other agent is driven by ``others``, a cal
 mapping the parallel env's observation dict to an action dict (e.g. an expert policy),
 or holds zero actions when ``others`` is None.
 
-Registered with Gymnasium as ``formation_env/Follower-v0`` on ``import formation_env``;
-``gymnasium.make("formation_env:formation_env/Follower-v0", **config)`` (and
+Registered with Gymnasium as ``formation_env/Follower-v1`` on ``import formation_env``;
+``gymnasium.make("formation_env:formation_env/Follower-v1", **config)`` (and
 ``gymnasium.make_vec``) import it first. Keyword arguments are :class:`SingleAgentEnv`'s.
 """
 

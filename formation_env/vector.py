@@ -31,10 +31,12 @@ class FormationVectorEnv:
     (``infos["done"]`` marks those worlds).
 
     ``infos`` is a dict of arrays with leading shape (B, A): ``pose``, ``velocity``,
-    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``;
+    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``,
+    ``slot_position`` (B, A, 2), ``slot_error``, ``slot_feasible``;
     ``robot_collisions`` (B, R), every robot's, the scripted leader's included; and (B,):
-    ``goal_reached``, ``done``, ``step``. They describe the step's end state, before a
-    finished world is reset.
+    ``goal_reached``, ``team_arrived``, ``done``, ``step``. They describe the step's end
+    state, before a finished world is reset. Episode ends and infos are those of
+    :class:`~formation_env.env.FormationEnv`.
 
     Args:
         num_envs: B.
@@ -42,7 +44,7 @@ class FormationVectorEnv:
     """
 
     metadata: dict[str, Any] = {
-        "name": "formation_v0",
+        "name": "formation_v1",
         "render_modes": ["rgb_array"],
         "render_fps": 10,
     }
@@ -113,6 +115,7 @@ class FormationVectorEnv:
         infos: dict[str, Any] = self.sim.truth()
         infos["robot_collisions"] = self.sim.collisions.copy()  # (B, R), leader first
         infos["goal_reached"] = self.sim.goal_reached.copy()
+        infos["team_arrived"] = self.sim.team_arrived.copy()
         infos["done"] = done
         infos["step"] = self.sim.step_count.copy()
         return infos

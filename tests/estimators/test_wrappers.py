@@ -7,21 +7,21 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import estimators
-from formation_env import formation_v0
+from formation_env import formation_v1
 from formation_env.vector import FormationVectorEnv
 
 
 @pytest.mark.parametrize("filt", ["srukf", "ekf"])
 def test_parallel_api(filt):
     parallel_api_test(
-        estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wd"), filt),
+        estimators.LeaderStateEstimator(formation_v1.parallel_env(leader="vc_wd"), filt),
         num_cycles=30,
     )
 
 
 def test_layout_space_and_estimate_track_truth():
     env = estimators.LeaderStateEstimator(
-        formation_v0.parallel_env(leader="vc_wc", expert="hybrid")
+        formation_v1.parallel_env(leader="vc_wc", expert="hybrid")
     )
     obs, infos = env.reset(seed=1)
     L = env.obs_layout
@@ -47,8 +47,8 @@ def test_layout_space_and_estimate_track_truth():
 
 def test_thesis_noise_and_bad_filter():
     with pytest.raises(ValueError, match="name must be one of"):
-        estimators.LeaderStateEstimator(formation_v0.parallel_env(), "kf")
-    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(), "ukf", noise="thesis")
+        estimators.LeaderStateEstimator(formation_v1.parallel_env(), "kf")
+    env = estimators.LeaderStateEstimator(formation_v1.parallel_env(), "ukf", noise="thesis")
     assert env._tracker.filter.model.R_sqrt[0, 0] == pytest.approx(0.1)
     with pytest.raises(ValueError, match="wrapped twice"):
         estimators.LeaderStateEstimator(env)
@@ -58,7 +58,7 @@ def test_vector_wrapper_matches_parallel_wrapper():
     venv = estimators.VectorLeaderStateEstimator(
         FormationVectorEnv(2, leader="vd_wd", max_cycles=40)
     )
-    penv = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vd_wd", max_cycles=40))
+    penv = estimators.LeaderStateEstimator(formation_v1.parallel_env(leader="vd_wd", max_cycles=40))
     vobs, vinfo = venv.reset(seed=3)
     pobs, _ = penv.reset(seed=3)
     assert vobs.shape == (2, 5, 40) and venv.single_observation_space.shape == (40,)
@@ -77,7 +77,7 @@ def test_vector_wrapper_matches_parallel_wrapper():
 def test_wrappers_pickle_mid_episode():
     import pickle
 
-    env = estimators.LeaderStateEstimator(formation_v0.parallel_env(leader="vc_wc"))
+    env = estimators.LeaderStateEstimator(formation_v1.parallel_env(leader="vc_wc"))
     env.reset(seed=0)
     acts = {a: np.zeros(2, np.float32) for a in env.agents}
     env.step(acts)

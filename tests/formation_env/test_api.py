@@ -9,7 +9,7 @@ from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render
 from pettingzoo.test.seed_test import parallel_seed_test, seed_test
 
 import formation_env
-from formation_env import formation_v0
+from formation_env import formation_v1
 from formation_env.single import SingleAgentEnv
 
 CONFIGS = [
@@ -41,7 +41,7 @@ def test_seed(cfg):
 
 
 def test_max_cycles():
-    max_cycles_test(formation_v0)
+    max_cycles_test(formation_v1)
 
 
 @pytest.mark.parametrize("cfg", CONFIGS[:2], ids=IDS[:2])
@@ -65,7 +65,7 @@ def test_gymnasium_check_env_on_one_robot_view():
 
 def test_metadata_and_names():
     env = formation_env.parallel_env(leader="agent", n_followers=3)
-    assert env.metadata["name"] == "formation_v0"
+    assert env.metadata["name"] == "formation_v1"
     assert set(env.metadata) >= {"name", "render_modes", "render_fps", "is_parallelizable"}
     assert env.possible_agents == ["leader_0", "follower_0", "follower_1", "follower_2"]
     assert env.observation_space("follower_0") is env.observation_space("leader_0")

@@ -167,3 +167,14 @@ def test_shape_errors_name_the_argument():
         feasible_slots(np.zeros((2, 2)), np.zeros((2, 2)), WALL, NO_CIRCLES, None, R)
     with pytest.raises(ValueError, match=r"circles must have shape \(1, K, 3\)"):
         feasible_slots(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), WALL, np.zeros((0, 3)), None, R)
+
+
+def test_segment_distance_broadcasts_over_leading_axes():
+    from formation_env.geometry import segment_distance
+
+    seg = np.array([[0.0, 0.0, 2.0, 0.0], [0.0, 0.0, 0.0, 0.0]])  # a segment and a point
+    pts = np.array([[[1.0, 1.0], [3.0, 0.0]], [[-1.0, 0.0], [1.0, -0.5]]])
+    d = segment_distance(pts, seg)
+    assert d.shape == (2, 2, 2)
+    np.testing.assert_allclose(d[..., 0], [[1.0, 1.0], [1.0, 0.5]])
+    np.testing.assert_allclose(d[..., 1], np.linalg.norm(pts, axis=-1))

@@ -29,9 +29,9 @@ def test_gymnasium_make_by_module_prefixed_id_needs_no_import():
     out = _fresh_python(
         "import sys, gymnasium\n"
         "assert 'formation_env' not in sys.modules\n"
-        "env = gymnasium.make('formation_env:formation_env/Follower-v0', n_followers=2)\n"
+        "env = gymnasium.make('formation_env:formation_env/Follower-v1', n_followers=2)\n"
         "obs, _ = env.reset(seed=0)\n"
-        "venv = gymnasium.make_vec('formation_env:formation_env/Follower-v0', 3, n_followers=2)\n"
+        "venv = gymnasium.make_vec('formation_env:formation_env/Follower-v1', 3, n_followers=2)\n"
         "vobs, _ = venv.reset(seed=0)\n"
         "print(type(env.unwrapped).__name__, obs.shape, vobs.shape)\n"
     )
@@ -42,8 +42,8 @@ def test_bare_ids_need_the_import_as_the_readme_says():
     """Gymnasium >= 1.0 and PettingZoo 1.28 load no plugins: the README says so."""
     out = _fresh_python(
         "import gymnasium, pettingzoo\n"
-        "for make in (lambda: gymnasium.make('formation_env/Follower-v0'),\n"
-        "             lambda: pettingzoo.make('parallel', 'formation_env/formation-v0')):\n"
+        "for make in (lambda: gymnasium.make('formation_env/Follower-v1'),\n"
+        "             lambda: pettingzoo.make('parallel', 'formation_env/formation-v1')):\n"
         "    try:\n"
         "        make()\n"
         "        print('made')\n"
@@ -54,13 +54,13 @@ def test_bare_ids_need_the_import_as_the_readme_says():
 
 
 def test_gymnasium_make_and_make_vec_after_import():
-    env = gymnasium.make("formation_env/Follower-v0", n_followers=2, max_cycles=20)
+    env = gymnasium.make("formation_env/Follower-v1", n_followers=2, max_cycles=20)
     assert isinstance(env.unwrapped, SingleAgentEnv)
-    assert env.spec is not None and env.spec.id == "formation_env/Follower-v0"
+    assert env.spec is not None and env.spec.id == "formation_env/Follower-v1"
     obs, _ = env.reset(seed=4)
     ref, _ = SingleAgentEnv(n_followers=2, max_cycles=20).reset(seed=4)
     np.testing.assert_array_equal(obs, ref)
-    venv = gymnasium.make_vec("formation_env/Follower-v0", num_envs=3, n_followers=2,
+    venv = gymnasium.make_vec("formation_env/Follower-v1", num_envs=3, n_followers=2,
                               max_cycles=20)
     vobs, _ = venv.reset(seed=10)
     for i in range(3):  # slot i is seeded 10 + i
@@ -77,7 +77,7 @@ def test_pettingzoo_make_after_import(kind):
     env = pettingzoo.make(kind, formation_env.REGISTRY_ID, n_followers=2, max_cycles=7)
     assert isinstance(env.unwrapped, FormationEnv)
     assert env.unwrapped.config.n_followers == 2 and env.unwrapped.config.max_cycles == 7
-    assert env.metadata["name"] == "formation_v0"
+    assert env.metadata["name"] == "formation_v1"
 
 
 def test_every_listed_version_is_registered():

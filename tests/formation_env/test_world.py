@@ -87,18 +87,22 @@ def test_obstacles_map_is_seeded_per_episode():
     assert not np.array_equal(a, env.sim.circles)
 
 
-def test_route_leader_reaches_the_office_goal_and_terminates():
+def test_route_leader_reaches_the_office_goal_but_alone_does_not_end_the_episode():
     env = formation_env.parallel_env(
         scenario="office", formation="column", n_followers=1, max_cycles=2000, leader="route"
     )
     env.reset(seed=0)
-    follow = {"follower_0": np.zeros(2, np.float32)}
-    for step in range(2000):
+    follow = {"follower_0": np.zeros(2, np.float32)}  # the follower stays at the start
+    reached_at = None
+    for step in range(1600):
         _, _, term, trunc, infos = env.step(follow)
-        if term["follower_0"] or trunc["follower_0"]:
-            break
-    assert term["follower_0"] and infos["follower_0"]["goal_reached"]
-    assert step < 1500
+        assert not (term["follower_0"] or trunc["follower_0"])  # no team arrival
+        if reached_at is None and infos["follower_0"]["goal_reached"]:
+            reached_at = step
+        assert not infos["follower_0"]["team_arrived"]
+    assert reached_at is not None and reached_at < 1500
+    assert infos["follower_0"]["goal_reached"]  # the leader waits at the goal
+    assert infos["follower_0"]["slot_error"] > 5.0
 
 
 @pytest.mark.parametrize("name", ["vc_wc", "vd_wc", "vc_wd", "vd_wd", "mix"])

@@ -40,8 +40,8 @@ def _office_run(shield: bool) -> tuple[np.ndarray, np.ndarray, int]:
         out = env.sim.step(policy.act_batch(obs))
         obs = out.obs
         hits[live] = env.sim.collisions[live, 1:].sum(-1)
-        reached |= live & out.terminated
-        live &= ~(out.terminated | out.truncated)
+        reached |= live & env.sim.goal_reached  # the leader arrived
+        live &= ~(env.sim.goal_reached | out.truncated)
         if not live.any():
             break
     return hits, reached, policy.overrides

@@ -21,13 +21,13 @@ def test_lone_leader_reaches_office_goal_without_collision():
     done = np.zeros(3, bool)
     clr = np.inf
     for _ in range(900):  # bounded
-        out = sim.step(np.zeros((3, 1, 2)))  # the follower stays put, well behind
+        sim.step(np.zeros((3, 1, 2)))  # the follower stays put, well behind
         live = ~done
         if live.any():
             c = clearance(sim.pose[live, 0, :2], walls, sim.circles[0]).min()
             clr = min(clr, c - sim.config.robot.radius)
         assert np.all(sim.collisions[live, 0] == 0)
-        done |= out.terminated
+        done |= sim.goal_reached  # the leader alone: the follower never arrives
         if done.all():
             break
     assert done.all()
