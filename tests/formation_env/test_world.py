@@ -78,7 +78,7 @@ def test_office_is_about_20_by_14_with_rooms_and_obstacles():
 
 
 def test_obstacles_map_is_seeded_per_episode():
-    env = formation_env.parallel_env(scenario="obstacles")
+    env = formation_env.parallel_env(scenario="obstacles", leader="vc_wc")
     env.reset(seed=1)
     a = env.sim.circles.copy()
     env.reset(seed=1)
