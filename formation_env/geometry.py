@@ -176,7 +176,11 @@ def slot_candidates(
     return np.concatenate(pts), np.array(start, dtype=np.int64)
 
 
-_OFFSETS, _RING_START = slot_candidates()
+_RINGS, _STARTS = slot_candidates()
+# the kernel's table: ring 0 is the nominal slot itself, then the candidate rings
+_OFFSETS = np.concatenate([np.zeros((1, 2)), _RINGS])
+_RING_START = np.concatenate([[0], _STARTS + 1])
+_RING_RADIUS = SLOT_SEARCH_STEP * np.arange(len(_RING_START) - 1)
 
 
 @nb.njit(cache=True, inline="always")
@@ -195,40 +199,108 @@ def _crosses(
     return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
 
 
+@nb.njit(cache=True, inline="always")
+def _to_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Squared distance from point (px, py) to the segment (x1, y1)–(x2, y2)."""
+    ex, ey = x2 - x1, y2 - y1
+    ll = ex * ex + ey * ey
+    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
+    u = min(1.0, max(0.0, u))
+    dx, dy = px - x1 - u * ex, py - y1 - u * ey
+    return dx * dx + dy * dy
+
+
+@nb.njit(cache=True, inline="always")
+def _to_segment(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Distance from point (px, py) to the segment (x1, y1)–(x2, y2)."""
+    return math.sqrt(_to_segment_sq(px, py, x1, y1, x2, y2))
+
+
+@nb.njit(cache=True, inline="always")
+def _to_ray(px: float, py: float, ex: float, ey: float, lx: float, ly: float) -> float:
+    """Distance from (px, py) to the half-line from (ex, ey) pointing away from (lx, ly)."""
+    ux, uy = ex - lx, ey - ly
+    norm = math.hypot(ux, uy)
+    if norm < _EPS:
+        return 0.0
+    ux, uy = ux / norm, uy / norm
+    t = max(0.0, (px - ex) * ux + (py - ey) * uy)
+    return math.hypot(px - ex - t * ux, py - ey - t * uy)
+
+
 @nb.njit(cache=True)
-def _slot_free(
-    x: float,
-    y: float,
+def _best_on_ring(
+    px: float,
+    py: float,
     lx: float,
     ly: float,
+    offsets: NDArray,
+    first: int,
+    stop: int,
     segments: NDArray,
+    boxes: NDArray,
+    walls: NDArray,
+    n_walls: int,
+    cross: NDArray,
+    n_cross: int,
     circles: NDArray,
+    near: NDArray,
+    n_near: int,
     bounds: NDArray,
     clear: float,
     min_leader: float,
-) -> bool:
-    """The feasibility rule of :func:`feasible_slots` for one point (x, y)."""
-    if not (bounds[0] + clear <= x <= bounds[1] - clear):
-        return False
-    if not (bounds[2] + clear <= y <= bounds[3] - clear):
-        return False
-    if (x - lx) ** 2 + (y - ly) ** 2 < min_leader * min_leader:
-        return False
-    for c in range(circles.shape[0]):
-        reach = circles[c, 2] + clear
-        if (x - circles[c, 0]) ** 2 + (y - circles[c, 1]) ** 2 < reach * reach:
-            return False
-    for q in range(segments.shape[0]):
-        x1, y1 = segments[q, 0], segments[q, 1]
-        ex, ey = segments[q, 2] - x1, segments[q, 3] - y1
-        ll = ex * ex + ey * ey
-        u = ((x - x1) * ex + (y - y1) * ey) / ll if ll > _EPS else 0.0
-        u = min(1.0, max(0.0, u))
-        if (x - x1 - u * ex) ** 2 + (y - y1 - u * ey) ** 2 < clear * clear:
-            return False
-        if _crosses(lx, ly, x, y, x1, y1, segments[q, 2], segments[q, 3]):
-            return False
-    return True
+) -> int:
+    """The feasible candidate ``p + offsets[first:stop]`` nearest the leader, or −1.
+
+    The feasibility rule of :func:`feasible_slots`. Only the walls ``walls[:n_walls]``
+    are checked for clearance, ``cross[:n_cross]`` for crossing the segment
+    leader -> candidate, and the circles ``near[:n_near]``: the caller leaves out
+    those that provably cannot matter. ``boxes`` holds each wall's bounding box
+    ``[xmin, xmax, ymin, ymax]``, shape (S, 4). (One call per ring: array arguments
+    cost a reference count per call.)
+    """
+    best, best_d = -1, math.inf
+    for c in range(first, stop):
+        x, y = px + offsets[c, 0], py + offsets[c, 1]
+        free = bounds[0] + clear <= x <= bounds[1] - clear
+        free = free and bounds[2] + clear <= y <= bounds[3] - clear
+        dl = (x - lx) ** 2 + (y - ly) ** 2
+        free = free and dl >= min_leader * min_leader and dl < best_d
+        i = 0
+        while free and i < n_near:
+            q = near[i]
+            reach = circles[q, 2] + clear
+            free = (x - circles[q, 0]) ** 2 + (y - circles[q, 1]) ** 2 >= reach * reach
+            i += 1
+        i = 0
+        while free and i < n_walls:
+            q = walls[i]
+            i += 1
+            if (  # outside the wall's bounding box grown by the clearance: clear of it
+                x < boxes[q, 0] - clear
+                or x > boxes[q, 1] + clear
+                or y < boxes[q, 2] - clear
+                or y > boxes[q, 3] + clear
+            ):
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            free = _to_segment_sq(x, y, x1, y1, x2, y2) >= clear * clear
+        i = 0
+        while free and i < n_cross:
+            q = cross[i]
+            i += 1
+            if (  # bounding boxes apart: the segments cannot meet
+                max(x, lx) < boxes[q, 0]
+                or min(x, lx) > boxes[q, 1]
+                or max(y, ly) < boxes[q, 2]
+                or min(y, ly) > boxes[q, 3]
+            ):
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            free = not _crosses(lx, ly, x, y, x1, y1, x2, y2)
+        if free:  # ties on a ring: the point nearest the leader, then the first
+            best, best_d = c, dl
+    return best
 
 
 def _feasible_kernel(
@@ -241,11 +313,32 @@ def _feasible_kernel(
     min_leader: float,
     offsets: NDArray,
     ring_start: NDArray,
+    ring_radius: NDArray,
     out: NDArray,
     found: NDArray,
 ) -> None:
-    """Write the feasible slot of every (world, follower); see :func:`feasible_slots`."""
+    """Write the feasible slot of every (world, follower); see :func:`feasible_slots`.
+
+    Ring 0 of ``offsets`` is the nominal slot itself. The search skips what cannot
+    change its result: rings too small to clear the nearest wall, circle or the
+    leader (a point at distance ρ from the nominal slot p is at most ρ nearer any
+    shape than p) or to leave the shadow, seen from the leader, of a wall between it
+    and p, walls farther than ρ + clearance from p, walls farther than ρ from the
+    segment leader -> p (the segment leader -> candidate stays within ρ of it), and
+    circles farther than ρ + clearance.
+    """
     B, N = nominal.shape[0], nominal.shape[1]
+    S, K = segments.shape[0], circles.shape[1]
+    all_walls = np.arange(S)
+    all_circles = np.arange(K)
+    boxes = np.empty((S, 4))
+    for q in range(S):
+        boxes[q, 0] = min(segments[q, 0], segments[q, 2])
+        boxes[q, 1] = max(segments[q, 0], segments[q, 2])
+        boxes[q, 2] = min(segments[q, 1], segments[q, 3])
+        boxes[q, 3] = max(segments[q, 1], segments[q, 3])
+    tol = 1e-9
+    reach = ring_radius[-1] + clear
     for flat in nb.prange(B * N):
         b = flat // N
         k = flat % N
@@ -254,17 +347,68 @@ def _feasible_kernel(
         circ = circles[b]
         out[b, k, 0], out[b, k, 1] = px, py
         found[b, k] = True
-        if _slot_free(px, py, lx, ly, segments, circ, bounds, clear, min_leader):
+        nominal_ok = _best_on_ring(
+            px, py, lx, ly, offsets, ring_start[0], ring_start[1], segments, boxes, all_walls,
+            S, all_walls, S, circ, all_circles, K, bounds, clear, min_leader,
+        )  # fmt: skip
+        if nominal_ok >= 0:
             continue
         found[b, k] = False
-        for ring in range(ring_start.shape[0] - 1):  # nearest ring first
-            best, best_d = -1, math.inf
-            for c in range(ring_start[ring], ring_start[ring + 1]):
-                qx, qy = px + offsets[c, 0], py + offsets[c, 1]
-                if _slot_free(qx, qy, lx, ly, segments, circ, bounds, clear, min_leader):
-                    dl = (qx - lx) ** 2 + (qy - ly) ** 2
-                    if dl < best_d:  # ties on a ring: the point nearest the leader
-                        best, best_d = c, dl
+        to_wall, to_line, to_circle = np.empty(S), np.empty(S), np.empty(K)
+        walls, cross, near = np.empty(S, np.int64), np.empty(S, np.int64), np.empty(K, np.int64)
+        rho_min = min_leader - math.hypot(px - lx, py - ly)
+        for q in range(S):
+            if (  # the wall's bounding box beyond the search's reach from p and the leader
+                max(px, lx) < boxes[q, 0] - reach
+                or min(px, lx) > boxes[q, 1] + reach
+                or max(py, ly) < boxes[q, 2] - reach
+                or min(py, ly) > boxes[q, 3] + reach
+            ):
+                to_wall[q] = to_line[q] = math.inf
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            to_wall[q] = _to_segment(px, py, x1, y1, x2, y2)
+            rho_min = max(rho_min, clear - to_wall[q])
+            if _crosses(lx, ly, px, py, x1, y1, x2, y2):
+                to_line[q] = 0.0
+                # p lies in the wall's shadow seen from the leader: a feasible point is
+                # out of it, across the wall with the clearance or past a shadow edge
+                rho_min = max(
+                    rho_min,
+                    min(
+                        to_wall[q] + clear,
+                        min(_to_ray(px, py, x1, y1, lx, ly), _to_ray(px, py, x2, y2, lx, ly)),
+                    ),
+                )
+            else:
+                to_line[q] = min(
+                    min(_to_segment(x1, y1, lx, ly, px, py), _to_segment(x2, y2, lx, ly, px, py)),
+                    min(_to_segment(lx, ly, x1, y1, x2, y2), to_wall[q]),
+                )
+        for c in range(K):
+            to_circle[c] = math.hypot(px - circ[c, 0], py - circ[c, 1]) - circ[c, 2]
+            rho_min = max(rho_min, clear - to_circle[c])
+        for ring in range(1, ring_start.shape[0] - 1):  # nearest ring first
+            rho = ring_radius[ring]
+            if rho + tol < rho_min:
+                continue
+            n_walls = n_cross = n_near = 0
+            for q in range(S):
+                if to_wall[q] < rho + clear + tol:
+                    walls[n_walls] = q
+                    n_walls += 1
+                if to_line[q] <= rho + tol:
+                    cross[n_cross] = q
+                    n_cross += 1
+            for c in range(K):
+                if to_circle[c] < rho + clear + tol:
+                    near[n_near] = c
+                    n_near += 1
+            best = _best_on_ring(
+                px, py, lx, ly, offsets, ring_start[ring], ring_start[ring + 1], segments,
+                boxes, walls, n_walls, cross, n_cross, circ, near, n_near, bounds, clear,
+                min_leader,
+            )  # fmt: skip
             if best >= 0:
                 out[b, k, 0] = px + offsets[best, 0]
                 out[b, k, 1] = py + offsets[best, 1]
@@ -348,6 +492,7 @@ def feasible_slots(
         2.0 * float(radius) + SLOT_MARGIN,
         _OFFSETS,
         _RING_START,
+        _RING_RADIUS,
         out,
         found,
     )
