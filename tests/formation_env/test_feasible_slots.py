@@ -114,52 +114,74 @@ def test_candidates_are_rings_of_step_spacing_up_to_3_m():
 def reference(leader, slot, segments, circles, bounds):
     """The rule written plainly: every candidate of the nearest feasible ring, in numpy."""
 
-    def free(p):
+    def free(p):  # p (M, 2)
+        ok = np.linalg.norm(p - leader, axis=1) >= 2 * R + SLOT_MARGIN
         if bounds is not None:
             x0, x1, y0, y1 = bounds
-            if not (x0 + CLEAR <= p[0] <= x1 - CLEAR and y0 + CLEAR <= p[1] <= y1 - CLEAR):
-                return False
-        if np.linalg.norm(p - leader) < 2 * R + SLOT_MARGIN:
-            return False
-        if any(np.linalg.norm(p - c[:2]) < c[2] + CLEAR for c in circles):
-            return False
-        return not any(segment_distance(p, s) < CLEAR or crosses(leader, p, s) for s in segments)
+            ok &= (x0 + CLEAR <= p[:, 0]) & (p[:, 0] <= x1 - CLEAR)
+            ok &= (y0 + CLEAR <= p[:, 1]) & (p[:, 1] <= y1 - CLEAR)
+        if len(circles):
+            gap = np.linalg.norm(p[:, None] - circles[None, :, :2], axis=-1) - circles[:, 2]
+            ok &= np.all(gap >= CLEAR, axis=1)
+        for seg in segments:
+            ok &= np.array([segment_distance(q, seg) >= CLEAR for q in p])
+            ok &= np.array([not crosses(leader, q, seg) for q in p])
+        return ok
 
-    if free(slot):
+    if free(slot[None])[0]:
         return slot, True
     offsets, start = slot_candidates()
     for k in range(len(start) - 1):
         cand = slot + offsets[start[k] : start[k + 1]]
-        ok = [free(c) for c in cand]
-        if any(ok):
+        ok = free(cand)
+        if ok.any():
             d = np.where(ok, np.linalg.norm(cand - leader, axis=1), np.inf)
             return cand[np.argmin(d)], True
     return slot, False
 
 
 @pytest.mark.parametrize("kernel", [_feasible_serial, _feasible_parallel])
-def test_compiled_rule_matches_the_plain_one_on_random_worlds(kernel, monkeypatch):
+@pytest.mark.parametrize("scenario", ["office", "obstacles"])
+def test_compiled_rule_matches_the_plain_one_on_random_worlds(kernel, scenario, monkeypatch):
     import formation_env.geometry as geometry
 
     monkeypatch.setattr(geometry, "_feasible_serial", kernel)
     monkeypatch.setattr(geometry, "_feasible_parallel", kernel)
-    office = load_map("office")
+    world = load_map(scenario)
     rng = np.random.default_rng(0)
-    B, N = 12, 4
-    leader = np.stack([rng.uniform(1, 19, (B, N)), rng.uniform(4.5, 9.5, (B, N))], -1)
+    B, N = 10, 4
+    x0, x1, y0, y1 = world.bounds
+    leader = np.stack(
+        [rng.uniform(x0 + 1, x1 - 1, (B, N)), rng.uniform(y0 + 1, y1 - 1, (B, N))], -1
+    )
     nominal = leader + rng.normal(0.0, 2.0, (B, N, 2))
-    circles = np.repeat(office.circles[None], B, axis=0)
-    xy, found = feasible_slots(leader, nominal, office.segments, circles, office.bounds, R)
+    circles = np.stack([world.sample_circles(rng) for _ in range(B)])
+    if scenario == "obstacles":  # slots in and near the circles
+        nominal[:, :2] = circles[:, :2, :2] + rng.normal(0.0, 0.3, (B, 2, 2))
+    xy, found = feasible_slots(leader, nominal, world.segments, circles, world.bounds, R)
     moved = 0
     for b in range(B):
         for k in range(N):
             want, ok = reference(
-                leader[b, k], nominal[b, k], office.segments, circles[b], office.bounds
+                leader[b, k], nominal[b, k], world.segments, circles[b], world.bounds
             )
             np.testing.assert_allclose(xy[b, k], want, atol=1e-12)
             assert found[b, k] == ok
             moved += not np.array_equal(want, nominal[b, k])
-    assert moved >= 5  # the draw exercises the search, not only free slots
+    assert moved >= 10  # the draw exercises the search, not only free slots
+
+
+def test_a_wall_clear_of_the_line_to_the_nominal_slot_still_blocks_a_candidate():
+    """The wall does not cut leader -> nominal slot, but cuts leader -> the best point of
+    the ring (2.317, 0.203); the slot goes to the next best point, in the leader's view."""
+    circles = np.array([[[1.892, -0.564, 0.471], [2.97, 0.899, 0.173]]])
+    wall = np.array([[1.899, 1.133, 1.903, 0.086]])
+    nominal = np.array([2.026, -0.434])
+    xy, found = one([0.0, 0.0], nominal, wall, circles)
+    assert found and not crosses(np.zeros(2), xy, wall[0])
+    want, _ = reference(np.zeros(2), nominal, wall, circles[0], None)
+    np.testing.assert_allclose(xy, want, atol=1e-12)
+    np.testing.assert_allclose(xy, [2.4844, 0.0950], atol=1e-4)
 
 
 def test_shape_errors_name_the_argument():
