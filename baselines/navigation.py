@@ -968,8 +968,14 @@ def main(argv: list[str] | None = None) -> int:
     start = time.time()
     csv_rows: list[dict[str, Any]] = []
     sections, files = [], []
-    n_runs = sum(len(f) for f in plan.values()) * len(args.form)
-    with tqdm(total=n_runs, desc="navigation runs", unit="run", disable=args.no_progress) as bar:
+
+    def steps(scenario: str) -> int:  # deadline + settle of one run [steps]
+        cfg = FormationConfig(scenario=scenario)
+        limit = cfg.episode_cycles * cfg.dt if args.max_seconds is None else args.max_seconds
+        return round(limit / cfg.dt) + round(args.settle_seconds / cfg.dt)
+
+    total = sum(len(f) * len(args.form) * steps(m) for m, f in plan.items())
+    with tqdm(total=total, desc="navigation", unit="step", disable=args.no_progress) as bar:
         for scenario, formations in plan.items():
             summaries: list[tuple[str, str, dict[str, Any]]] = []
             traces: list[tuple[str, str, Trace]] = []
@@ -988,6 +994,7 @@ def main(argv: list[str] | None = None) -> int:
                         leader_info=args.leader_info,
                         max_seconds=args.max_seconds,
                         settle_seconds=args.settle_seconds,
+                        progress=bar,
                         gif_every=gif,
                     )
                     name = shape or world.default_formation
@@ -1000,7 +1007,6 @@ def main(argv: list[str] | None = None) -> int:
                         csv_rows.append({"map": scenario, "formation": name, "form": form, **row})
                     summaries.append((name, form, summary))
                     traces.append((name, form, trace))
-                    bar.update(1)
             assert world is not None
             files += plot_map(scenario, world, traces, args.out)
             s0 = summaries[0][2]
