@@ -739,6 +739,7 @@ _BETTER = {  # metric: +1 higher is better, -1 lower is better
     "median_ed_avoid": -1,
     "transitions_per_min": -1,
     "short_visits_per_min": -1,
+    "column_lag": -1,
 }
 
 
@@ -752,6 +753,8 @@ def worse_than(dynamic: dict[str, Any], static: dict[str, Any]) -> list[str]:
         a, b = np.atleast_1d(np.asarray(a, float)), np.atleast_1d(np.asarray(b, float))
         if key == "shares":  # the 0.5 m and 1.0 m shares carry targets
             a, b = a[1:], b[1:]
+        if key == "column_lag":  # on either side of the slot
+            a, b = np.abs(a), np.abs(b)
         if np.any(sign * (a - b) < -1e-9):
             worse.append(key)
     return worse
@@ -765,10 +768,15 @@ def map_table(scenario: str, runs: list[tuple[str, str, dict[str, Any]]]) -> str
         "| metric | target | " + " | ".join(columns) + " |",
         "|---|---|" + "---|" * len(columns),
     ]
-    for i, (metric, target, _, _) in enumerate(per[0]):
+    order: dict[str, str] = {}  # metric -> target, in the order first met
+    for rows in per:
+        for metric, target, _, _ in rows:
+            order.setdefault(metric, target)
+    cells_of = [{m: (v, met) for m, _, v, met in rows} for rows in per]
+    for metric, target in order.items():  # a metric some runs lack (column lag): "–" there
         cells = []
-        for rows in per:
-            _, _, value, met = rows[i]
+        for cells_by in cells_of:
+            value, met = cells_by.get(metric, ("–", None))
             cells.append(value if met is None else f"{value} {'met' if met else '**not met**'}")
         lines.append(f"| {metric} | {target or '–'} | " + " | ".join(cells) + " |")
     forms = {form for _, form, _ in runs}

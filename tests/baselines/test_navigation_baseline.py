@@ -188,6 +188,15 @@ def test_summary_and_table_mark_the_failures():
     assert "| followers ending in O1F1 | 0 | 1/4 **not met** |" in office
     both = nav.map_table("office", [("wedge", "static", summary), ("wedge", "dynamic", summary)])
     assert "| dynamic no worse than static | all of the above | – | met |" in both
+    # a row only one run has (the column's lag) keeps its place, "–" in the others
+    column = {**summary, "column_lag": np.array([0.1, -0.5])}
+    worse = {**column, "stuck": 2, "column_lag": np.array([0.1, 0.6])}
+    table = nav.map_table(
+        "corridor",
+        [("line", "static", summary), ("column", "static", column), ("column", "dynamic", worse)],
+    )
+    assert "| lag per queue position [m] | ≤ 0.3 (column) | – | 0.10 / -0.50 **not met** |" in table
+    assert "| – | – | **not met**: stuck, column_lag |" in table
 
 
 def test_tiny_cli_run_writes_tables_rows_and_figures(tmp_path, capsys):
