@@ -47,8 +47,9 @@ Run ``python -m baselines.navigation`` (``--quick``: 3 seeds, one formation per 
 from __future__ import annotations
 
 import argparse
-import csv
+import dataclasses
 import pathlib
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -57,6 +58,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from baselines import report
 from formation_env.geometry import segment_distance
 
 __all__ = [
@@ -68,6 +70,7 @@ __all__ = [
     "des_state_codes",
     "door_lag",
     "first_arrival",
+    "first_world",
     "main",
     "make_policy",
     "median_abs_in_states",
@@ -172,6 +175,16 @@ class Trace:
     dt: float
     t_max: int
     settle: int
+
+
+def first_world(trace: Trace) -> Trace:
+    """The trace of world 0 alone (B = 1), for the figures."""
+    one = {
+        f.name: getattr(trace, f.name)[:, :1]
+        for f in dataclasses.fields(Trace)
+        if isinstance(getattr(trace, f.name), np.ndarray) and f.name not in ("circles", "slots")
+    }
+    return dataclasses.replace(trace, circles=trace.circles[:1], **one)
 
 
 # ---------------------------------------------------------------------- metrics
@@ -818,11 +831,7 @@ def plot_map(
     scenario: str, world: Any, runs: list[tuple[str, str, Trace]], out: pathlib.Path
 ) -> list[pathlib.Path]:
     """Paths with end positions and feasible slots, slot-error traces, DES states (world 0)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = report.pyplot()
     files = []
     n = len(runs)
     cols = min(n, 2 if scenario != "corridor" else 1)
@@ -954,6 +963,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/navigation"))
     parser.add_argument("--quick", action="store_true", help="3 seeds, one formation per map")
     parser.add_argument("--no-gif", action="store_true", help="skip the GIFs")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     if args.seeds < 1:
@@ -973,9 +983,11 @@ def main(argv: list[str] | None = None) -> int:
     from formation_env.render import save_gif
 
     args.out.mkdir(parents=True, exist_ok=True)
-    start = time.time()
+    t0 = time.perf_counter()
     csv_rows: list[dict[str, Any]] = []
-    sections, files = [], []
+    sections: list[str] = []
+    gifs: list[pathlib.Path] = []
+    drawn: list[tuple[str, Any, list[tuple[str, str, Trace]]]] = []  # world 0 of each run
 
     def steps(scenario: str) -> int:  # deadline + settle of one run [steps]
         cfg = FormationConfig(scenario=scenario)
@@ -986,12 +998,12 @@ def main(argv: list[str] | None = None) -> int:
     with tqdm(total=total, desc="navigation", unit="step", disable=args.no_progress) as bar:
         for scenario, formations in plan.items():
             summaries: list[tuple[str, str, dict[str, Any]]] = []
-            traces: list[tuple[str, str, Trace]] = []
+            firsts: list[tuple[str, str, Trace]] = []
             n_f = None if scenario == "obstacles" else args.n_followers
             world = None
             for shape in formations:
                 for form in args.form:
-                    gif = 5 if (not args.no_gif and not traces) else 0
+                    gif = 5 if (not args.no_gif and not firsts) else 0
                     trace, world, frames = run(
                         scenario,
                         shape,
@@ -1007,36 +1019,44 @@ def main(argv: list[str] | None = None) -> int:
                     )
                     name = shape or world.default_formation
                     if frames:
-                        files.append(save_gif(frames, args.out / f"nav_{scenario}.gif", fps=20))
+                        gifs.append(save_gif(frames, args.out / f"nav_{scenario}.gif", fps=20))
                     radius = FormationConfig(scenario=scenario).robot.radius
                     summary, rows = summarize(trace, world, radius, column=name == "column")
-                    for row in rows:
-                        row["seed"] += args.base_seed
-                        csv_rows.append({"map": scenario, "formation": name, "form": form, **row})
+                    for r in rows:
+                        r["seed"] += args.base_seed
+                        csv_rows.append({"map": scenario, "formation": name, "form": form, **r})
                     summaries.append((name, form, summary))
-                    traces.append((name, form, trace))
+                    firsts.append((name, form, first_world(trace)))
             assert world is not None
-            files += plot_map(scenario, world, traces, args.out)
-            s0 = summaries[0][2]
+            drawn.append((scenario, world, firsts))
+            tr = firsts[0][2]
             head = (
-                f"## {scenario} ({s0['followers']} followers, {args.seeds} seeds from "
-                f"{args.base_seed}, leader info {args.leader_info}, deadline "
-                f"{traces[0][2].t_max * traces[0][2].dt:.0f} s, settle {args.settle_seconds:.0f} s)"
+                f"## {scenario} ({summaries[0][2]['followers']} followers, {args.seeds} seeds "
+                f"from {args.base_seed}, leader info {args.leader_info}, deadline "
+                f"{tr.t_max * tr.dt:.0f} s, settle {args.settle_seconds:.0f} s)"
             )
             sections.append(head + "\n\n" + map_table(scenario, summaries))
-    with open(args.out / "navigation.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(csv_rows[0]))
-        writer.writeheader()
-        writer.writerows(csv_rows)
-    text = (
-        "# Chapter 5 navigation: the team, not the leader\n\n"
-        + "\n\n".join(sections)
-        + f"\n\nRuntime {time.time() - start:.0f} s. Figures: "
-        + ", ".join(str(f) for f in files)
-        + "\n"
+
+    def files(out: pathlib.Path) -> list[pathlib.Path]:
+        keys = list(csv_rows[0])
+        table = report.write_csv(
+            out / "navigation.csv", keys, ([r[k] for k in keys] for r in csv_rows)
+        )
+        return [table, *gifs]
+
+    def plots(out: pathlib.Path) -> list[pathlib.Path]:
+        return [f for scenario, world, runs in drawn for f in plot_map(scenario, world, runs, out)]
+
+    command = " ".join(
+        ["python -m baselines.navigation", *(sys.argv[1:] if argv is None else argv)]
     )
-    (args.out / "navigation.md").write_text(text)
-    print(text)
+    header = (
+        "# Chapter 5 navigation: the team, not the leader\n\n"
+        f"`{command}`: measured values beside the targets; the figures show seed 0.\n"
+    )
+    report.publish(
+        args, "navigation.md", header, "\n\n".join(sections) + "\n", t0=t0, files=files, plots=plots
+    )
     return 0
 
 
