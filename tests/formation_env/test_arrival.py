@@ -140,7 +140,10 @@ def test_the_retired_v0_name_fails_saying_what_changed():
             pettingzoo.make("parallel", "formation_env/formation-v0")
     import gymnasium
 
-    with pytest.raises(gymnasium.error.DeprecatedEnv, match="Follower-v1"):
+    with (
+        pytest.warns(DeprecationWarning, match="out of date"),
+        pytest.raises(gymnasium.error.DeprecatedEnv, match="Follower-v1"),
+    ):
         gymnasium.make("formation_env/Follower-v0")
 
 
