@@ -9,21 +9,45 @@ For leader l and follower s::
 
 so the follower's desired position is ``p_l + d^d (cos(θ_l + β^d), sin(θ_l + β^d))``.
 All functions broadcast over leading axes; angles are wrapped to (-π, π].
+
+:func:`feasible_slots` moves a desired position that lies in a wall, an obstacle or
+another room to the nearest free point on the leader's side. The thesis keeps the
+slots rigid (it lists shape deformation as future work); this is the env's own rule,
+used for its episode end and infos.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_env.kinematics import wrap_angle
 
 __all__ = [
+    "SLOT_MARGIN",
+    "SLOT_SEARCH_RADIUS",
+    "SLOT_SEARCH_STEP",
+    "feasible_slots",
     "formation_errors",
     "formation_geometry",
     "pair_kinematics",
+    "segment_distance",
+    "slot_candidates",
     "slot_position",
 ]
+
+#: Free space kept around a feasible slot beyond the robot radius [m].
+SLOT_MARGIN = 0.1
+#: Spacing of the candidate rings around a nominal slot, and of the points on a ring [m].
+SLOT_SEARCH_STEP = 0.1
+#: Radius of the outermost candidate ring [m].
+SLOT_SEARCH_RADIUS = 3.0
+#: Batches of at least this many slots use the thread-parallel compilation.
+_PARALLEL_MIN_SLOTS = 256
+_EPS = 1e-12
 
 
 def formation_geometry(
@@ -87,6 +111,23 @@ def slot_position(leader_pose: ArrayLike, slot: ArrayLike) -> NDArray:
     )
 
 
+def segment_distance(points: ArrayLike, segments: ArrayLike) -> NDArray:
+    """Distance from points to segments.
+
+    Args:
+        points: Points, shape (..., 2) [m].
+        segments: Segments ``[x1, y1, x2, y2]``, shape (S, 4) [m].
+
+    Returns:
+        Distances, shape (..., S) [m].
+    """
+    p = np.asarray(points, dtype=float)[..., None, :]
+    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
+    u = np.clip(np.sum((p - a) * e, -1) / np.maximum(np.sum(e * e, -1), _EPS), 0.0, 1.0)
+    return np.linalg.norm(p - (a + u[..., None] * e), axis=-1)
+
+
 def pair_kinematics(
     d: ArrayLike,
     beta: ArrayLike,
@@ -110,3 +151,349 @@ def pair_kinematics(
     beta_dot = (-v_s * np.sin(gamma) + v_l * np.sin(beta)) / d - w_l  # Eq. (3.15)
     theta_dot = w_l - w_s + 0.0 * d  # Eq. (3.15)
     return np.stack(np.broadcast_arrays(d_dot, beta_dot, theta_dot), axis=-1)
+
+
+def slot_candidates(
+    step: float = SLOT_SEARCH_STEP, radius: float = SLOT_SEARCH_RADIUS
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The fixed candidate offsets searched around an infeasible slot.
+
+    Ring k (k = 1 … round(radius / step)) has radius ``k · step`` and
+    ``max(8, ceil(2π k))`` points at angles ``2π j / n_k`` (world frame, j = 0 … n_k − 1),
+    so neighbouring points on a ring are at most ``step`` apart.
+
+    Returns:
+        ``(offsets, ring_start)``: offsets, shape (M, 2) [m], ring by ring outward;
+        ring k's points are ``offsets[ring_start[k-1]:ring_start[k]]``, shape (K + 1,).
+    """
+    rings = round(radius / step)
+    pts, start = [], [0]
+    for k in range(1, rings + 1):  # constant table, built once
+        n = max(8, math.ceil(2.0 * math.pi * k))
+        ang = 2.0 * np.pi * np.arange(n) / n
+        pts.append(k * step * np.stack([np.cos(ang), np.sin(ang)], axis=-1))
+        start.append(start[-1] + n)
+    return np.concatenate(pts), np.array(start, dtype=np.int64)
+
+
+_RINGS, _STARTS = slot_candidates()
+# the kernel's table: ring 0 is the nominal slot itself, then the candidate rings
+_OFFSETS = np.concatenate([np.zeros((1, 2)), _RINGS])
+_RING_START = np.concatenate([[0], _STARTS + 1])
+_RING_RADIUS = SLOT_SEARCH_STEP * np.arange(len(_RING_START) - 1)
+
+
+@nb.njit(cache=True, inline="always")
+def _crosses(
+    ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float, dy: float
+) -> bool:
+    """True when segment AB meets segment CD (touching counts)."""
+    rx, ry = bx - ax, by - ay
+    sx, sy = dx - cx, dy - cy
+    den = rx * sy - ry * sx
+    if abs(den) < _EPS:
+        return False
+    qx, qy = cx - ax, cy - ay
+    t = (qx * sy - qy * sx) / den
+    u = (qx * ry - qy * rx) / den
+    return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
+
+
+@nb.njit(cache=True, inline="always")
+def _to_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Squared distance from point (px, py) to the segment (x1, y1)–(x2, y2)."""
+    ex, ey = x2 - x1, y2 - y1
+    ll = ex * ex + ey * ey
+    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
+    u = min(1.0, max(0.0, u))
+    dx, dy = px - x1 - u * ex, py - y1 - u * ey
+    return dx * dx + dy * dy
+
+
+@nb.njit(cache=True, inline="always")
+def _to_segment(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Distance from point (px, py) to the segment (x1, y1)–(x2, y2)."""
+    return math.sqrt(_to_segment_sq(px, py, x1, y1, x2, y2))
+
+
+@nb.njit(cache=True, inline="always")
+def _to_ray(px: float, py: float, ex: float, ey: float, lx: float, ly: float) -> float:
+    """Distance from (px, py) to the half-line from (ex, ey) pointing away from (lx, ly)."""
+    ux, uy = ex - lx, ey - ly
+    norm = math.hypot(ux, uy)
+    if norm < _EPS:
+        return 0.0
+    ux, uy = ux / norm, uy / norm
+    t = max(0.0, (px - ex) * ux + (py - ey) * uy)
+    return math.hypot(px - ex - t * ux, py - ey - t * uy)
+
+
+@nb.njit(cache=True)
+def _best_on_ring(
+    px: float,
+    py: float,
+    lx: float,
+    ly: float,
+    offsets: NDArray,
+    first: int,
+    stop: int,
+    segments: NDArray,
+    boxes: NDArray,
+    walls: NDArray,
+    n_walls: int,
+    cross: NDArray,
+    n_cross: int,
+    circles: NDArray,
+    near: NDArray,
+    n_near: int,
+    bounds: NDArray,
+    clear: float,
+    min_leader: float,
+) -> int:
+    """The feasible candidate ``p + offsets[first:stop]`` nearest the leader, or −1.
+
+    The feasibility rule of :func:`feasible_slots`. Only the walls ``walls[:n_walls]``
+    are checked for clearance, ``cross[:n_cross]`` for crossing the segment
+    leader -> candidate, and the circles ``near[:n_near]``: the caller leaves out
+    those that provably cannot matter. ``boxes`` holds each wall's bounding box
+    ``[xmin, xmax, ymin, ymax]``, shape (S, 4). (One call per ring: array arguments
+    cost a reference count per call.)
+    """
+    best, best_d = -1, math.inf
+    for c in range(first, stop):
+        x, y = px + offsets[c, 0], py + offsets[c, 1]
+        free = bounds[0] + clear <= x <= bounds[1] - clear
+        free = free and bounds[2] + clear <= y <= bounds[3] - clear
+        dl = (x - lx) ** 2 + (y - ly) ** 2
+        free = free and dl >= min_leader * min_leader and dl < best_d
+        i = 0
+        while free and i < n_near:
+            q = near[i]
+            reach = circles[q, 2] + clear
+            free = (x - circles[q, 0]) ** 2 + (y - circles[q, 1]) ** 2 >= reach * reach
+            i += 1
+        i = 0
+        while free and i < n_walls:
+            q = walls[i]
+            i += 1
+            if (  # outside the wall's bounding box grown by the clearance: clear of it
+                x < boxes[q, 0] - clear
+                or x > boxes[q, 1] + clear
+                or y < boxes[q, 2] - clear
+                or y > boxes[q, 3] + clear
+            ):
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            free = _to_segment_sq(x, y, x1, y1, x2, y2) >= clear * clear
+        i = 0
+        while free and i < n_cross:
+            q = cross[i]
+            i += 1
+            if (  # bounding boxes apart: the segments cannot meet
+                max(x, lx) < boxes[q, 0]
+                or min(x, lx) > boxes[q, 1]
+                or max(y, ly) < boxes[q, 2]
+                or min(y, ly) > boxes[q, 3]
+            ):
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            free = not _crosses(lx, ly, x, y, x1, y1, x2, y2)
+        if free:  # ties on a ring: the point nearest the leader, then the first
+            best, best_d = c, dl
+    return best
+
+
+def _feasible_kernel(
+    leader: NDArray,
+    nominal: NDArray,
+    segments: NDArray,
+    circles: NDArray,
+    bounds: NDArray,
+    clear: float,
+    min_leader: float,
+    offsets: NDArray,
+    ring_start: NDArray,
+    ring_radius: NDArray,
+    out: NDArray,
+    found: NDArray,
+) -> None:
+    """Write the feasible slot of every (world, follower); see :func:`feasible_slots`.
+
+    Ring 0 of ``offsets`` is the nominal slot itself. The search skips what cannot
+    change its result: rings too small to clear the nearest wall, circle or the
+    leader (a point at distance ρ from the nominal slot p is at most ρ nearer any
+    shape than p) or to leave the shadow, seen from the leader, of a wall between it
+    and p, walls farther than ρ + clearance from p, walls farther than ρ from the
+    segment leader -> p (the segment leader -> candidate stays within ρ of it), and
+    circles farther than ρ + clearance.
+    """
+    B, N = nominal.shape[0], nominal.shape[1]
+    S, K = segments.shape[0], circles.shape[1]
+    all_walls = np.arange(S)
+    all_circles = np.arange(K)
+    boxes = np.empty((S, 4))
+    for q in range(S):
+        boxes[q, 0] = min(segments[q, 0], segments[q, 2])
+        boxes[q, 1] = max(segments[q, 0], segments[q, 2])
+        boxes[q, 2] = min(segments[q, 1], segments[q, 3])
+        boxes[q, 3] = max(segments[q, 1], segments[q, 3])
+    tol = 1e-9
+    reach = ring_radius[-1] + clear
+    for flat in nb.prange(B * N):
+        b = flat // N
+        k = flat % N
+        px, py = nominal[b, k, 0], nominal[b, k, 1]
+        lx, ly = leader[b, k, 0], leader[b, k, 1]
+        circ = circles[b]
+        out[b, k, 0], out[b, k, 1] = px, py
+        found[b, k] = True
+        nominal_ok = _best_on_ring(
+            px, py, lx, ly, offsets, ring_start[0], ring_start[1], segments, boxes, all_walls,
+            S, all_walls, S, circ, all_circles, K, bounds, clear, min_leader,
+        )  # fmt: skip
+        if nominal_ok >= 0:
+            continue
+        found[b, k] = False
+        to_wall, to_line, to_circle = np.empty(S), np.empty(S), np.empty(K)
+        walls, cross, near = np.empty(S, np.int64), np.empty(S, np.int64), np.empty(K, np.int64)
+        rho_min = min_leader - math.hypot(px - lx, py - ly)
+        for q in range(S):
+            if (  # the wall's bounding box beyond the search's reach from p and the leader
+                max(px, lx) < boxes[q, 0] - reach
+                or min(px, lx) > boxes[q, 1] + reach
+                or max(py, ly) < boxes[q, 2] - reach
+                or min(py, ly) > boxes[q, 3] + reach
+            ):
+                to_wall[q] = to_line[q] = math.inf
+                continue
+            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+            to_wall[q] = _to_segment(px, py, x1, y1, x2, y2)
+            rho_min = max(rho_min, clear - to_wall[q])
+            if _crosses(lx, ly, px, py, x1, y1, x2, y2):
+                to_line[q] = 0.0
+                # p lies in the wall's shadow seen from the leader: a feasible point is
+                # out of it, across the wall with the clearance or past a shadow edge
+                rho_min = max(
+                    rho_min,
+                    min(
+                        to_wall[q] + clear,
+                        min(_to_ray(px, py, x1, y1, lx, ly), _to_ray(px, py, x2, y2, lx, ly)),
+                    ),
+                )
+            else:
+                to_line[q] = min(
+                    min(_to_segment(x1, y1, lx, ly, px, py), _to_segment(x2, y2, lx, ly, px, py)),
+                    min(_to_segment(lx, ly, x1, y1, x2, y2), to_wall[q]),
+                )
+        for c in range(K):
+            to_circle[c] = math.hypot(px - circ[c, 0], py - circ[c, 1]) - circ[c, 2]
+            rho_min = max(rho_min, clear - to_circle[c])
+        for ring in range(1, ring_start.shape[0] - 1):  # nearest ring first
+            rho = ring_radius[ring]
+            if rho + tol < rho_min:
+                continue
+            n_walls = n_cross = n_near = 0
+            for q in range(S):
+                if to_wall[q] < rho + clear + tol:
+                    walls[n_walls] = q
+                    n_walls += 1
+                if to_line[q] <= rho + tol:
+                    cross[n_cross] = q
+                    n_cross += 1
+            for c in range(K):
+                if to_circle[c] < rho + clear + tol:
+                    near[n_near] = c
+                    n_near += 1
+            best = _best_on_ring(
+                px, py, lx, ly, offsets, ring_start[ring], ring_start[ring + 1], segments,
+                boxes, walls, n_walls, cross, n_cross, circ, near, n_near, bounds, clear,
+                min_leader,
+            )  # fmt: skip
+            if best >= 0:
+                out[b, k, 0] = px + offsets[best, 0]
+                out[b, k, 1] = py + offsets[best, 1]
+                found[b, k] = True
+                break
+
+
+_feasible_serial = nb.njit(cache=True)(_feasible_kernel)
+_feasible_parallel = nb.njit(cache=True, parallel=True)(_feasible_kernel)
+
+
+def feasible_slots(
+    leader_xy: ArrayLike,
+    nominal: ArrayLike,
+    segments: ArrayLike,
+    circles: ArrayLike,
+    bounds: tuple[float, float, float, float] | None,
+    radius: float,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The feasible slot of every follower of every world.
+
+    With ``c = radius + SLOT_MARGIN``, a point p is *feasible* for a follower whose
+    leader stands at p_l when
+
+    1. the disc of radius c at p is free: ``‖p − centre‖ ≥ r_circle + c`` for every
+       circle and the distance from p to every wall segment is ≥ c;
+    2. p lies inside the map's bounds by c (unbounded maps: no bound);
+    3. ``‖p − p_l‖ ≥ 2 radius + SLOT_MARGIN`` (the follower's body clears the leader's);
+    4. the segment p_l → p meets no wall (the slot is in the leader's room).
+
+    A feasible nominal slot is returned unchanged. Otherwise the rings of
+    :func:`slot_candidates` around it (0.1 m apart, up to 3 m) are searched from the
+    innermost outward; the first ring holding a feasible point gives the slot, and
+    among that ring's feasible points the one nearest the leader (then the lowest
+    index). When no candidate is feasible the nominal slot is returned and flagged.
+    The rule is deterministic and depends only on the current geometry (no memory).
+    The slots of different followers are moved independently (two may coincide).
+
+    Args:
+        leader_xy: Position of each follower's leader, shape (B, N, 2) [m].
+        nominal: Nominal slot positions (:func:`slot_position`), shape (B, N, 2) [m].
+        segments: Wall segments ``[x1, y1, x2, y2]`` shared by all worlds, shape (S, 4).
+        circles: Circles ``[x, y, r]`` of each world, shape (B, K, 3) [m].
+        bounds: ``(xmin, xmax, ymin, ymax)`` [m], or None when unbounded.
+        radius: Robot collision radius [m].
+
+    Returns:
+        ``(slots, found)``: feasible slot positions, shape (B, N, 2) [m], and
+        ``found`` (B, N): False where no candidate was feasible (the nominal slot).
+
+    Raises:
+        ValueError: shapes that do not match, or a radius that is not > 0.
+    """
+    lead = np.ascontiguousarray(leader_xy, dtype=np.float64)
+    nom = np.ascontiguousarray(nominal, dtype=np.float64)
+    seg = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
+    circ = np.ascontiguousarray(circles, dtype=np.float64)
+    if nom.ndim != 3 or nom.shape[-1] != 2:
+        raise ValueError(f"nominal must have shape (B, N, 2), got {nom.shape}")
+    if lead.shape != nom.shape:
+        raise ValueError(f"leader_xy must have the shape of nominal {nom.shape}, got {lead.shape}")
+    if circ.ndim != 3 or circ.shape[0] != nom.shape[0] or circ.shape[-1] != 3:
+        raise ValueError(f"circles must have shape ({nom.shape[0]}, K, 3), got {circ.shape}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be finite and > 0 [m], got {radius!r}")
+    box = np.array([-np.inf, np.inf, -np.inf, np.inf] if bounds is None else bounds, float)
+    out = np.empty_like(nom)
+    found = np.empty(nom.shape[:2], dtype=np.bool_)
+    kernel = (
+        _feasible_parallel
+        if nom.shape[0] * nom.shape[1] >= _PARALLEL_MIN_SLOTS
+        else (_feasible_serial)
+    )
+    kernel(
+        lead,
+        nom,
+        seg,
+        circ,
+        box,
+        float(radius) + SLOT_MARGIN,
+        2.0 * float(radius) + SLOT_MARGIN,
+        _OFFSETS,
+        _RING_START,
+        _RING_RADIUS,
+        out,
+        found,
+    )
+    return out, found

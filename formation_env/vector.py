@@ -31,12 +31,15 @@ class FormationVectorEnv:
     (``infos["done"]`` marks those worlds).
 
     ``infos`` is a dict of arrays with leading shape (B, A): ``pose``, ``velocity``,
-    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``;
+    ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``,
+    ``slot_position`` (B, A, 2), ``slot_error``, ``slot_feasible``;
     ``robot_collisions`` (B, R), every robot's, the scripted leader's included; and (B,):
-    ``goal_reached``, ``done``, ``step``. They describe the step's end state, before a
-    finished world is reset. With ``expert=NAME``, ``infos["expert_action"]`` (B, A, 2)
-    holds the expert's action on the returned ``obs`` (zeros for agents it does not
-    drive, ``leader_0``); the expert is reset with every world that resets.
+    ``goal_reached``, ``team_arrived``, ``done``, ``step``. They describe the step's end
+    state, before a finished world is reset. Episode ends and infos are those of
+    :class:`~formation_env.env.FormationEnv`. With ``expert=NAME``,
+    ``infos["expert_action"]`` (B, A, 2) holds the expert's action on the returned
+    ``obs`` (zeros for agents it does not drive, ``leader_0``); the expert is reset with
+    every world that resets.
 
     Args:
         num_envs: B.
@@ -44,7 +47,7 @@ class FormationVectorEnv:
     """
 
     metadata: dict[str, Any] = {
-        "name": "formation_v0",
+        "name": "formation_v1",
         "render_modes": ["rgb_array"],
         "render_fps": 10,
     }
@@ -134,6 +137,7 @@ class FormationVectorEnv:
         infos: dict[str, Any] = self.sim.truth()
         infos["robot_collisions"] = self.sim.collisions.copy()  # (B, R), leader first
         infos["goal_reached"] = self.sim.goal_reached.copy()
+        infos["team_arrived"] = self.sim.team_arrived.copy()
         infos["done"] = done
         infos["step"] = self.sim.step_count.copy()
         return infos
