@@ -1,7 +1,10 @@
 """Configuration of the formation environment: frozen, keyword-only, validated dataclasses.
 
 Every tunable lives here. Invalid values raise ``ValueError`` at construction, naming
-the field, what is allowed and what was given. Build a config with
+the field, what is allowed and what was given. Every number is finite and at most
+:data:`MAX_VALUE` (so float32 observations and squared errors cannot overflow; a
+reward is always finite), every count at most :data:`MAX_COUNT`; ``-0.0`` reads as
+``0.0``; a flag is a ``bool`` (or ``numpy.bool_``), not any truthy value. Build a config with
 ``FormationConfig(**fields)`` or let :func:`formation_env.parallel_env` do it from
 keyword overrides (``dataclasses.replace``, so a misspelt keyword fails loudly).
 """
@@ -18,11 +21,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env.formations import SHAPES, formation_slots
+from formation_env.kernels import MAX_SUBSTEPS, SUBSTEP_FRACTION
+from formation_env.kinematics import wrap_angle
 from formation_env.profiles import leader_names
 from formation_env.registry import expert_names, unknown_expert_message
 from formation_env.world import MAPS, WorldMap, load_map
 
 __all__ = [
+    "MAX_COUNT",
+    "MAX_VALUE",
     "CommConfig",
     "FormationConfig",
     "MotionNoise",
@@ -33,20 +40,59 @@ __all__ = [
 ]
 
 LEADER_INFO = ("measured", "communicated")
+#: Largest number a config takes (lengths [m], speeds, stds, weights, dt [s]).
+MAX_VALUE = 1e5
+#: Largest count a config takes (steps, tries).
+MAX_COUNT = 2**62
+#: Largest communication delay [steps]; the channel keeps this many past states per world.
+MAX_DELAY = 1000
+#: Largest number of rays per sonar cone.
+MAX_RAYS_PER_CONE = 1000
+#: Slip draws beyond this many standard deviations are not sub-stepped for (see
+#: :func:`formation_env.kernels.move`, whose swept test still stops them at walls).
+SLIP_SIGMAS = 4.0
+
+
+def _finite(value: object) -> bool:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond float range
+        return False
 
 
 def _positive(obj: object, *names: str, allow_zero: bool = False) -> None:
     for name in names:
         value = getattr(obj, name)
-        ok = (
-            isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        )
-        ok = ok and (value >= 0 if allow_zero else value > 0)
+        ok = _finite(value) and (value >= 0 if allow_zero else value > 0)
         if not ok:
             rel = ">= 0" if allow_zero else "> 0"
             raise ValueError(
                 f"{type(obj).__name__}.{name} must be a finite number {rel}, got {value!r}"
             )
+        if value > MAX_VALUE:
+            raise ValueError(f"{type(obj).__name__}.{name} must be <= {MAX_VALUE:g}, got {value!r}")
+        if value == 0 and isinstance(value, float):
+            object.__setattr__(obj, name, 0.0)  # -0.0 -> 0.0 (numpy rejects a scale of -0.0)
+
+
+def _count(obj: object, name: str, minimum: int, maximum: int = MAX_COUNT) -> None:
+    value = getattr(obj, name)
+    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+        raise ValueError(f"{type(obj).__name__}.{name} must be an int >= {minimum}, got {value!r}")
+    if value > maximum:
+        raise ValueError(f"{type(obj).__name__}.{name} must be <= {maximum}, got {value!r}")
+
+
+def _flag(obj: object, name: str, *also: type) -> None:
+    """A bool field (``numpy.bool_`` becomes ``bool``); ``also``: other accepted types."""
+    value = getattr(obj, name)
+    if isinstance(value, np.bool_):
+        object.__setattr__(obj, name, bool(value))
+    elif not isinstance(value, (bool, *also)):
+        alt = "".join(f" or a {cls.__name__}" for cls in also)
+        raise ValueError(f"{type(obj).__name__}.{name} must be a bool{alt}, got {value!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,7 +115,7 @@ class RobotConfig:
 class SonarConfig:
     """The 16-sonar ring (SPEC §2): cones sampled by rays, nearest hit wins."""
 
-    cone_width: float = math.radians(15.0)  # full width [rad]
+    cone_width: float = math.radians(15.0)  # full width [rad], at most 2π
     rays_per_cone: int = 3
     min_range: float = 0.15  # [m]
     max_range: float = 7.0  # [m], also "no echo"
@@ -77,10 +123,11 @@ class SonarConfig:
     def __post_init__(self) -> None:
         _positive(self, "min_range", "max_range")
         _positive(self, "cone_width", allow_zero=True)
-        if not isinstance(self.rays_per_cone, int) or self.rays_per_cone < 1:
+        if self.cone_width > 2 * math.pi:
             raise ValueError(
-                f"SonarConfig.rays_per_cone must be an int >= 1, got {self.rays_per_cone!r}"
+                f"SonarConfig.cone_width must be <= 2π (a full turn) [rad], got {self.cone_width!r}"
             )
+        _count(self, "rays_per_cone", 1, MAX_RAYS_PER_CONE)
         if self.max_range <= self.min_range:
             raise ValueError(
                 f"SonarConfig.max_range must be > min_range [m], got {self.max_range!r}"
@@ -134,7 +181,9 @@ class CommConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.delay, int) or isinstance(self.delay, bool) or self.delay < 0:
             raise ValueError(f"CommConfig.delay must be an int >= 0 [steps], got {self.delay!r}")
-        if not (isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0):
+        if self.delay > MAX_DELAY:
+            raise ValueError(f"CommConfig.delay must be <= {MAX_DELAY} [steps], got {self.delay!r}")
+        if not (_finite(self.dropout) and 0.0 <= self.dropout < 1.0):
             raise ValueError(f"CommConfig.dropout must be in [0, 1), got {self.dropout!r}")
         _positive(self, "pos_std", "theta_std", "v_std", "w_std", "acc_std", allow_zero=True)
 
@@ -149,7 +198,8 @@ class RewardConfig:
     with e in [m, rad] and a the normalized action. A learning leader gets
     ``w_progress`` × (metres gained toward the goal this step) minus the same collision
     and rate terms, and ``goal_bonus`` once per episode, on the first step it is
-    within ``goal_radius`` of the goal.
+    within ``goal_radius`` of the goal. Every weight is at most :data:`MAX_VALUE`, and
+    so is every other number of a config: a reward is always finite, never −inf or NaN.
     """
 
     w_d: float = 1.0
@@ -190,7 +240,11 @@ class FormationConfig:
             ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
             broadcast leader state, see :class:`CommConfig`).
-        dt: Control period [s].
+        dt: Control period [s]. A robot may move at most
+            ``MAX_SUBSTEPS × SUBSTEP_FRACTION × robot.radius`` (9.6 m for the P3AT) in one
+            period at ``robot.v_max`` plus 4 ``motion_noise.v_std``: the simulator
+            sub-steps longer moves so that nothing passes through walls
+            (:func:`formation_env.kernels.move`).
         max_cycles: Steps per episode before truncation; None: the map's
             ``default_max_cycles`` (1500 on ``office`` and ``obstacles``, 150 s at the
             default dt; 1000 elsewhere). :attr:`episode_cycles` is the value in force.
@@ -262,21 +316,11 @@ class FormationConfig:
             )
         _positive(self, "dt", "spacing", "goal_radius")
         _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
-        for name in ("max_cycles", "spawn_max_tries"):
-            value = getattr(self, name)
-            if name == "max_cycles" and value is None:
-                continue
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"FormationConfig.{name} must be an int >= 1, got {value!r}")
-        if not isinstance(self.terminate_on_arrival, bool):
-            raise ValueError(
-                "FormationConfig.terminate_on_arrival must be a bool, "
-                f"got {self.terminate_on_arrival!r}"
-            )
-        if not isinstance(self.warmup_steps, int) or self.warmup_steps < 0:
-            raise ValueError(
-                f"FormationConfig.warmup_steps must be an int >= 0, got {self.warmup_steps!r}"
-            )
+        if self.max_cycles is not None:
+            _count(self, "max_cycles", 1)
+        _count(self, "spawn_max_tries", 1)
+        _flag(self, "terminate_on_arrival")
+        _count(self, "warmup_steps", 0)
         if self.n_followers is not None and (
             not isinstance(self.n_followers, int)
             or isinstance(self.n_followers, bool)
@@ -290,11 +334,8 @@ class FormationConfig:
             ("sensor_noise", SensorNoise),
         )
         for name, cls in noise:
-            if not isinstance(getattr(self, name), (bool, cls)):
-                raise ValueError(
-                    f"FormationConfig.{name} must be a bool or a {cls.__name__}, "
-                    f"got {getattr(self, name)!r}"
-                )
+            _flag(self, name, cls)
+        _flag(self, "terminate_on_collision")
         subs: tuple[tuple[str, type], ...] = (
             ("robot", RobotConfig),
             ("sonar", SonarConfig),
@@ -318,6 +359,7 @@ class FormationConfig:
         slots = self.slots  # validates formation and n_followers
         self._check_slots(slots)
         self._check_leader_ids(len(slots))
+        self._check_step_length()
 
     # ------------------------------------------------------------------ derived
     @cached_property
@@ -342,7 +384,7 @@ class FormationConfig:
 
     @cached_property
     def slots(self) -> NDArray[np.float64]:
-        """Desired slots ``(d^d, β^d, θ^d)`` of every follower, shape (N, 3)."""
+        """Desired slots ``(d^d, β^d, θ^d)`` of every follower, shape (N, 3), angles in [-π, π]."""
         formation = self.formation if self.formation is not None else self.world.default_formation
         if isinstance(formation, str):
             if formation not in SHAPES:
@@ -368,6 +410,9 @@ class FormationConfig:
             )
         if arr.shape[1] == 2:
             arr = np.concatenate([arr, np.zeros((len(arr), 1))], axis=1)
+        ang = arr[:, 1:]
+        outside = (ang > np.pi) | (ang < -np.pi)  # angles in [-π, π] are kept bit for bit
+        arr[:, 1:] = np.where(outside, wrap_angle(ang), ang)
         return arr
 
     @property
@@ -421,6 +466,11 @@ class FormationConfig:
                 "FormationConfig.formation slots need finite values and d > 0 [m], "
                 f"got {slots.tolist()}"
             )
+        if np.any(slots[:, 0] > MAX_VALUE):
+            raise ValueError(
+                f"FormationConfig.formation slots need d <= {MAX_VALUE:g} [m], "
+                f"got {slots[:, 0].tolist()}"
+            )
         if self.leader_ids is not None:
             return  # slots of a hierarchy are relative to different leaders
         xy = np.stack([slots[:, 0] * np.cos(slots[:, 1]), slots[:, 0] * np.sin(slots[:, 1])], -1)
@@ -433,6 +483,20 @@ class FormationConfig:
             raise ValueError(
                 f"FormationConfig.formation has overlapping slots: robots {i} and {j} would be "
                 f"{gap[i, j]:.3f} m apart, at least {min_gap:.2f} m (2 x robot radius) is needed"
+            )
+
+    def _check_step_length(self) -> None:
+        """A period's move must fit the simulator's sub-steps (continuous collision)."""
+        rob, slip = self.robot, self.motion.v_std
+        travel = (rob.v_max + SLIP_SIGMAS * slip) * self.dt
+        most = MAX_SUBSTEPS * SUBSTEP_FRACTION * rob.radius
+        if travel > most:
+            raise ValueError(
+                f"FormationConfig.dt: a robot can move (robot.v_max + {SLIP_SIGMAS:g} "
+                f"motion_noise.v_std) x dt = {travel:.4g} m in one step, more than the "
+                f"simulator resolves without tunnelling ({MAX_SUBSTEPS} sub-steps of "
+                f"robot.radius/{1 / SUBSTEP_FRACTION:g} = {most:.4g} m); lower dt, "
+                f"robot.v_max or motion_noise.v_std, or raise robot.radius"
             )
 
     def _check_leader_ids(self, n: int) -> None:

@@ -5,6 +5,7 @@ See :class:`FormationEnv` for the user manual.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Mapping
 from typing import Any
@@ -16,9 +17,9 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig
-from formation_env.sim import Simulator
+from formation_env.sim import Simulator, check_seed
 
-__all__ = ["FormationEnv", "make_config", "validate_actions"]
+__all__ = ["FormationEnv", "as_action", "make_config", "validate_actions"]
 
 _TRAIL = 400  # trail points kept per robot for rendering
 
@@ -41,17 +42,49 @@ def make_config(config: FormationConfig | None, overrides: Mapping[str, Any]) ->
     return dataclasses.replace(base, **overrides) if overrides else base
 
 
-def validate_actions(actions: NDArray, names: list[str]) -> NDArray:
-    """Check and clip a batch of normalized actions, shape (..., A, 2).
+_ACTION_FORM = "2 real numbers (v / v_max, omega / omega_max)"
+
+
+def as_action(act: Any, agent: str, world: int | None = None) -> NDArray[np.float64]:
+    """One agent's action as a float64 array of shape (2,).
+
+    Raises:
+        TypeError: not numbers (``None``, a str, dict or set, complex values, objects).
+        ValueError: a shape other than (2,), or a masked array with masked entries.
+        Both name the agent (and ``world`` when given).
+    """
+    who = f"agent {agent!r}" + ("" if world is None else f" in world {world}")
+    if act is None or isinstance(act, (str, bytes, Mapping, set, frozenset)):
+        raise TypeError(f"action of {who} must be {_ACTION_FORM}, got {type(act).__name__}")
+    if np.ma.is_masked(act):
+        raise ValueError(f"action of {who} is a masked array with masked entries; fill them first")
+    try:
+        arr = np.asarray(act)
+    except (TypeError, ValueError):  # ragged nesting
+        raise ValueError(f"action of {who} must have shape (2,), got {act!r:.80}") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(
+            f"action of {who} must be {_ACTION_FORM}, got dtype {arr.dtype}: {act!r:.80}"
+        )
+    if arr.shape != (2,):
+        raise ValueError(f"action of {who} must have shape (2,), got shape {arr.shape}")
+    return arr.astype(np.float64)
+
+
+def validate_actions(actions: NDArray, names: list[str], *, worlds: bool = False) -> NDArray:
+    """Check and clip a batch of normalized actions, shape (B, A, 2).
 
     Finite actions outside [-1, 1] are clipped; NaN or inf raise ``ValueError`` naming
-    the agent (``names[a]``).
+    the agent (``names[a]``) and, with ``worlds``, the world of the first one.
     """
     bad = ~np.isfinite(actions)
     if bad.any():
-        a = int(np.argwhere(bad)[0][-2])
+        b, a = (int(i) for i in np.argwhere(bad)[0][:2])
+        where = f" in world {b}" if worlds else ""
+        n_bad = int(bad.any(axis=-1).sum())
+        more = f" ({n_bad} non-finite actions in all)" if n_bad > 1 else ""
         raise ValueError(
-            f"action of agent {names[a]!r} is not finite: {actions[..., a, :].tolist()}"
+            f"action of agent {names[a]!r}{where} is not finite: {actions[b, a].tolist()}{more}"
         )
     return np.clip(actions, -1.0, 1.0)
 
@@ -212,18 +245,32 @@ class FormationEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray], dict[str, dict[str, Any]]]:
-        self.sim.reset(seeds=[seed])
-        if seed is not None or self._np_random is None:
-            self._np_random, self._np_random_seed = seeding.np_random(
-                None if seed is None else int(seed)
-            )
-        if self._expert is not None:
-            self._expert.reset()  # a new episode: no tracker or ξ carried over
+        """Start an episode; all or nothing: if it raises, the env is as it was before.
+
+        Raises:
+            ValueError: ``seed`` is not None or an int in [0, 2**128); or the robots could
+                not be placed (see :meth:`Simulator.reset`).
+        """
+        seed = check_seed(seed)
+        before = (self._np_random, self._np_random_seed, self._expert)
+        if self._expert is not None:  # the expert's state is restored on failure too
+            self._expert = copy.deepcopy(self._expert, {id(self): self, id(self.sim): self.sim})
+        try:
+            with self.sim.atomic():
+                self.sim.reset(seeds=[seed])
+                if seed is not None or self._np_random is None:
+                    self._np_random, self._np_random_seed = seeding.np_random(seed)
+                if self._expert is not None:
+                    self._expert.reset()  # a new episode: no tracker or ξ carried over
+                obs = self._obs_dict(self.sim.observations()[0])
+                infos = self._infos(obs)
+        except BaseException:
+            self._np_random, self._np_random_seed, self._expert = before
+            raise
         self.agents = list(self.possible_agents)
         self._done = False
         self._trails = [[p.copy()] for p in self.sim.pose[0, :, :2]]
-        obs = self._obs_dict(self.sim.observations()[0])
-        return obs, self._infos(obs)
+        return obs, infos
 
     def step(
         self, actions: Mapping[str, Any]
@@ -232,16 +279,16 @@ class FormationEnv(ParallelEnv):
     ]:
         if self._done:
             raise RuntimeError("the episode has ended (or never started): call reset() first")
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                "actions must be a dict mapping each agent name to its action, "
+                f"got {type(actions).__name__}"
+            )
         batch = np.zeros((1, len(self.possible_agents), 2))
         for agent, act in actions.items():
             if agent not in self.agent_name_mapping:
                 raise ValueError(f"unknown agent {agent!r} in actions; agents are {self.agents}")
-            arr = np.asarray(act, dtype=np.float64)
-            if arr.shape != (2,):
-                raise ValueError(
-                    f"action of agent {agent!r} must have shape (2,), got shape {arr.shape}"
-                )
-            batch[0, self.agent_name_mapping[agent]] = arr
+            batch[0, self.agent_name_mapping[agent]] = as_action(act, agent)
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions missing for agents {missing}")

@@ -20,10 +20,12 @@ from numpy.typing import NDArray
 from formation_env.kinematics import arc_step, limit_step, scale_command, wrap_scalar
 
 __all__ = [
-    "advance",
+    "MAX_SUBSTEPS",
+    "SUBSTEP_FRACTION",
     "cast_sonar",
     "compiled",
     "leader_occluded",
+    "move",
     "resolve_collisions",
     "sonar_rays",
     "write_observations",
@@ -158,11 +160,12 @@ def _cast_sonar(
                 continue
             dist = math.sqrt(d2)
             disc[nd, 0], disc[nd, 1], disc[nd, 2] = cx, cy, cr
-            if dist > (cr + mount) * 1.4142135623730951 + mount:
+            s1 = (cr + mount) / dist if dist > 0.0 else 1.0
+            c1 = math.sqrt(max(0.0, 1.0 - s1 * s1))
+            if dist > (cr + mount) * 1.4142135623730951 + mount and s1 * ch + c1 * sh > 0.0:
                 # rays from within `mount` of the centre reach the disc only inside
                 # asin((r + mount) / dist) of its bearing, widened by the cone's half-width
-                s1 = (cr + mount) / dist
-                c1 = math.sqrt(1.0 - s1 * s1)
+                # (a window under π: the sine of the sum above is positive)
                 disc[nd, 3] = (c * dx + s * dy) / dist
                 disc[nd, 4] = (-s * dx + c * dy) / dist
                 disc[nd, 5] = c1 * ch - s1 * sh
@@ -287,6 +290,94 @@ def _leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, ou
         out[b, k] = hit
 
 
+@nb.njit(cache=True)
+def _resolve_world(
+    pose: NDArray,
+    b: int,
+    prev: NDArray,
+    circles: NDArray,
+    segments: NDArray,
+    radius: float,
+    iterations: int,
+    contact: NDArray,
+) -> None:
+    """:func:`resolve_collisions` of world b; ``prev`` holds its poses before the move (R, ≥2)."""
+    R = pose.shape[1]
+    K = circles.shape[1]
+    S = segments.shape[0]
+    for _ in range(iterations):
+        moved = False
+        for i in range(R):
+            for j in range(i + 1, R):
+                dx = pose[b, i, 0] - pose[b, j, 0]
+                dy = pose[b, i, 1] - pose[b, j, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                gap = 2.0 * radius - d
+                if gap > 1e-9:
+                    if d < _EPS:
+                        nx, ny = 1.0, 0.0
+                    else:
+                        nx, ny = dx / d, dy / d
+                    pose[b, i, 0] += 0.5 * gap * nx
+                    pose[b, i, 1] += 0.5 * gap * ny
+                    pose[b, j, 0] -= 0.5 * gap * nx
+                    pose[b, j, 1] -= 0.5 * gap * ny
+                    contact[b, i] = True
+                    contact[b, j] = True
+                    moved = True
+        for i in range(R):
+            for k in range(K):
+                dx = pose[b, i, 0] - circles[b, k, 0]
+                dy = pose[b, i, 1] - circles[b, k, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                gap = radius + circles[b, k, 2] - d
+                if gap > 1e-9:
+                    if d < _EPS:
+                        nx, ny = 1.0, 0.0
+                    else:
+                        nx, ny = dx / d, dy / d
+                    pose[b, i, 0] += gap * nx
+                    pose[b, i, 1] += gap * ny
+                    contact[b, i] = True
+                    moved = True
+            for k in range(S):
+                dx, dy = _from_segment(pose[b, i, 0], pose[b, i, 1], segments, k)
+                d = math.sqrt(dx * dx + dy * dy)
+                gap = radius - d
+                if gap > 1e-9:
+                    if d < _EPS:
+                        # on the wall: push to its left side
+                        nx = segments[k, 1] - segments[k, 3]
+                        ny = segments[k, 2] - segments[k, 0]
+                        nn = math.sqrt(nx * nx + ny * ny)
+                        nx, ny = nx / nn, ny / nn
+                    else:
+                        nx, ny = dx / d, dy / d
+                    pose[b, i, 0] += gap * nx
+                    pose[b, i, 1] += gap * ny
+                    contact[b, i] = True
+                    moved = True
+        if not moved:
+            break
+    _fall_back(pose, b, prev, circles, segments, radius)
+
+
+@nb.njit(cache=True)
+def _fall_back(
+    pose: NDArray, b: int, prev: NDArray, circles: NDArray, segments: NDArray, radius: float
+) -> None:
+    """Jammed robots of world b go back to ``prev`` (penetration-free), then whatever they hit."""
+    R = pose.shape[1]
+    for _ in range(R + 1):
+        stuck = False
+        for i in range(R):
+            if _penetrates(pose, b, i, circles, segments, radius):
+                pose[b, i, 0], pose[b, i, 1] = prev[i, 0], prev[i, 1]
+                stuck = True
+        if not stuck:
+            break
+
+
 def _resolve_collisions(
     pose: NDArray,
     prev: NDArray,
@@ -302,7 +393,9 @@ def _resolve_collisions(
     (shared half-and-half between two robots). A robot still penetrating after the
     passes (jammed between others and a wall) goes back to its previous, penetration-
     free position, as does anything it then overlaps: no robot ever ends a step inside
-    another body.
+    another body. The push along the normal is right only for a small move: a robot
+    that starts clear of a wall cannot cross it while it moves less than its radius,
+    which :func:`move` ensures by sub-stepping.
 
     Args:
         pose: Robot poses, shape (B, R, 3), positions corrected in place.
@@ -314,73 +407,10 @@ def _resolve_collisions(
         contact: Written True where a robot penetrated anything, shape (B, R).
     """
     B, R = pose.shape[0], pose.shape[1]
-    K = circles.shape[1]
-    S = segments.shape[0]
     for b in nb.prange(B):
         for i in range(R):
             contact[b, i] = False
-        for _ in range(iterations):
-            moved = False
-            for i in range(R):
-                for j in range(i + 1, R):
-                    dx = pose[b, i, 0] - pose[b, j, 0]
-                    dy = pose[b, i, 1] - pose[b, j, 1]
-                    d = math.sqrt(dx * dx + dy * dy)
-                    gap = 2.0 * radius - d
-                    if gap > 1e-9:
-                        if d < _EPS:
-                            nx, ny = 1.0, 0.0
-                        else:
-                            nx, ny = dx / d, dy / d
-                        pose[b, i, 0] += 0.5 * gap * nx
-                        pose[b, i, 1] += 0.5 * gap * ny
-                        pose[b, j, 0] -= 0.5 * gap * nx
-                        pose[b, j, 1] -= 0.5 * gap * ny
-                        contact[b, i] = True
-                        contact[b, j] = True
-                        moved = True
-            for i in range(R):
-                for k in range(K):
-                    dx = pose[b, i, 0] - circles[b, k, 0]
-                    dy = pose[b, i, 1] - circles[b, k, 1]
-                    d = math.sqrt(dx * dx + dy * dy)
-                    gap = radius + circles[b, k, 2] - d
-                    if gap > 1e-9:
-                        if d < _EPS:
-                            nx, ny = 1.0, 0.0
-                        else:
-                            nx, ny = dx / d, dy / d
-                        pose[b, i, 0] += gap * nx
-                        pose[b, i, 1] += gap * ny
-                        contact[b, i] = True
-                        moved = True
-                for k in range(S):
-                    dx, dy = _from_segment(pose[b, i, 0], pose[b, i, 1], segments, k)
-                    d = math.sqrt(dx * dx + dy * dy)
-                    gap = radius - d
-                    if gap > 1e-9:
-                        if d < _EPS:
-                            # on the wall: push to its left side
-                            nx = segments[k, 1] - segments[k, 3]
-                            ny = segments[k, 2] - segments[k, 0]
-                            nn = math.sqrt(nx * nx + ny * ny)
-                            nx, ny = nx / nn, ny / nn
-                        else:
-                            nx, ny = dx / d, dy / d
-                        pose[b, i, 0] += gap * nx
-                        pose[b, i, 1] += gap * ny
-                        contact[b, i] = True
-                        moved = True
-            if not moved:
-                break
-        for _ in range(R + 1):  # jammed robots fall back to where they were
-            stuck = False
-            for i in range(R):
-                if _penetrates(pose, b, i, circles, segments, radius):
-                    pose[b, i, 0], pose[b, i, 1] = prev[b, i, 0], prev[b, i, 1]
-                    stuck = True
-            if not stuck:
-                break
+        _resolve_world(pose, b, prev[b], circles, segments, radius, iterations, contact)
 
 
 @nb.njit(cache=True)
@@ -405,6 +435,172 @@ def _penetrates(
         if dx * dx + dy * dy < (radius - tol) ** 2:
             return True
     return False
+
+
+@nb.njit(cache=True, inline="always")
+def _point_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Squared distance from (px, py) to the segment (x1, y1)-(x2, y2)."""
+    ex, ey = x2 - x1, y2 - y1
+    ll = ex * ex + ey * ey
+    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
+    u = min(1.0, max(0.0, u))
+    dx, dy = px - (x1 + u * ex), py - (y1 + u * ey)
+    return dx * dx + dy * dy
+
+
+@nb.njit(cache=True)
+def _path_blocked(
+    ax: float, ay: float, bx: float, by: float, b: int, circles: NDArray, segments: NDArray
+) -> bool:
+    """Whether the straight path of a robot's centre from A to B touches a wall or a circle.
+
+    A wall is hit when the path crosses or touches the segment (closer than 1e-9 m);
+    a circle when the path enters its disc. The robot's own radius is not added: this
+    is the test that the centre stayed on its side of every wall.
+    """
+    tol = 1e-9
+    for k in range(segments.shape[0]):
+        x1, y1, x2, y2 = segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3]
+        ex, ey = x2 - x1, y2 - y1
+        ll = math.sqrt(ex * ex + ey * ey)
+        sa = ex * (ay - y1) - ey * (ax - x1)  # signed distance × ll of A, B to the wall line
+        sb = ex * (by - y1) - ey * (bx - x1)
+        if (sa > tol * ll and sb > tol * ll) or (sa < -tol * ll and sb < -tol * ll):
+            continue  # both ends strictly on one side
+        fx, fy = bx - ax, by - ay
+        sc = fx * (y1 - ay) - fy * (x1 - ax)  # the wall's ends against the path's line
+        sd = fx * (y2 - ay) - fy * (x2 - ax)
+        if ((sa > 0.0) != (sb > 0.0)) and ((sc > 0.0) != (sd > 0.0)):
+            return True  # proper crossing
+        t2 = tol * tol
+        if (
+            _point_segment_sq(ax, ay, x1, y1, x2, y2) < t2
+            or _point_segment_sq(bx, by, x1, y1, x2, y2) < t2
+            or _point_segment_sq(x1, y1, ax, ay, bx, by) < t2
+            or _point_segment_sq(x2, y2, ax, ay, bx, by) < t2
+        ):
+            return True
+    for k in range(circles.shape[1]):
+        cr = circles[b, k, 2]
+        if _point_segment_sq(circles[b, k, 0], circles[b, k, 1], ax, ay, bx, by) < cr * cr:
+            return True
+    return False
+
+
+#: A sub-step moves a robot's centre at most this fraction of its radius (see :func:`move`).
+SUBSTEP_FRACTION = 0.5
+#: Most sub-steps of one control period; the config validator keeps a period within them.
+MAX_SUBSTEPS = 64
+
+
+def _move(
+    pose: NDArray,
+    vel: NDArray,
+    acc: NDArray,
+    cmd: NDArray,
+    slip: NDArray,
+    limits: NDArray,
+    slip_std: NDArray,
+    dt: float,
+    circles: NDArray,
+    segments: NDArray,
+    radius: float,
+    iterations: int,
+    contact: NDArray,
+) -> None:
+    """One control period of every robot, collisions resolved: the motion model of SPEC §2.
+
+    Per robot: command → curvature-keeping scaling → acceleration limits (the applied
+    velocity) → wheel slip noise → exact arc integration (Eq. 2.1), with the scalar laws
+    of :mod:`formation_env.kinematics`; then :func:`resolve_collisions`.
+
+    Continuous collision: a world whose fastest robot would travel more than
+    ``SUBSTEP_FRACTION × radius`` along its arc in ``dt`` is advanced in n equal
+    sub-steps of the same arcs (n ≤ :data:`MAX_SUBSTEPS`), resolving after each, so no
+    robot moves further than half its radius between two resolutions and none can pass
+    through a wall or a circle. At the default period and speeds n = 1: one arc and one
+    resolution, as without sub-stepping. After each sub-step, a swept test: a robot
+    whose straight path from its pose at the start of the period crosses a wall or
+    enters a circle stops where the sub-step began for the rest of the period (a
+    collision), and so does whatever it then overlaps. So the segment between two
+    consecutive poses of a robot never crosses a wall, even where a long, fast arc
+    would round a wall's end within one period.
+
+    Args:
+        pose: Poses, shape (B, R, 3), advanced in place.
+        vel: Applied (v, ω), shape (B, R, 2), updated in place.
+        acc: Written with the applied (a, α), shape (B, R, 2).
+        cmd: Commanded (v, ω), shape (B, R, 2) [m/s, rad/s].
+        slip: Standard-normal slip draws, shape (B, R, 2).
+        limits: ``[v_max, ω_max, a_max, α_max]``.
+        slip_std: Slip std ``[σ_v, σ_ω]``.
+        dt: Step length [s].
+        circles: Obstacles per world, shape (B, K, 3) [m].
+        segments: Walls, shape (S, 4) [m].
+        radius: Robot collision radius [m].
+        iterations: Resolution passes per (sub-)step.
+        contact: Written True where a robot collided this period, shape (B, R).
+    """
+    B, R = pose.shape[0], pose.shape[1]
+    reach = SUBSTEP_FRACTION * radius
+    for b in nb.prange(B):
+        start = np.empty((R, 2))
+        prev = np.empty((R, 2))
+        ve = np.empty(R)
+        we = np.empty(R)
+        n = 1
+        for i in range(R):
+            contact[b, i] = False
+            start[i, 0], start[i, 1] = pose[b, i, 0], pose[b, i, 1]
+            vc, wc = scale_command(cmd[b, i, 0], cmd[b, i, 1], limits[0], limits[1])
+            v0, w0 = vel[b, i, 0], vel[b, i, 1]
+            v, w = limit_step(v0, w0, vc, wc, limits[2], limits[3], dt)
+            vel[b, i, 0], vel[b, i, 1] = v, w
+            acc[b, i, 0], acc[b, i, 1] = (v - v0) / dt, (w - w0) / dt
+            ve[i] = v + slip_std[0] * slip[b, i, 0]
+            we[i] = w + slip_std[1] * slip[b, i, 1]
+            travel = abs(ve[i]) * dt  # arc length of the centre's path [m]
+            if travel > reach:
+                n = max(n, min(MAX_SUBSTEPS, math.ceil(travel / reach)))
+        h = dt / n
+        stopped = np.zeros(R, np.bool_)
+        for _ in range(n):
+            for i in range(R):
+                prev[i, 0], prev[i, 1] = pose[b, i, 0], pose[b, i, 1]
+                if not stopped[i]:
+                    pose[b, i, 0], pose[b, i, 1], pose[b, i, 2] = arc_step(
+                        pose[b, i, 0], pose[b, i, 1], pose[b, i, 2], ve[i], we[i], h
+                    )
+            _resolve_world(pose, b, prev, circles, segments, radius, iterations, contact)
+            _stop_blocked(pose, b, start, prev, circles, segments, radius, contact, stopped)
+
+
+@nb.njit(cache=True)
+def _stop_blocked(
+    pose: NDArray,
+    b: int,
+    start: NDArray,
+    prev: NDArray,
+    circles: NDArray,
+    segments: NDArray,
+    radius: float,
+    contact: NDArray,
+    stopped: NDArray,
+) -> None:
+    """Swept test of world b: a robot whose straight path from its period's ``start``
+    crosses a wall or enters a circle stops at ``prev`` (a collision), as does whatever
+    it then overlaps."""
+    hit = False
+    for i in range(pose.shape[1]):
+        if _path_blocked(
+            start[i, 0], start[i, 1], pose[b, i, 0], pose[b, i, 1], b, circles, segments
+        ):
+            pose[b, i, 0], pose[b, i, 1] = prev[i, 0], prev[i, 1]
+            contact[b, i] = True
+            stopped[i] = True
+            hit = True
+    if hit:
+        _fall_back(pose, b, prev, circles, segments, radius)
 
 
 def sonar_rays(
@@ -546,51 +742,6 @@ def _write_observations(
                     row[layout[7] + j] = received[b, k, j]
 
 
-def _advance(
-    pose: NDArray,
-    vel: NDArray,
-    acc: NDArray,
-    cmd: NDArray,
-    slip: NDArray,
-    limits: NDArray,
-    slip_std: NDArray,
-    dt: float,
-) -> None:
-    """One control period of every robot, in place: the motion model of SPEC §2.
-
-    Command → curvature-keeping scaling → acceleration limits (the applied velocity)
-    → wheel slip noise → exact arc integration; the same scalar laws as
-    :mod:`formation_env.kinematics`.
-
-    Args:
-        pose: Poses, shape (B, R, 3), advanced in place.
-        vel: Applied (v, ω), shape (B, R, 2), updated in place.
-        acc: Written with the applied (a, α), shape (B, R, 2).
-        cmd: Commanded (v, ω), shape (B, R, 2) [m/s, rad/s].
-        slip: Standard-normal slip draws, shape (B, R, 2).
-        limits: ``[v_max, ω_max, a_max, α_max]``.
-        slip_std: Slip std ``[σ_v, σ_ω]``.
-        dt: Step length [s].
-    """
-    B, R = pose.shape[0], pose.shape[1]
-    for flat in nb.prange(B * R):
-        b = flat // R
-        i = flat % R
-        vc, wc = scale_command(cmd[b, i, 0], cmd[b, i, 1], limits[0], limits[1])
-        v0, w0 = vel[b, i, 0], vel[b, i, 1]
-        v, w = limit_step(v0, w0, vc, wc, limits[2], limits[3], dt)
-        vel[b, i, 0], vel[b, i, 1] = v, w
-        acc[b, i, 0], acc[b, i, 1] = (v - v0) / dt, (w - w0) / dt
-        pose[b, i, 0], pose[b, i, 1], pose[b, i, 2] = arc_step(
-            pose[b, i, 0],
-            pose[b, i, 1],
-            pose[b, i, 2],
-            v + slip_std[0] * slip[b, i, 0],
-            w + slip_std[1] * slip[b, i, 1],
-            dt,
-        )
-
-
 def _dispatch(py_func):
     """Compile one kernel twice, serial and thread-parallel; pick by batch size.
 
@@ -611,7 +762,7 @@ def _dispatch(py_func):
     return kernel
 
 
-advance = _dispatch(_advance)
+move = _dispatch(_move)
 cast_sonar = _dispatch(_cast_sonar)
 leader_occluded = _dispatch(_leader_occluded)
 resolve_collisions = _dispatch(_resolve_collisions)
@@ -625,5 +776,5 @@ def compiled(n_robots: int) -> SimpleNamespace:
     saves the dispatcher's few microseconds on every call of a single env's step.
     """
     kind = "parallel" if n_robots >= PARALLEL_MIN_ROBOTS else "serial"
-    kernels = (advance, cast_sonar, leader_occluded, resolve_collisions, write_observations)
+    kernels = (move, cast_sonar, leader_occluded, resolve_collisions, write_observations)
     return SimpleNamespace(**{k.__name__: getattr(k, kind) for k in kernels})

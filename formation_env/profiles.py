@@ -30,6 +30,7 @@ __all__ = [
     "LEADER_PLUGINS",
     "PROFILES",
     "LeaderDriver",
+    "callable_command",
     "leader_names",
     "load_leader_plugin",
     "profile_command",
@@ -116,6 +117,63 @@ def profile_command(name: str, t: NDArray) -> tuple[NDArray, NDArray]:
     raise ValueError(f"profile must be one of {PROFILES}, got {name!r}")
 
 
+def _policy_name(policy: Any) -> str:
+    return getattr(policy, "__name__", type(policy).__name__)
+
+
+def callable_command(policy: Any, out: Any, B: int) -> tuple[NDArray, NDArray]:
+    """Read a leader callable's return as ``(v, ω)``, each shape (B,).
+
+    Accepted: a pair ``(v, ω)`` (tuple or list), each a real scalar or broadcastable to
+    (B,); an array of shape (B, 2) (one ``[v, ω]`` row per world) or (2,) (one command
+    for all worlds). Anything else raises, naming the policy.
+
+    Raises:
+        TypeError: not a pair or an array, or a component is not real numbers.
+        ValueError: a wrong shape, or a non-finite command.
+    """
+    name = _policy_name(policy)
+    form = f"(v, omega), each a scalar or shape ({B},), or an array of shape ({B}, 2)"
+    if isinstance(out, np.ma.MaskedArray):
+        raise TypeError(f"leader policy {name!r} returned a masked array; return plain numbers")
+    if isinstance(out, np.ndarray) and out.dtype.kind in "biuf":
+        if out.shape == (B, 2):
+            v, w = out[:, 0], out[:, 1]
+        elif out.shape == (2,):
+            v, w = out[0], out[1]
+        else:
+            raise ValueError(
+                f"leader policy {name!r} must return {form}; got an array of shape {out.shape}"
+            )
+    elif isinstance(out, (tuple, list)) and len(out) == 2:
+        v, w = out
+    else:
+        got = (
+            f"{type(out).__name__} of length {len(out)}"
+            if isinstance(out, (tuple, list))
+            else (f"{type(out).__name__} {out!r}"[:80])
+        )
+        raise TypeError(f"leader policy {name!r} must return {form}; got {got}")
+    cmd = []
+    for label, x in (("v", v), ("omega", w)):
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "biuf" or isinstance(x, np.ma.MaskedArray):
+            raise TypeError(
+                f"leader policy {name!r} returned {label} of type {type(x).__name__} "
+                f"(dtype {arr.dtype}); it must be real numbers"
+            )
+        try:
+            cmd.append(np.broadcast_to(arr.astype(float), (B,)))
+        except ValueError:
+            raise ValueError(
+                f"leader policy {name!r} returned {label} of shape {arr.shape}, which does not "
+                f"broadcast to the ({B},) worlds; it must return {form}"
+            ) from None
+    if not (np.all(np.isfinite(cmd[0])) and np.all(np.isfinite(cmd[1]))):
+        raise ValueError(f"leader policy {name!r} returned a non-finite (v, omega) command")
+    return cmd[0], cmd[1]
+
+
 class LeaderDriver:
     """The scripted leader of every world of a batch.
 
@@ -168,11 +226,7 @@ class LeaderDriver:
     def __call__(self, state: NDArray, t: NDArray) -> tuple[NDArray, NDArray]:
         """Commands of every world's leader, each shape (B,)."""
         if callable(self.policy):
-            v, w = self.policy(state, t)
-            shape = t.shape
-            return np.broadcast_to(np.asarray(v, float), shape), np.broadcast_to(
-                np.asarray(w, float), shape
-            )
+            return callable_command(self.policy, self.policy(state, t), len(t))
         if self.policy == "random":
             c = self.coef
             s = np.sum(c[..., 0] * np.sin(_TAU * t[:, None, None] / c[..., 1] + c[..., 2]), -1)

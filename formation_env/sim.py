@@ -17,9 +17,13 @@ seed, never on B or on the other worlds. Gaussian noise is drawn per world in bl
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import os
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,17 +35,45 @@ from formation_env.geometry import feasible_slots, formation_errors, slot_positi
 from formation_env.kinematics import wrap_angle
 from formation_env.profiles import LEADER_PLUGINS, WARMUP_COMMAND, LeaderDriver, load_leader_plugin
 
-__all__ = ["ARRIVAL_SLOT_RADIUS", "NOISE_BLOCK", "Simulator", "StepResult"]
+__all__ = [
+    "ARRIVAL_SLOT_RADIUS",
+    "MAX_SEED",
+    "NOISE_BLOCK",
+    "START_STEP",
+    "Simulator",
+    "StepResult",
+    "check_seed",
+]
 
 #: Team arrival: every follower within this distance of its feasible slot [m].
 ARRIVAL_SLOT_RADIUS = 0.75
 
 #: Steps of Gaussian noise drawn per world and generator call.
 NOISE_BLOCK = 32
+#: Seeds are ints in [0, MAX_SEED) (numpy's ``SeedSequence`` pool holds 128 bits).
+MAX_SEED = 2**128
+#: Spacing of the leader starts tried along a map's route [m] (see :meth:`Simulator.reset`).
+START_STEP = 0.25
 _COLLISION_PASSES = 6
 #: Worlds due for new noise from which the refill is spread over threads.
 _THREADED_REFILL = 64
 _POOL: ThreadPoolExecutor | None = None
+
+
+def check_seed(seed: object, name: str = "seed") -> int | None:
+    """A seed as a Python int (or None), so that ``seed + b`` never wraps.
+
+    Raises:
+        ValueError: not None and not an int (or numpy integer) in [0, MAX_SEED).
+    """
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"{name} must be None or an int in [0, 2**128), got {seed!r}")
+    value = int(seed)
+    if not 0 <= value < MAX_SEED:
+        raise ValueError(f"{name} must be None or an int in [0, 2**128), got {value!r}")
+    return value
 
 
 def _pool_size() -> int:
@@ -154,7 +186,12 @@ class Simulator:
         self.slot_found = np.ones((B, N), dtype=bool)
         self.slot_error = np.zeros((B, N))
         self._goal_dist = np.zeros(B)
-        self._hist = np.zeros((B, cfg.comm.delay + 1, R, 7))  # comm ring buffer of true states
+        # comm ring buffer of the leaders' true states: slot _hist_pos is the newest,
+        # the next one (cyclically) is `delay` steps old
+        self._leaders, self._leader_slot = np.unique(self.leader_index, return_inverse=True)
+        depth = cfg.comm.delay + 1 if self.communicated else 1
+        self._hist = np.zeros((B, depth, len(self._leaders), 7))
+        self._hist_pos = 0
         self.received = np.zeros((B, N, 7))
         self._meta: list[np.random.SeedSequence | None] = [None] * B
         self._obs = np.zeros((B, self.A, self.obs_dim), dtype=np.float32)
@@ -208,20 +245,49 @@ class Simulator:
 
     # ------------------------------------------------------------------ reset
     def reset(self, ids: NDArray | None = None, seeds: list[int | None] | None = None) -> None:
-        """Start new episodes in the worlds ``ids`` (all by default).
+        """Start new episodes in the worlds ``ids`` (all by default), all or nothing.
+
+        When the map's start does not fit the formation, the leader's start moves along
+        the map's route (:attr:`WorldMap.route`, from the start through its waypoints,
+        in steps of :data:`START_STEP`, heading along the route) to the first place
+        where every follower can be placed.
 
         Args:
             ids: World indices, shape (k,).
             seeds: One seed per world (None: continue that world's seed stream, or fresh
-                OS entropy on its first reset).
+                OS entropy on its first reset); ints in [0, :data:`MAX_SEED`).
 
         Raises:
-            ValueError: the robots could not be placed without overlap.
+            ValueError: a seed is not None or an int in range; or the robots could not be
+                placed without overlap anywhere on the start or the route. Any error
+                leaves every world as it was before the call.
         """
         ids = np.arange(self.B) if ids is None else np.asarray(ids, dtype=np.int64)
-        seeds = [None] * len(ids) if seeds is None else list(seeds)
+        seeds = [None] * len(ids) if seeds is None else [check_seed(s) for s in seeds]
+        if len(seeds) != len(ids):
+            raise ValueError(f"seeds must give one seed per world ({len(ids)}), got {len(seeds)}")
+        with self.atomic(ids):
+            self._reset(ids, seeds)
+
+    @contextlib.contextmanager
+    def atomic(self, ids: NDArray | None = None) -> Iterator[None]:
+        """Undo every change a block makes to the worlds ``ids`` (all) if it raises.
+
+        Covers the worlds' state arrays, seed streams, noise generators and the scripted
+        leader's state; the other worlds must not change inside the block.
+        """
+        ids = np.arange(self.B) if ids is None else np.asarray(ids, dtype=np.int64)
+        saved = self._save(ids)
+        try:
+            yield
+        except BaseException:
+            self._restore(ids, saved)
+            raise
+
+    def _reset(self, ids: NDArray, seeds: list[int | None]) -> None:
         profile_rngs = []
-        for b, seed in zip(ids, seeds):  # reset only: one episode seed per world
+        waypoint = np.zeros(len(ids), dtype=np.int64)
+        for q, (b, seed) in enumerate(zip(ids, seeds)):  # reset only: one seed per world
             if seed is not None or self._meta[b] is None:
                 self._meta[b] = np.random.SeedSequence(seed)
             episode = self._meta[b].spawn(1)[0]
@@ -231,7 +297,7 @@ class Simulator:
             self._noise_pos[b] = NOISE_BLOCK
             profile_rngs.append(np.random.default_rng(profile_ss))
             self.circles[b] = self.world.sample_circles(spawn_rng)
-            self.pose[b] = self._spawn(spawn_rng, self.circles[b])
+            self.pose[b], waypoint[q] = self._spawn(spawn_rng, self.circles[b])
         self.vel[ids] = 0.0
         self.acc[ids] = 0.0
         self.step_count[ids] = 0
@@ -243,7 +309,7 @@ class Simulator:
         self._bonus_paid[ids] = False
         if self.driver is not None:
             self.driver.reset(ids, profile_rngs)
-        self._hist[ids] = self._true_state()[ids, None]
+            self.driver.waypoint[ids] = waypoint  # the route's next waypoint from the start
         self.received[ids] = self._true_state()[ids][:, self.leader_index]
         self._goal_dist[ids] = self._distance_to_goal()[ids]
         noise = self._take_noise(ids)
@@ -251,12 +317,93 @@ class Simulator:
             self._communicate(ids, noise, initial=True)
         self._sense(ids, noise)
 
-    def _spawn(self, rng: np.random.Generator, circles: NDArray) -> NDArray:
-        """Poses of one world: the leader at the map's start, followers near their slots."""
+    #: Per-world state arrays (leading axis B) that a reset writes.
+    _WORLD_ARRAYS = (
+        "pose",
+        "vel",
+        "acc",
+        "step_count",
+        "collisions",
+        "contact",
+        "prev_action",
+        "sonar",
+        "occluded",
+        "goal_reached",
+        "team_arrived",
+        "_bonus_paid",
+        "slot_xy",
+        "slot_found",
+        "slot_error",
+        "_goal_dist",
+        "_hist",
+        "received",
+        "_obs",
+        "circles",
+        "_noise_buf",
+        "_noise_pos",
+        "err",
+        "visible",
+    )
+
+    def _save(self, ids: NDArray) -> dict[str, Any]:
+        """What a reset of ``ids`` may change: their rows, generators and the leader's state."""
+        saved: dict[str, Any] = {n: getattr(self, n)[ids].copy() for n in self._WORLD_ARRAYS}
+        saved["_meta"] = [copy.deepcopy(self._meta[b]) for b in ids]
+        saved["_noise_rng"] = [copy.deepcopy(self._noise_rng[b]) for b in ids]
+        if self.driver is not None:
+            d = self.driver
+            saved["driver"] = (d.waypoint.copy(), d.coef[ids].copy())
+            if callable(getattr(d.policy, "reset", None)):  # a stateful policy or plugin
+                saved["policy"] = copy.deepcopy(d.policy, {id(self): self})
+        return saved
+
+    def _restore(self, ids: NDArray, saved: dict[str, Any]) -> None:
+        """Undo a failed reset of ``ids`` (the other worlds were not touched)."""
+        for n in self._WORLD_ARRAYS:
+            getattr(self, n)[ids] = saved[n]
+        for q, b in enumerate(ids):
+            self._meta[b] = saved["_meta"][q]
+            self._noise_rng[b] = saved["_noise_rng"][q]
+        if self.driver is not None:
+            self.driver.waypoint, self.driver.coef[ids] = saved["driver"]
+            if "policy" in saved:
+                self.driver.policy = saved["policy"]
+
+    def _spawn(self, rng: np.random.Generator, circles: NDArray) -> tuple[NDArray, int]:
+        """Poses of one world: the leader at its start, followers near their slots.
+
+        The map's start is tried first; if the followers do not fit there, the places
+        along the map's route where the noise-free formation fits, in order.
+
+        Returns:
+            ``(pose (R, 3), w)``: the poses and the route waypoint the leader heads for.
+        """
+        cfg = self.config
+        pose, failed = self._place(rng, circles, self.world.start)
+        if pose is not None:
+            return pose, 0
+        for start, w in self._route_starts():
+            if self._fits(start, circles):
+                pose, _ = self._place(rng, circles, start)
+                if pose is not None:
+                    return pose, w
+        where = " or anywhere along its route" if len(self.world.route) else ""
+        raise ValueError(
+            f"could not place follower_{failed} without overlap in scenario "
+            f"{cfg.scenario!r} after spawn_max_tries={cfg.spawn_max_tries} draws: the "
+            f"formation does not fit the map's start area{where}; choose another formation, "
+            f"fewer followers or a smaller spacing"
+        )
+
+    def _place(
+        self, rng: np.random.Generator, circles: NDArray, start: NDArray
+    ) -> tuple[NDArray | None, int]:
+        """Draw the followers around a leader at ``start``: ``(pose, -1)`` or ``(None, k)``
+        when follower k found no free place in ``spawn_max_tries`` draws."""
         cfg = self.config
         r = cfg.robot.radius
         pose = np.zeros((self.R, 3))
-        pose[0] = self.world.start
+        pose[0] = start
         for k in range(self.N):  # reset only; each follower placed after its leader
             lead = pose[self.leader_index[k]]
             d, beta, _ = self.slots[k]
@@ -269,13 +416,47 @@ class Simulator:
                     pose[k + 1] = (xy[0], xy[1], th)
                     break
             else:
-                raise ValueError(
-                    f"could not place follower_{k} without overlap in scenario "
-                    f"{cfg.scenario!r} after spawn_max_tries={cfg.spawn_max_tries} draws: the "
-                    f"formation does not fit the map's start area; choose another formation, "
-                    f"fewer followers or a smaller spacing"
-                )
-        return pose
+                return None, k
+        return pose, -1
+
+    def _fits(self, start: NDArray, circles: NDArray) -> bool:
+        """Whether the leader and every follower at its exact slot are free at ``start``."""
+        r = self.config.robot.radius
+        if not self._free(start[:2], np.zeros((0, 2)), circles, r):
+            return False
+        pose = np.zeros((self.R, 3))
+        pose[0] = start
+        for k in range(self.N):  # reset only
+            lead = pose[self.leader_index[k]]
+            d, beta, _ = self.slots[k]
+            xy = lead[:2] + d * np.array([np.cos(lead[2] + beta), np.sin(lead[2] + beta)])
+            if not self._free(xy, pose[: k + 1, :2], circles, r):
+                return False
+            pose[k + 1] = (xy[0], xy[1], lead[2])
+        return True
+
+    def _route_starts(self) -> list[tuple[NDArray, int]]:
+        """Leader starts along the route, every :data:`START_STEP` metres after the map's.
+
+        Each is ``(pose [x, y, θ], w)``: heading along its leg, toward waypoint w. Places
+        within ``goal_radius`` of the goal are left out (the episode would end at once).
+        """
+        w_map, goal_radius = self.world, self.config.goal_radius
+        pts = np.concatenate([w_map.start[None, :2], w_map.route])
+        out: list[tuple[NDArray, int]] = []
+        for w in range(len(pts) - 1):  # reset only, a few legs
+            a, e = pts[w], pts[w + 1] - pts[w]
+            length = float(np.hypot(*e))
+            if length < 1e-9:
+                continue
+            heading = float(np.arctan2(e[1], e[0]))
+            first = START_STEP if w == 0 else 0.0
+            for s_ in np.arange(first, length, START_STEP):
+                xy = a + s_ / length * e
+                if w_map.goal is not None and np.hypot(*(xy - w_map.goal)) < goal_radius:
+                    continue
+                out.append((np.array([xy[0], xy[1], heading]), w))
+        return out
 
     def _free(self, xy: NDArray, others: NDArray, circles: NDArray, r: float) -> bool:
         """Whether a disc of radius r at xy clears robots, circles, walls and bounds."""
@@ -323,19 +504,19 @@ class Simulator:
             warm = self.step_count < cfg.warmup_steps
             cmd[:, 0, 0] = np.where(warm, WARMUP_COMMAND[0], v_l)
             cmd[:, 0, 1] = np.where(warm, WARMUP_COMMAND[1], w_l)
-            if not np.all(np.isfinite(cmd[:, 0])):
-                raise ValueError("the leader policy returned a non-finite (v, omega) command")
         all_ids = np.arange(self.B)
         noise = self._take_noise(all_ids)
         slip = noise[:, self._noise_slices["motion"]].reshape(self.B, self.R, 2)
-        prev = self.pose.copy()
-        self._kernels.advance(
-            self.pose, self.vel, self.acc, cmd, slip, self._limits, self._slip_std, dt
-        )
         was_contact = self.contact.copy()
-        self._kernels.resolve_collisions(
+        self._kernels.move(
             self.pose,
-            prev,
+            self.vel,
+            self.acc,
+            cmd,
+            slip,
+            self._limits,
+            self._slip_std,
+            dt,
             self.circles,
             self.segments,
             rob.radius,
@@ -411,12 +592,15 @@ class Simulator:
     def _communicate(self, ids: NDArray, noise: NDArray, *, initial: bool) -> None:
         """Broadcast channel: delayed, lossy, noisy copies of each follower's leader state."""
         c = self.config.comm
-        true = self._true_state()[ids]
+        true = self._true_state()[ids][:, self._leaders]  # (k, L, 7)
+        depth = self._hist.shape[1]
         if initial:
             self._hist[ids] = true[:, None]
-        else:
-            self._hist[ids] = np.concatenate([self._hist[ids, 1:], true[:, None]], axis=1)
-        sent = self._hist[ids, 0][:, self.leader_index]  # (k, N, 7), `delay` steps old
+        else:  # every world steps together: one write position for all
+            self._hist_pos = (self._hist_pos + 1) % depth
+            self._hist[ids, self._hist_pos] = true
+        oldest = (self._hist_pos + 1) % depth
+        sent = self._hist[ids, oldest][:, self._leader_slot]  # (k, N, 7), `delay` steps old
         std = np.array([c.pos_std, c.pos_std, c.theta_std, c.v_std, c.w_std, c.acc_std, c.acc_std])
         msg = sent + std * noise[:, self._noise_slices["comm"]].reshape(len(ids), self.N, 7)
         msg[..., 2] = wrap_angle(msg[..., 2])

@@ -6,6 +6,8 @@ This is the engine behind the SB3 bridge and the benchmarks. It is the same
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -13,8 +15,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env.config import FormationConfig
-from formation_env.env import _observation_space, frame_arrays, make_config, validate_actions
-from formation_env.sim import Simulator
+from formation_env.env import (
+    _observation_space,
+    as_action,
+    frame_arrays,
+    make_config,
+    validate_actions,
+)
+from formation_env.sim import MAX_SEED, Simulator, check_seed
 
 __all__ = ["FormationVectorEnv"]
 
@@ -28,7 +36,9 @@ class FormationVectorEnv:
     A world whose episode ended is reset at once (its next seed from its own stream);
     the returned ``obs`` is then the new episode's first observation and
     ``infos["final_obs"][b]`` holds the last one of the ended episode
-    (``infos["done"]`` marks those worlds).
+    (``infos["done"]`` marks those worlds). If such an auto-reset raises, the error
+    propagates, the ended worlds stay as they ended, and ``step`` refuses to run until
+    ``reset()``.
 
     ``infos`` is a dict of arrays with leading shape (B, A): ``pose``, ``velocity``,
     ``leader_state``, ``formation_error``, ``collisions``, ``leader_visible``,
@@ -75,19 +85,41 @@ class FormationVectorEnv:
         self.single_observation_space = _observation_space(self.sim)
         self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._started = False
+        self._failed = ""  # why step() needs a reset(), after a failed auto-reset
         self._renderer: Any = None
         self._expert: Any = None
 
     def reset(self, seed: int | None = None) -> tuple[NDArray[np.float32], dict[str, NDArray]]:
-        """Reset every world; world b gets ``seed + b`` (or fresh entropy when None)."""
-        seeds = [None if seed is None else seed + b for b in range(self.num_envs)]
-        self.sim.reset(seeds=seeds)
+        """Reset every world; world b gets ``seed + b`` (or fresh entropy when None).
+
+        All or nothing: if it raises, every world is as it was.
+
+        Raises:
+            ValueError: ``seed`` is not None or an int with ``0 <= seed`` and
+                ``seed + num_envs - 1 < 2**128``; or a world's robots could not be placed.
+        """
+        base = check_seed(seed)
+        if base is not None and base + self.num_envs - 1 >= MAX_SEED:
+            raise ValueError(
+                f"seed + num_envs - 1 must be < 2**128 (world b gets seed + b), got seed={base}"
+            )
+        seeds = [None if base is None else base + b for b in range(self.num_envs)]
+        before = self._expert
+        if self._expert is not None:  # the expert's state is restored on failure too
+            self._expert = copy.deepcopy(self._expert, {id(self): self, id(self.sim): self.sim})
+        try:
+            with self.sim.atomic():
+                self.sim.reset(seeds=seeds)
+                done = np.zeros(self.num_envs, dtype=bool)
+                obs, infos = self.sim.observations(), self._infos(done)
+                if self.config.expert is not None:
+                    self.expert.reset()
+                    infos["expert_action"] = self.expert.act_batch(obs)
+        except BaseException:
+            self._expert = before
+            raise
         self._started = True
-        done = np.zeros(self.num_envs, dtype=bool)
-        obs, infos = self.sim.observations(), self._infos(done)
-        if self.config.expert is not None:
-            self.expert.reset()
-            infos["expert_action"] = self.expert.act_batch(obs)
+        self._failed = ""
         return obs, infos
 
     def step(self, actions: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray, dict[str, Any]]:
@@ -98,12 +130,8 @@ class FormationVectorEnv:
             ValueError: wrong shape, or a non-finite action (naming the agent and world).
         """
         if not self._started:
-            raise RuntimeError("call reset() before step()")
-        arr = np.asarray(actions, dtype=np.float64)
-        expected = (self.num_envs, self.num_agents, 2)
-        if arr.shape != expected:
-            raise ValueError(f"actions must have shape {expected} (B, A, 2), got {arr.shape}")
-        arr = validate_actions(arr, self.agents)
+            raise RuntimeError(f"{self._failed}call reset() before step()")
+        arr = validate_actions(self._as_actions(actions), self.agents, worlds=True)
         res = self.sim.step(arr)
         done = res.terminated | res.truncated
         infos = self._infos(done)
@@ -111,7 +139,12 @@ class FormationVectorEnv:
         if done.any():
             ids = np.flatnonzero(done)
             infos["final_obs"] = obs.copy()
-            self.sim.reset(ids)
+            try:
+                self.sim.reset(ids)
+            except BaseException:
+                self._started = False  # the ended worlds must not step on
+                self._failed = f"the auto-reset of world(s) {ids[:8].tolist()} failed: "
+                raise
             obs = obs.copy()
             obs[ids] = self.sim.observations()[ids]
         if self.config.expert is not None:  # on the returned obs; reset worlds restart it
@@ -133,6 +166,41 @@ class FormationVectorEnv:
             self._expert = make_expert(self.config.expert, self)
         return self._expert
 
+    def _as_actions(self, actions: Any) -> NDArray[np.float64]:
+        """The actions as a float64 array (B, A, 2); errors name the agent and world."""
+        expected = (self.num_envs, self.num_agents, 2)
+        if actions is None or isinstance(actions, (str, bytes, Mapping, set, frozenset)):
+            raise TypeError(
+                f"actions must be an array of shape {expected} (B, A, 2), "
+                f"got {type(actions).__name__}"
+            )
+        try:
+            arr = np.asarray(actions)
+        except (TypeError, ValueError):  # ragged nesting
+            arr = np.empty(0, dtype=object)
+        real = arr.dtype.kind in "biuf"
+        if real and arr.shape == expected and not np.ma.is_masked(actions):
+            return arr.astype(np.float64)
+        self._check_each(actions)  # error path: name the first bad (world, agent)
+        raise (ValueError if real or arr.dtype == object else TypeError)(
+            f"actions must be an array of real numbers of shape {expected} (B, A, 2), "
+            f"got {f'shape {arr.shape}' if real else f'dtype {arr.dtype}'}"
+        )
+
+    def _check_each(self, actions: Any) -> None:
+        """Raise for the first entry of a (B, A, …) nesting that is not a valid action."""
+        try:
+            if len(actions) != self.num_envs:
+                return
+            rows = [actions[b] for b in range(self.num_envs)]
+            if any(len(row) != self.num_agents for row in rows):
+                return
+        except TypeError:  # not a nesting of sequences
+            return
+        for b, row in enumerate(rows):  # error path only
+            for a in range(self.num_agents):
+                as_action(row[a], self.agents[a], world=b)
+
     def _infos(self, done: NDArray) -> dict[str, Any]:
         infos: dict[str, Any] = self.sim.truth()
         infos["robot_collisions"] = self.sim.collisions.copy()  # (B, R), leader first
@@ -147,7 +215,17 @@ class FormationVectorEnv:
         return self.sim.state()
 
     def render(self, world: int = 0) -> NDArray[np.uint8] | None:
-        """An RGB frame of one world (``render_mode="rgb_array"``)."""
+        """An RGB frame of one world (``render_mode="rgb_array"``).
+
+        Raises:
+            ValueError: ``world`` is not an int in [0, num_envs).
+        """
+        if (
+            isinstance(world, (bool, np.bool_))
+            or not isinstance(world, (int, np.integer))
+            or not 0 <= world < self.num_envs
+        ):
+            raise ValueError(f"world must be an int in [0, {self.num_envs}), got {world!r}")
         if self.render_mode is None:
             return None
         from formation_env.render import Renderer

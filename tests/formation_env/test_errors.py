@@ -159,5 +159,5 @@ def test_vector_step_errors():
 def test_leader_callable_returning_nan_is_caught():
     e = formation_env.parallel_env(n_followers=1, leader=lambda s, t: (np.nan, 0.0))
     e.reset(seed=0)
-    with pytest.raises(ValueError, match=r"leader policy returned a non-finite"):
+    with pytest.raises(ValueError, match=r"leader policy .<lambda>. returned a non-finite"):
         e.step({"follower_0": np.zeros(2)})
