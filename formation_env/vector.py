@@ -182,9 +182,10 @@ class FormationVectorEnv:
         if real and arr.shape == expected and not np.ma.is_masked(actions):
             return arr.astype(np.float64)
         self._check_each(actions)  # error path: name the first bad (world, agent)
-        raise (ValueError if real or arr.dtype == object else TypeError)(
-            f"actions must be an array of real numbers of shape {expected} (B, A, 2), "
-            f"got {f'shape {arr.shape}' if real else f'dtype {arr.dtype}'}"
+        if real:
+            raise ValueError(f"actions must have shape {expected} (B, A, 2), got shape {arr.shape}")
+        raise (ValueError if arr.dtype == object else TypeError)(
+            f"actions must be real numbers of shape {expected} (B, A, 2), got dtype {arr.dtype}"
         )
 
     def _check_each(self, actions: Any) -> None:

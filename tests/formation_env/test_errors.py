@@ -152,7 +152,7 @@ def test_vector_step_errors():
         v.step(np.zeros((2, 3, 2)))
     acts = np.zeros((2, 2, 2))
     acts[1, 1, 0] = np.nan
-    with pytest.raises(ValueError, match=r"action of agent 'follower_1' is not finite"):
+    with pytest.raises(ValueError, match=r"action of agent 'follower_1' in world 1 is not finite"):
         v.step(acts)
 
 

@@ -162,3 +162,23 @@ def test_culled_kernel_equals_brute_force(seed):
     ends = rng.uniform(-8, 8, (12, 4))
     got = cast(pose, circles=circles, segments=ends)
     np.testing.assert_allclose(got, brute_force_sonar(pose, circles, ends), atol=1e-9)
+
+
+@pytest.mark.parametrize("degrees", [200, 300, 320, 340, 359, 360])
+def test_wide_cones_equal_brute_force(degrees):
+    width = np.radians(degrees)
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        pose = np.column_stack([rng.uniform(-4, 4, (6, 2)), rng.uniform(-np.pi, np.pi, 6)])
+        circles = np.column_stack([rng.uniform(-6, 6, (10, 2)), rng.uniform(0.1, 0.8, 10)])
+        ends = rng.uniform(-8, 8, (12, 4))
+        for rays in (2, 5):
+            got = cast(pose, circles=circles, segments=ends, rays=rays, width=width)
+            want = brute_force_sonar(pose, circles, ends, rays=rays, width=width)
+            np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_a_cone_wider_than_a_full_turn_is_rejected():
+    with pytest.raises(ValueError, match=r"SonarConfig.cone_width must be <= 2π"):
+        formation_env.SonarConfig(cone_width=2 * np.pi + 1e-9)
+    formation_env.SonarConfig(cone_width=2 * np.pi)
