@@ -48,6 +48,10 @@ MAX_COUNT = 2**62
 MAX_DELAY = 1000
 #: Largest number of rays per sonar cone.
 MAX_RAYS_PER_CONE = 1000
+#: Largest number of followers (collisions cost R² per world and pass).
+MAX_FOLLOWERS = 1000
+#: Largest ``spawn_max_tries`` (a reset that fails tries this many draws per place).
+MAX_SPAWN_TRIES = 10_000
 #: Slip draws beyond this many standard deviations are not sub-stepped for (see
 #: :func:`formation_env.kernels.move`, whose swept test still stops them at walls).
 SLIP_SIGMAS = 4.0
@@ -318,7 +322,7 @@ class FormationConfig:
         _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
         if self.max_cycles is not None:
             _count(self, "max_cycles", 1)
-        _count(self, "spawn_max_tries", 1)
+        _count(self, "spawn_max_tries", 1, MAX_SPAWN_TRIES)
         _flag(self, "terminate_on_arrival")
         _count(self, "warmup_steps", 0)
         if self.n_followers is not None and (
@@ -328,6 +332,10 @@ class FormationConfig:
         ):
             raise ValueError(
                 f"FormationConfig.n_followers must be an int >= 1 or None, got {self.n_followers!r}"
+            )
+        if self.n_followers is not None and self.n_followers > MAX_FOLLOWERS:
+            raise ValueError(
+                f"FormationConfig.n_followers must be <= {MAX_FOLLOWERS}, got {self.n_followers!r}"
             )
         noise: tuple[tuple[str, type], ...] = (
             ("motion_noise", MotionNoise),
@@ -396,12 +404,16 @@ class FormationConfig:
             return formation_slots(formation, n, self.spacing)
         try:
             arr = np.array(formation, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             arr = np.empty(0)
         if arr.ndim != 2 or arr.shape[1] not in (2, 3) or len(arr) == 0:
             raise ValueError(
                 "FormationConfig.formation must be a shape name or a non-empty list of (d, beta) "
                 f"or (d, beta, theta) slots, got {formation!r}"
+            )
+        if len(arr) > MAX_FOLLOWERS:
+            raise ValueError(
+                f"FormationConfig.formation must have at most {MAX_FOLLOWERS} slots, got {len(arr)}"
             )
         if self.n_followers is not None and self.n_followers != len(arr):
             raise ValueError(

@@ -56,7 +56,7 @@ def as_action(act: Any, agent: str, world: int | None = None) -> NDArray[np.floa
     who = f"agent {agent!r}" + ("" if world is None else f" in world {world}")
     if act is None or isinstance(act, (str, bytes, Mapping, set, frozenset)):
         raise TypeError(f"action of {who} must be {_ACTION_FORM}, got {type(act).__name__}")
-    if np.ma.is_masked(act):
+    if isinstance(act, np.ma.MaskedArray) and np.ma.is_masked(act):
         raise ValueError(f"action of {who} is a masked array with masked entries; fill them first")
     try:
         arr = np.asarray(act)

@@ -5,8 +5,9 @@ alike; there is no second copy of the dynamics. Robot 0 of every world is the le
 robots 1..N the followers. State arrays are shaped ``(B, R, …)``.
 
 A step: commands → curvature-preserving scaling → acceleration limits → wheel-slip
-noise → exact arc integration → collision resolution (numba) → sensing: sonar ray
-casting (numba), the leader measurement with range limit and wall occlusion (numba),
+noise → exact arc integration and collision resolution, in sub-steps with a swept test
+when a period's move is long (numba, :func:`formation_env.kernels.move`) → sensing:
+sonar ray casting (numba), the leader measurement with range limit and wall occlusion (numba),
 own-pose noise, the communication channel.
 
 Randomness: every world has its own episode seed (a ``SeedSequence``) that spawns the

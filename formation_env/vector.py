@@ -27,6 +27,10 @@ from formation_env.sim import MAX_SEED, Simulator, check_seed
 __all__ = ["FormationVectorEnv"]
 
 
+def _masked(x: Any) -> bool:
+    return isinstance(x, np.ma.MaskedArray) and bool(np.ma.is_masked(x))
+
+
 class FormationVectorEnv:
     """B worlds of one scenario, arrays shaped ``(B, A, …)`` with A agents per world.
 
@@ -179,7 +183,7 @@ class FormationVectorEnv:
         except (TypeError, ValueError):  # ragged nesting
             arr = np.empty(0, dtype=object)
         real = arr.dtype.kind in "biuf"
-        if real and arr.shape == expected and not np.ma.is_masked(actions):
+        if real and arr.shape == expected and not _masked(actions):
             return arr.astype(np.float64)
         self._check_each(actions)  # error path: name the first bad (world, agent)
         if real:

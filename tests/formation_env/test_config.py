@@ -55,6 +55,10 @@ def test_numpy_bools_are_read_as_bools():
         (lambda: SonarConfig(rays_per_cone=True), r"rays_per_cone must be an int >= 1, got True"),
         (lambda: SonarConfig(rays_per_cone=10**6), r"rays_per_cone must be <= 1000"),
         (lambda: SonarConfig(cone_width=7.0), r"SonarConfig.cone_width must be <= 2π .*got 7.0"),
+        (lambda: FormationConfig(n_followers=10**6), r"n_followers must be <= 1000"),
+        (lambda: FormationConfig(formation=[(1.0, 0.0)] * 1001), r"at most 1000 slots, got 1001"),
+        (lambda: FormationConfig(formation=[(10**400, 0.0)]), r"formation must be a shape name"),
+        (lambda: FormationConfig(spawn_max_tries=10**9), r"spawn_max_tries must be <= 10000"),
     ],
 )
 def test_values_the_simulator_cannot_represent_are_rejected(factory, match):

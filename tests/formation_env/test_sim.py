@@ -51,7 +51,9 @@ def penetration(sim):
     r = sim.config.robot.radius
     p = sim.pose[..., :2].reshape(-1, 2)
     seg = sim.segments
-    worst = r - _point_segment(p[:, None], seg[None, :, :2], seg[None, :, 2:]).min()
+    worst = -np.inf
+    if len(seg):
+        worst = r - _point_segment(p[:, None], seg[None, :, :2], seg[None, :, 2:]).min()
     if sim.circles.shape[1]:
         c = sim.circles
         gap = (

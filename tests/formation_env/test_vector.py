@@ -97,3 +97,11 @@ def test_render_names_a_world_out_of_range(world):
     with pytest.raises(ValueError, match=r"world must be an int in \[0, 3\), got"):
         venv.render(world=world)
     assert venv.render(world=np.int64(2)).ndim == 3
+
+
+def test_an_unmasked_masked_array_is_an_action_array(venv):
+    ref = formation_env.vector_env(B, n_followers=2)
+    ref.reset(seed=0)
+    acts = np.full((B, 2, 2), 0.5)
+    a = venv.step(np.ma.masked_array(acts, mask=False))[0]
+    np.testing.assert_array_equal(a, ref.step(acts)[0])
