@@ -107,7 +107,10 @@ class FormationEnv(ParallelEnv):
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: ``(v / v_max, ω / ω_max)``. Finite values outside
     [-1, 1] are clipped; the command is then scaled to keep its curvature and
-    rate-limited by the acceleration limits. NaN/inf raise ``ValueError`` naming the agent.
+    rate-limited by the acceleration limits. NaN/inf raise ``ValueError`` naming the agent;
+    ``step`` takes a dict ``{agent: action}``, and anything but two real numbers per agent
+    (complex, str, dict, set, None, a masked entry, another shape) raises
+    ``TypeError``/``ValueError`` naming the agent.
 
     ## Observation Space
     One float32 ``Box`` shared by all agents; fields by name in ``env.obs_layout``:

@@ -508,18 +508,21 @@ def _move(
     iterations: int,
     contact: NDArray,
 ) -> None:
-    """One control period of every robot, collisions resolved: the motion model of SPEC §2.
+    """One control period of every robot, collisions resolved.
 
-    Per robot: command → curvature-keeping scaling → acceleration limits (the applied
-    velocity) → wheel slip noise → exact arc integration (Eq. 2.1), with the scalar laws
-    of :mod:`formation_env.kinematics`; then :func:`resolve_collisions`.
+    Per robot: command → curvature-keeping scaling (thesis Sec. 3.1.1) → acceleration
+    limits (the applied velocity) → wheel slip noise → exact arc integration (Eq. 2.1),
+    with the scalar laws of :mod:`formation_env.kinematics`; then
+    :func:`resolve_collisions`.
 
     Continuous collision: a world whose fastest robot would travel more than
     ``SUBSTEP_FRACTION × radius`` along its arc in ``dt`` is advanced in n equal
     sub-steps of the same arcs (n ≤ :data:`MAX_SUBSTEPS`), resolving after each, so no
     robot moves further than half its radius between two resolutions and none can pass
-    through a wall or a circle. At the default period and speeds n = 1: one arc and one
-    resolution, as without sub-stepping. After each sub-step, a swept test: a robot
+    through a wall or a circle (the config keeps a period at ``v_max`` plus 4 σ of slip
+    within the sub-steps; a rarer slip is still caught by the swept test below). At the
+    default period and speeds n = 1: one arc and one resolution, as without
+    sub-stepping. After each sub-step, a swept test: a robot
     whose straight path from its pose at the start of the period crosses a wall or
     enters a circle stops where the sub-step began for the rest of the period (a
     collision), and so does whatever it then overlaps. So the segment between two

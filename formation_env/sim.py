@@ -77,6 +77,13 @@ def check_seed(seed: object, name: str = "seed") -> int | None:
     return value
 
 
+def _respawned(seq: np.random.SeedSequence, n_children: int) -> np.random.SeedSequence:
+    """``seq`` as it was when it had spawned ``n_children`` children."""
+    return np.random.SeedSequence(
+        seq.entropy, spawn_key=seq.spawn_key, pool_size=seq.pool_size, n_children_spawned=n_children
+    )
+
+
 def _pool_size() -> int:
     return max(1, min(4, os.cpu_count() or 1))
 
@@ -349,8 +356,11 @@ class Simulator:
     def _save(self, ids: NDArray) -> dict[str, Any]:
         """What a reset of ``ids`` may change: their rows, generators and the leader's state."""
         saved: dict[str, Any] = {n: getattr(self, n)[ids].copy() for n in self._WORLD_ARRAYS}
-        saved["_meta"] = [copy.deepcopy(self._meta[b]) for b in ids]
-        saved["_noise_rng"] = [copy.deepcopy(self._noise_rng[b]) for b in ids]
+        # a seed stream changes only its count of children; a generator only its state
+        saved["_meta"] = [(m, m.n_children_spawned) if m else None for m in self._meta_of(ids)]
+        saved["_noise_rng"] = [
+            (g, g.bit_generator.state) if g else None for g in (self._noise_rng[b] for b in ids)
+        ]
         if self.driver is not None:
             d = self.driver
             saved["driver"] = (d.waypoint.copy(), d.coef[ids].copy())
@@ -358,13 +368,19 @@ class Simulator:
                 saved["policy"] = copy.deepcopy(d.policy, {id(self): self})
         return saved
 
+    def _meta_of(self, ids: NDArray) -> list[np.random.SeedSequence | None]:
+        return [self._meta[b] for b in ids]
+
     def _restore(self, ids: NDArray, saved: dict[str, Any]) -> None:
         """Undo a failed reset of ``ids`` (the other worlds were not touched)."""
         for n in self._WORLD_ARRAYS:
             getattr(self, n)[ids] = saved[n]
         for q, b in enumerate(ids):
-            self._meta[b] = saved["_meta"][q]
-            self._noise_rng[b] = saved["_noise_rng"][q]
+            meta, rng = saved["_meta"][q], saved["_noise_rng"][q]
+            self._meta[b] = None if meta is None else _respawned(*meta)
+            if rng is not None:
+                rng[0].bit_generator.state = rng[1]
+            self._noise_rng[b] = None if rng is None else rng[0]
         if self.driver is not None:
             self.driver.waypoint, self.driver.coef[ids] = saved["driver"]
             if "policy" in saved:

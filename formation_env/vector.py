@@ -130,8 +130,11 @@ class FormationVectorEnv:
         """Step all worlds; finished worlds reset alone.
 
         Raises:
-            RuntimeError: called before ``reset()``.
-            ValueError: wrong shape, or a non-finite action (naming the agent and world).
+            RuntimeError: called before ``reset()``, or after a failed auto-reset.
+            TypeError: not an array of real numbers (naming the agent and world where
+                one entry is the culprit).
+            ValueError: wrong shape, a masked entry, or a non-finite action (naming the
+                agent and world).
         """
         if not self._started:
             raise RuntimeError(f"{self._failed}call reset() before step()")

@@ -303,6 +303,19 @@ def test_a_failed_leader_plugin_reset_restores_the_plugin(stateful_leader):
     assert policy.resets == 2
 
 
+def test_a_failed_unseeded_reset_does_not_advance_the_seed_stream(stateful_leader):
+    a = formation_env.parallel_env(leader="stateful", n_followers=2)
+    b = formation_env.parallel_env(leader="stateful", n_followers=2)
+    a.reset(seed=3)
+    b.reset(seed=3)
+    stateful_leader.fail = True
+    with pytest.raises(RuntimeError, match="no path"):
+        a.reset()  # spawns the next episode seed, then fails
+    stateful_leader.fail = False
+    for _ in range(2):
+        np.testing.assert_array_equal(a.reset()[0]["follower_1"], b.reset()[0]["follower_1"])
+
+
 def test_a_failed_vector_auto_reset_leaves_no_world_past_max_cycles(stateful_leader):
     venv = formation_env.vector_env(3, leader="stateful", n_followers=1, max_cycles=3)
     venv.reset(seed=0)
