@@ -45,14 +45,16 @@ def make_config(config: FormationConfig | None, overrides: Mapping[str, Any]) ->
 _ACTION_FORM = "2 real numbers (v / v_max, omega / omega_max)"
 
 
-def as_action(act: Any, agent: str, world: int | None = None) -> NDArray[np.float64]:
-    """One agent's action as a float64 array of shape (2,).
+def as_action(act: Any, agent: str, world: int | None = None) -> NDArray:
+    """One agent's action as a real array of shape (2,) (``act`` itself when it is one).
 
     Raises:
         TypeError: not numbers (``None``, a str, dict or set, complex values, objects).
         ValueError: a shape other than (2,), or a masked array with masked entries.
         Both name the agent (and ``world`` when given).
     """
+    if type(act) is np.ndarray and act.shape == (2,) and act.dtype.kind in "biuf":
+        return act  # the common case, checked first
     who = f"agent {agent!r}" + ("" if world is None else f" in world {world}")
     if act is None or isinstance(act, (str, bytes, Mapping, set, frozenset)):
         raise TypeError(f"action of {who} must be {_ACTION_FORM}, got {type(act).__name__}")
@@ -68,7 +70,7 @@ def as_action(act: Any, agent: str, world: int | None = None) -> NDArray[np.floa
         )
     if arr.shape != (2,):
         raise ValueError(f"action of {who} must have shape (2,), got shape {arr.shape}")
-    return arr.astype(np.float64)
+    return arr
 
 
 def validate_actions(actions: NDArray, names: list[str], *, worlds: bool = False) -> NDArray:
@@ -282,7 +284,7 @@ class FormationEnv(ParallelEnv):
     ]:
         if self._done:
             raise RuntimeError("the episode has ended (or never started): call reset() first")
-        if not isinstance(actions, Mapping):
+        if not isinstance(actions, (dict, Mapping)):  # dict first: the ABC check is slow
             raise TypeError(
                 "actions must be a dict mapping each agent name to its action, "
                 f"got {type(actions).__name__}"
