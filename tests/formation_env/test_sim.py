@@ -409,22 +409,22 @@ def test_the_channel_delays_each_leader_of_a_hierarchy():
 def test_the_channel_step_cost_does_not_grow_with_the_delay():
     import time
 
-    def cost(delay):
+    envs = {}
+    for delay in (0, 1000):
         venv = formation_env.vector_env(
             64, leader_info="communicated", comm=CommConfig(delay=delay)
         )
         venv.reset(seed=0)
-        acts = np.zeros((64, venv.num_agents, 2))
-        best = np.inf
-        for _ in range(3):
+        envs[delay] = venv
+    acts = np.zeros((64, envs[0].num_agents, 2))
+    best = {0: np.inf, 1000: np.inf}
+    for _ in range(5):  # interleaved, best of five: robust to a busy machine
+        for delay, venv in envs.items():
             t0 = time.perf_counter()
-            for _ in range(30):
+            for _ in range(20):
                 venv.step(acts)
-            best = min(best, time.perf_counter() - t0)
-        return best
-
-    cost(0)  # warm up
-    assert cost(1000) < 2.0 * cost(0)  # a full-history copy per step is ~10x slower
+            best[delay] = min(best[delay], time.perf_counter() - t0)
+    assert best[1000] < 2.0 * best[0]  # a full-history copy per step is ~10x slower
 
 
 def test_an_absurd_delay_is_rejected_not_allocated():
