@@ -74,20 +74,21 @@ def as_action(act: Any, agent: str, world: int | None = None) -> NDArray:
 
 
 def validate_actions(actions: NDArray, names: list[str], *, worlds: bool = False) -> NDArray:
-    """Check and clip a batch of normalized actions, shape (B, A, 2).
+    """Check and clip a batch of normalized actions, shape (..., A, 2).
 
     Finite actions outside [-1, 1] are clipped; NaN or inf raise ``ValueError`` naming
-    the agent (``names[a]``) and, with ``worlds``, the world of the first one.
+    the agent (``names[a]``) and, with ``worlds`` (shape (B, A, 2)), the world of the
+    first one, in a message of one line whatever the batch size.
     """
     bad = ~np.isfinite(actions)
     if bad.any():
-        b, a = (int(i) for i in np.argwhere(bad)[0][:2])
-        where = f" in world {b}" if worlds else ""
+        first = np.argwhere(bad)[0]
+        a = int(first[-2])
+        where = f" in world {int(first[0])}" if worlds and len(first) > 2 else ""
         n_bad = int(bad.any(axis=-1).sum())
         more = f" ({n_bad} non-finite actions in all)" if n_bad > 1 else ""
-        raise ValueError(
-            f"action of agent {names[a]!r}{where} is not finite: {actions[b, a].tolist()}{more}"
-        )
+        row = actions[tuple(first[:-1])].tolist()
+        raise ValueError(f"action of agent {names[a]!r}{where} is not finite: {row}{more}")
     return np.clip(actions, -1.0, 1.0)
 
 
