@@ -77,7 +77,7 @@ def compare(
         The :class:`~baselines.experiment.Results`; learned rows (``learned``) are named
         after the model files' stems.
     """
-    from formation_env.sb3 import SB3Policy, load_metadata
+    from formation_env.integrations.sb3 import SB3Policy, load_metadata
 
     t0 = time.perf_counter()
     total = (len(cfg.controllers) + len(models)) * cfg.total_steps
@@ -200,7 +200,7 @@ def side_by_side_gif(
     import formation_env
     from controllers import expert_policy
     from formation_env.render import save_gif
-    from formation_env.sb3 import SB3Policy, load_metadata
+    from formation_env.integrations.sb3 import SB3Policy, load_metadata
 
     cfg = res.config
     kw = dict(cfg.env_kwargs())

@@ -3,10 +3,10 @@
 Both train the same PPO (same hyperparameters, seed, sub-env count B × 5 followers,
 observation transform) for ``--timesteps`` SB3 steps; the only difference is the env:
 
-* native: :func:`formation_env.sb3.sb3_vec_env` (one batched simulator step for all
+* native: :func:`formation_env.integrations.sb3.sb3_vec_env` (one batched simulator step for all
   worlds);
 * SuperSuit: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (B PettingZoo
-  envs stepped one after another) through :func:`formation_env.supersuit.supersuit_vec_env`.
+  envs stepped one after another) through :func:`formation_env.integrations.supersuit.supersuit_vec_env`.
 
 Timings interleave the two (native, SuperSuit, native, …) ``--repeats`` times, so load
 from other processes hits both alike; the reported figure is the median of each. It
@@ -31,10 +31,10 @@ def _env(kind: str, num_worlds: int, features: str) -> Any:
     kw = {"formation": "table3_1", "leader": "vc_wc", "leader_info": "communicated",
           "max_cycles": 500}
     if kind == "native":
-        from formation_env.sb3 import sb3_vec_env
+        from formation_env.integrations.sb3 import sb3_vec_env
 
         return sb3_vec_env(num_worlds, features=features, **kw)
-    from formation_env.supersuit import supersuit_vec_env
+    from formation_env.integrations.supersuit import supersuit_vec_env
 
     return supersuit_vec_env(num_worlds, features=features, **kw)
 

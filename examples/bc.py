@@ -153,7 +153,7 @@ def evaluate_rms(model_path: Path, seeds: int = 3) -> dict[str, tuple[float, flo
     """Table 3.2 metrics of a saved model on vc_wc (mean, std over seeds)."""
     from baselines.compare import make_policy_env, run_policy
     from baselines.controllers import ExperimentConfig, metrics, summarize
-    from formation_env.sb3 import SB3Policy
+    from formation_env.integrations.sb3 import SB3Policy
 
     cfg = ExperimentConfig(controllers=("blended_hybrid",), profiles=("vc_wc",), seeds=seeds)
     env = make_policy_env(cfg)
@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from formation_env.sb3 import save_metadata
+    from formation_env.integrations.sb3 import save_metadata
 
     t0 = time.perf_counter()
     kwargs = env_kwargs(leader=args.leader, max_cycles=args.max_cycles)

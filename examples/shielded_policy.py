@@ -41,7 +41,7 @@ def office(formation: str) -> dict[str, Any]:
 def run(model: Path, worlds: int, formation: str, seed: int, shield: bool, bar: Any) -> dict:
     """One batch of office runs; metrics are counted until each world's leader arrives."""
     from controllers.navigation.follower import ShieldedPolicy, des_expert
-    from formation_env.sb3 import SB3Policy
+    from formation_env.integrations.sb3 import SB3Policy
     from formation_env.vector import FormationVectorEnv
 
     env = FormationVectorEnv(worlds, **office(formation))
@@ -72,7 +72,7 @@ def record_gif(model: Path, formation: str, seed: int, path: Path) -> Path:
     from controllers.navigation.follower import ShieldedPolicy, des_expert
     from formation_env.env import FormationEnv
     from formation_env.render import save_gif
-    from formation_env.sb3 import SB3Policy
+    from formation_env.integrations.sb3 import SB3Policy
 
     env = FormationEnv(**office(formation), render_mode="rgb_array")
     obs, _ = env.reset(seed=seed)

@@ -1,14 +1,7 @@
 """Train formation followers with RLlib (PPO, one policy shared by every follower).
 
-The env is the PettingZoo ``parallel_env`` through RLlib's ``ParallelPettingZooEnv``
-(``pip install "formation-env[distributed]"``, i.e. ``ray[rllib]``). Two behaviours of
-that wrapper (Ray 2.61) are checked here and in ``tests/learning/test_rllib.py``:
-
-* it writes ``"__all__"`` into the terminations/truncations dicts the env returned.
-  :class:`~formation_env.env.FormationEnv` returns fresh dicts every step, so this
-  mutation never leaks into the env's state;
-* its ``render()`` calls ``par_env.render(self.render_mode)`` with an argument, while a
-  PettingZoo env's ``render()`` takes none. :class:`FormationRLlibEnv` overrides it.
+The env and the config come from :mod:`formation_env.integrations.rllib`
+(``pip install "formation-env[distributed]"``, i.e. ``ray[rllib]``).
 
 Local (Ray started in-process)::
 
@@ -29,76 +22,6 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Any
-
-SHARED_POLICY = "shared_follower"
-
-
-def _wrapper_base() -> type:
-    try:
-        from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
-    except ImportError as exc:
-        raise ImportError(
-            "train_rllib needs ray[rllib]: pip install 'formation-env[distributed]' "
-            "(keep torch==2.13.0 on the same command line)"
-        ) from exc
-    return ParallelPettingZooEnv
-
-
-class FormationRLlibEnv(_wrapper_base()):  # type: ignore[misc]
-    """RLlib's ``ParallelPettingZooEnv`` around :class:`formation_env.FormationEnv`.
-
-    Args:
-        env_config: FormationConfig fields (RLlib passes its ``env_config`` dict here).
-    """
-
-    def __init__(self, env_config: dict[str, Any] | None = None) -> None:
-        import formation_env
-
-        cfg = dict(env_config or {})
-        render_mode = cfg.pop("render_mode", None)
-        self.render_mode = render_mode
-        super().__init__(formation_env.parallel_env(render_mode=render_mode, **cfg))
-
-    def render(self) -> Any:
-        """Render without the mode argument RLlib's wrapper would pass."""
-        return self.par_env.render()
-
-
-def build_config(args: argparse.Namespace, env_config: dict[str, Any]) -> Any:
-    """The RLlib ``PPOConfig``: one shared policy for every follower."""
-    from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
-    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
-    return (
-        PPOConfig()
-        .environment(FormationRLlibEnv, env_config=env_config)
-        .framework("torch")
-        .env_runners(num_env_runners=args.env_runners, rollout_fragment_length="auto")
-        .training(
-            train_batch_size_per_learner=args.batch_size,
-            minibatch_size=min(args.batch_size, 512),
-            num_epochs=args.epochs,
-            lr=3e-4,
-            gamma=0.98,
-        )
-        .multi_agent(
-            policies={SHARED_POLICY},
-            policy_mapping_fn=lambda agent_id, episode, **kw: SHARED_POLICY,
-        )
-        .rl_module(
-            rl_module_spec=MultiRLModuleSpec(
-                rl_module_specs={
-                    SHARED_POLICY: RLModuleSpec(
-                        model_config=DefaultModelConfig(fcnet_hiddens=[64, 64])
-                    )
-                }
-            )
-        )
-        .debugging(seed=args.seed)
-    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,9 +42,12 @@ def main(argv: list[str] | None = None) -> int:
 
     import ray
 
+    from formation_env.integrations.rllib import ppo_config
+
     if args.address is None:
-        ray.init(num_cpus=max(1, args.env_runners + 1), include_dashboard=False,
-                 log_to_driver=False)
+        ray.init(
+            num_cpus=max(1, args.env_runners + 1), include_dashboard=False, log_to_driver=False
+        )
     else:
         ray.init(address=args.address)
     env_config = {
@@ -130,7 +56,13 @@ def main(argv: list[str] | None = None) -> int:
         "leader_info": "communicated",
         "max_cycles": args.max_cycles,
     }
-    algo = build_config(args, env_config).build_algo()
+    algo = ppo_config(
+        env_config,
+        env_runners=args.env_runners,
+        batch_size=args.batch_size,
+        epochs=args.epochs,
+        seed=args.seed,
+    ).build_algo()
     history = []
     t0 = time.perf_counter()
     try:

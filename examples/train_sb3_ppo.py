@@ -1,7 +1,7 @@
 """Train PPO followers (leader scripted) with Stable-Baselines3 on the native VecEnv.
 
 Every follower of every world is one SB3 sub-env with one shared policy
-(:mod:`formation_env.sb3`). Defaults are the shipped model's: five followers in
+(:mod:`formation_env.integrations.sb3`). Defaults are the shipped model's: five followers in
 ``table3_1`` on ``open``, leader ``vc_wc`` communicated, tracking features, the
 formation reward reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``,
 ``--w-theta``).
@@ -72,7 +72,7 @@ def make_model(
     import torch
     from stable_baselines3 import PPO
 
-    from formation_env.sb3 import sb3_vec_env
+    from formation_env.integrations.sb3 import sb3_vec_env
 
     venv = sb3_vec_env(num_worlds, features=features, estimator=estimator, **kwargs)
     return PPO(
@@ -102,7 +102,7 @@ def quick_eval(model: Any, estimator: str | None, seeds: int = 1) -> float:
     """RMS e_d [m] on the vc_wc experiment (200 warm-up + 300 steps, ``seeds`` seeds)."""
     from baselines.compare import make_policy_env, run_policy
     from baselines.controllers import ExperimentConfig, metrics, summarize
-    from formation_env.sb3 import SB3Policy
+    from formation_env.integrations.sb3 import SB3Policy
 
     cfg = ExperimentConfig(
         controllers=("blended_hybrid",), profiles=("vc_wc",), seeds=seeds,
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from formation_env.sb3 import save_metadata
+    from formation_env.integrations.sb3 import save_metadata
 
     t0 = time.perf_counter()
     kwargs = env_kwargs(

@@ -11,7 +11,7 @@ ss = pytest.importorskip("supersuit")
 pytest.importorskip("stable_baselines3")
 
 import formation_env  # noqa: E402
-from formation_env.supersuit import SuperSuitVecEnv  # noqa: E402
+from formation_env.integrations.supersuit import SuperSuitVecEnv  # noqa: E402
 
 KW = {"formation": "table3_1", "n_followers": 2, "leader": "vc_wc", "max_cycles": 30}
 

@@ -24,7 +24,7 @@ def test_train_cli_writes_model_metadata_and_checkpoints(tmp_path):
     ]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600, check=False)
     assert res.returncode == 0, res.stderr[-2000:]
-    from formation_env.sb3 import load_metadata
+    from formation_env.integrations.sb3 import load_metadata
 
     meta = load_metadata(out)
     assert meta["timesteps"] >= 2000 and meta["features"] == "tracking"

@@ -12,8 +12,8 @@ torch = pytest.importorskip("torch")
 from stable_baselines3 import PPO  # noqa: E402
 
 import formation_env  # noqa: E402
-from formation_env.sb3 import FormationSB3VecEnv, sb3_vec_env  # noqa: E402
-from formation_env.supersuit import SuperSuitVecEnv, supersuit_vec_env  # noqa: E402
+from formation_env.integrations.sb3 import FormationSB3VecEnv, sb3_vec_env  # noqa: E402
+from formation_env.integrations.supersuit import SuperSuitVecEnv, supersuit_vec_env  # noqa: E402
 
 KW = {"formation": "table3_1", "n_followers": 3, "leader": "vc_wc", "leader_info": "communicated"}
 

@@ -13,7 +13,7 @@ torch = pytest.importorskip("torch")
 
 from baselines.compare import best_expert, compare, markdown, run_policy, write_csv  # noqa: E402
 from baselines.controllers import CONTROLLERS, ExperimentConfig, metrics, summarize  # noqa: E402
-from formation_env.sb3 import SB3Policy, load_metadata  # noqa: E402
+from formation_env.integrations.sb3 import SB3Policy, load_metadata  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "examples" / "models"
 SHIPPED = MODELS / "ppo_follower.zip"

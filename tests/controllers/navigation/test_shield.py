@@ -12,10 +12,10 @@ pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
 from controllers.navigation.follower import ShieldedPolicy, des_expert  # noqa: E402
-from formation_env.sb3 import SB3Policy  # noqa: E402
+from formation_env.integrations.sb3 import SB3Policy  # noqa: E402
 from formation_env.vector import FormationVectorEnv  # noqa: E402
 
-SHIPPED = Path(__file__).resolve().parents[2] / "examples" / "models" / "ppo_follower.zip"
+SHIPPED = Path(__file__).resolve().parents[3] / "examples" / "models" / "ppo_follower.zip"
 B = 6
 
 

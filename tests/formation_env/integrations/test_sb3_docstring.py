@@ -1,4 +1,4 @@
-"""The ``formation_env.sb3`` module docstring's example runs, and learns what it says."""
+"""The ``formation_env.integrations.sb3`` module docstring's example runs, and learns what it says."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
-import formation_env.sb3  # noqa: E402
+import formation_env.integrations.sb3  # noqa: E402
 
 
 def test_module_example_learns_exactly_the_steps_it_claims():
@@ -17,7 +17,7 @@ def test_module_example_learns_exactly_the_steps_it_claims():
     torch.set_num_threads(1)
     try:
         finder = doctest.DocTestFinder(recurse=False)
-        (test,) = finder.find(formation_env.sb3, "formation_env.sb3")
+        (test,) = finder.find(formation_env.integrations.sb3, "formation_env.integrations.sb3")
         assert any("learn(10_000)" in ex.source for ex in test.examples)
         runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
         result = runner.run(test, clear_globs=False)

@@ -1,10 +1,6 @@
-"""RLlib: the PettingZoo wrapper's '__all__' and render(mode) quirks, and one PPO iteration."""
+"""formation_env.integrations.rllib: the PettingZoo wrapper's '__all__' and render(mode) quirks, and one PPO iteration."""
 
 from __future__ import annotations
-
-import sys
-from argparse import Namespace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +8,7 @@ import pytest
 pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-
-from train_rllib import FormationRLlibEnv, build_config
+from formation_env.integrations.rllib import FormationRLlibEnv, ppo_config  # noqa: E402
 
 CFG = {"formation": "table3_1", "n_followers": 2, "leader": "vc_wc",
        "leader_info": "communicated", "max_cycles": 30}
@@ -48,8 +42,7 @@ def test_one_rllib_training_iteration():
 
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
-        args = Namespace(env_runners=0, batch_size=200, epochs=1, seed=0)
-        algo = build_config(args, CFG).build_algo()
+        algo = ppo_config(CFG, env_runners=0, batch_size=200, epochs=1, seed=0).build_algo()
         res = algo.train()
         assert res["env_runners"]["num_env_steps_sampled_lifetime"] >= 200
         algo.stop()
