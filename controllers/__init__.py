@@ -16,8 +16,9 @@ name                      class                                   thesis
 
 :func:`expert_policy` (``name`` one of :data:`EXPERT_NAMES`: these and ``"des"``, the
 Chapter 5 DES-supervised followers) drives env agents from their observations.
-Importing this package registers every expert name in :mod:`formation_env.registry`,
-so ``FormationConfig(expert=name)`` accepts it (:mod:`controllers.factories`).
+Importing this package registers every expert name and the ``"des"`` leader in
+:mod:`formation_env.registry`, so ``FormationConfig(expert=name)`` and
+``FormationConfig(leader="des")`` accept them (:mod:`controllers.factories`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 from controllers.approx_linearization import ApproxLinearization, ApproxLinearizationGains
 from controllers.dynamic_fl import DynamicFL, DynamicFLGains
 from controllers.expert import EXPERT_NAMES, EXPERTS, ExpertPolicy, LeaderTracker, expert_policy
-from controllers.factories import register_experts
+from controllers.factories import register_experts, register_leaders
 from controllers.feedforward import (
     FeedForward,
     achievable_heading,
@@ -40,6 +41,7 @@ from controllers.static_fl import StaticFL, StaticFLGains
 from controllers.tracking import tracking_errors
 
 register_experts()  # FormationConfig(expert=name) accepts them from now on
+register_leaders()  # and FormationConfig(leader="des")
 
 #: Controller classes by name.
 CONTROLLERS = {

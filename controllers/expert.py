@@ -47,6 +47,7 @@ from controllers.lyapunov import Lyapunov, LyapunovGains
 from controllers.state import PairState, RobotLimits, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
+from formation_env.registry import make_expert
 
 __all__ = [
     "EXPERTS",
@@ -359,15 +360,14 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
         The :class:`ExpertPolicy` (a :class:`~controllers.navigation.follower.DESFollowerExpert`
         for ``"des"``).
 
-    Raises:
-        ValueError: If ``name`` is unknown.
-    """
-    if name == "des":  # Chapter 5: DES-supervised followers (controllers.navigation.follower)
-        from controllers.navigation.follower import des_expert
+    Any other name registered in :mod:`formation_env.registry` (``"des"``, through
+    :mod:`controllers.factories`, or a plugin's) is built by its registered factory.
 
-        return des_expert(env, **gains)  # type: ignore[return-value]
-    if name not in EXPERTS:
-        raise ValueError(f"expert name must be one of {list(EXPERT_NAMES)}, got {name!r}")
+    Raises:
+        ValueError: If ``name`` is unknown, listing every registered name.
+    """
+    if name not in EXPERTS:  # "des" and plugins: their factory, found by name
+        return make_expert(name, env, **gains)  # type: ignore[no-any-return]
     cls, gains_cls = EXPERTS[name]
     cfg = env.config
     rob = cfg.robot

@@ -1,21 +1,34 @@
-"""This package's experts in :mod:`formation_env.registry`.
+"""This package's experts and scripted leaders in :mod:`formation_env.registry`.
 
-Each name of :data:`controllers.expert.EXPERT_NAMES` has a factory here,
-``factory(env, **gains) == expert_policy(name, env, **gains)``. The
-``formation_env.experts`` entry points of ``pyproject.toml`` name these objects, so an
-installed env finds them without importing this package first; ``import controllers``
-also registers them (:func:`register_experts`), which serves a source tree whose
+Each name of :data:`controllers.expert.EXPERT_NAMES` has an expert factory here,
+``factory(env, **gains) == expert_policy(name, env, **gains)``, and the Chapter 5 DES
+leader has the leader factory :func:`des_leader` (``FormationConfig(leader="des")``, the
+default leader of the ``office``, ``corridor`` and ``obstacles`` maps). The
+``formation_env.experts`` and ``formation_env.leaders`` entry points of
+``pyproject.toml`` name these objects, so an installed env finds them without importing
+this package first; ``import controllers`` also registers them
+(:func:`register_experts`, :func:`register_leaders`), which serves a source tree whose
 installed metadata predates the entry points.
+
+The navigation modules are imported only when an env builds a DES expert or leader.
 """
 
 from __future__ import annotations
 
 from functools import partial
+from typing import Any
 
 from controllers.expert import expert_policy
-from formation_env.registry import register_expert
+from formation_env.registry import register_expert, register_leader
 
-__all__ = ["FACTORIES", "register_experts"]
+__all__ = [
+    "FACTORIES",
+    "LEADER_FACTORIES",
+    "des",
+    "des_leader",
+    "register_experts",
+    "register_leaders",
+]
 
 approx_linearization = partial(expert_policy, "approx_linearization")
 lyapunov = partial(expert_policy, "lyapunov")
@@ -23,7 +36,22 @@ static_fl = partial(expert_policy, "static_fl")
 dynamic_fl = partial(expert_policy, "dynamic_fl")
 hybrid = partial(expert_policy, "hybrid")
 blended_hybrid = partial(expert_policy, "blended_hybrid")
-des = partial(expert_policy, "des")
+
+
+def des(env: Any, **settings: Any) -> Any:
+    """The DES-supervised followers of Chapter 5 (Sec. 5.3, 5.4.2) for ``env``: settings
+    are :class:`controllers.navigation.follower.FollowerConfig` fields."""
+    from controllers.navigation.follower import des_expert
+
+    return des_expert(env, **settings)
+
+
+def des_leader(sim: Any) -> Any:
+    """The DES leader of Chapter 5 (Voronoi/A* plan, supervised behaviours, Sec. 5.2)."""
+    from controllers.navigation.leader import make_des_leader
+
+    return make_des_leader(sim)
+
 
 #: Factory of each name of :data:`controllers.expert.EXPERT_NAMES`.
 FACTORIES = {
@@ -35,9 +63,17 @@ FACTORIES = {
     "blended_hybrid": blended_hybrid,
     "des": des,
 }
+#: Factory of each scripted leader of this package.
+LEADER_FACTORIES = {"des": des_leader}
 
 
 def register_experts() -> None:
     """Register every expert of this package in :mod:`formation_env.registry`."""
     for name, factory in FACTORIES.items():
         register_expert(name, factory)
+
+
+def register_leaders() -> None:
+    """Register every scripted leader of this package in :mod:`formation_env.registry`."""
+    for name, factory in LEADER_FACTORIES.items():
+        register_leader(name, factory)

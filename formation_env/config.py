@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 from formation_env.formations import SHAPES, formation_slots
 from formation_env.kernels import MAX_SUBSTEPS, SUBSTEP_FRACTION
 from formation_env.kinematics import wrap_angle
-from formation_env.profiles import leader_names
-from formation_env.registry import expert_names, unknown_expert_message
+from formation_env.profiles import PROFILES
+from formation_env.registry import LEADERS, expert_names, leader_names, unknown_expert_message
 from formation_env.world import MAPS, WorldMap, load_map
 
 __all__ = [
@@ -239,7 +239,7 @@ class FormationConfig:
         leader: A profile name (``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix``,
             ``random``, ``route``, ``stop``), a registered leader name (``des``: the
             Chapter 5 planner and DES supervisor; see
-            :func:`formation_env.profiles.register_leader`), ``"agent"`` (the leader
+            :func:`formation_env.registry.register_leader`), ``"agent"`` (the leader
             learns as ``leader_0``), a batched callable
             ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
@@ -307,11 +307,20 @@ class FormationConfig:
                 f"got {self.leader_info!r}"
             )
         leader = self.leader
+        if leader is None and self.world.default_leader not in leader_names():
+            field = f"FormationConfig.leader (map {self.scenario!r}'s default_leader)"
+            raise ValueError(
+                LEADERS.unknown_message(field, self.world.default_leader, before=PROFILES)
+            )
         if isinstance(leader, str):
             if leader not in leader_names():
                 raise ValueError(
-                    f"FormationConfig.leader must be one of {leader_names()} or a callable, "
-                    f"got {leader!r}"
+                    LEADERS.unknown_message(
+                        "FormationConfig.leader",
+                        leader,
+                        before=PROFILES,
+                        after=", 'agent' or a callable",
+                    )
                 )
         elif leader is not None and not callable(leader):
             raise ValueError(

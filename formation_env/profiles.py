@@ -27,52 +27,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "LEADER_PLUGINS",
     "PROFILES",
     "LeaderDriver",
     "callable_command",
-    "leader_names",
-    "load_leader_plugin",
     "profile_command",
-    "register_leader",
 ]
 
 #: Names accepted by ``FormationConfig.leader`` besides ``"agent"`` and callables.
 PROFILES: tuple[str, ...] = ("vc_wc", "vd_wc", "vc_wd", "vd_wd", "mix", "random", "route", "stop")
-#: Named leader policies beyond the profiles: name → ``"module:factory"``. The factory is
-#: called with the :class:`~formation_env.sim.Simulator` (map, robots, sonars) and returns
-#: a batched policy ``(state (B, 5), t (B,)) -> (v, ω)``, optionally with ``reset(ids)``.
-#: Imported only when an env uses it.
-LEADER_PLUGINS: dict[str, str] = {}
-
-
-def register_leader(name: str, entry_point: str) -> None:
-    """Make ``FormationConfig(leader=name)`` build its leader from ``"module:factory"``.
-
-    Raises:
-        ValueError: the name is a built-in profile or ``"agent"``, or the entry point is
-            not of the form ``"module:attr"``.
-    """
-    if name in PROFILES or name == "agent":
-        raise ValueError(f"leader name {name!r} is built in; choose another")
-    if entry_point.count(":") != 1:
-        raise ValueError(f"entry_point must be 'module:attr', got {entry_point!r}")
-    LEADER_PLUGINS[name] = entry_point
-
-
-def leader_names() -> tuple[str, ...]:
-    """Every leader name ``FormationConfig.leader`` accepts besides callables."""
-    return (*PROFILES, *LEADER_PLUGINS, "agent")
-
-
-def load_leader_plugin(name: str) -> Callable[..., Any]:
-    """The factory registered under ``name`` (imported now)."""
-    import importlib
-
-    module, attr = LEADER_PLUGINS[name].split(":")
-    return getattr(importlib.import_module(module), attr)
-
-
 #: Constant warm-up command (the thesis's t_p phase) [m/s, rad/s].
 WARMUP_COMMAND = (0.3, 0.05)
 _TAU = 2.0 * np.pi
@@ -253,6 +215,3 @@ class LeaderDriver:
         v = ux * np.cos(th) + uy * np.sin(th)  # Eq. (2.9): [v, ω] = A(θ)⁻¹ u
         w = (-ux * np.sin(th) + uy * np.cos(th)) / o
         return v, w
-
-
-register_leader("des", "controllers.navigation.leader:make_des_leader")

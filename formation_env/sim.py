@@ -34,7 +34,8 @@ from formation_env import kernels
 from formation_env.config import FormationConfig
 from formation_env.geometry import feasible_slots, formation_errors, slot_position
 from formation_env.kinematics import wrap_angle
-from formation_env.profiles import LEADER_PLUGINS, WARMUP_COMMAND, LeaderDriver, load_leader_plugin
+from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
+from formation_env.registry import LEADERS
 
 __all__ = [
     "ARRIVAL_SLOT_RADIUS",
@@ -161,8 +162,8 @@ class Simulator:
         self.layout = self._make_layout()
         self.obs_dim = max(s.stop for s in self.layout.values())
         policy = cfg.leader_policy
-        if isinstance(policy, str) and policy in LEADER_PLUGINS:
-            policy = load_leader_plugin(policy)(self)
+        if isinstance(policy, str) and policy in LEADERS:
+            policy = LEADERS.make(policy, self)
         self.driver = None if self.leader_learns else LeaderDriver(policy, B, route=world.route)
         # noise channels of one step: (name, width); all standard normal
         chans = [("motion", 2 * R), ("sonar", self.n_sonars * R), ("meas", 3 * N), ("pose", 3 * R)]

@@ -106,7 +106,7 @@ def test_bad_expert_name_fails_in_the_config_listing_every_name():
     for name in EXPERT_NAMES:
         assert repr(name) in str(exc.value)
     assert "'des'" in str(exc.value) and "got 'bogus'" in str(exc.value)
-    with pytest.raises(ValueError, match=r"expert name must be one of \[.*'des'\], got 'pid'"):
+    with pytest.raises(ValueError, match=r"expert name must be one of \[.*'des'.*\], got 'pid'"):
         expert_policy("pid", formation_env.parallel_env())
 
 
@@ -123,7 +123,7 @@ def test_env_builds_its_expert_through_the_registry(monkeypatch):
         def __call__(self, obs):
             return {a: np.full(2, 0.25, np.float32) for a in obs}
 
-    monkeypatch.setitem(registry._REGISTERED, "zero", Zero)
+    monkeypatch.setitem(registry.EXPERTS.factories, "zero", Zero)
     assert "zero" in registry.expert_names()
     env = formation_env.parallel_env(expert="zero")
     _, infos = env.reset(seed=0)
@@ -178,7 +178,7 @@ def test_pyproject_entry_points_match_the_registered_experts():
         module, attr = target.split(":")
         assert module == "controllers.factories"
         assert getattr(factories, attr) is factories.FACTORIES[name]
-        assert registry._REGISTERED[name] is factories.FACTORIES[name]
+        assert registry.EXPERTS.factories[name] is factories.FACTORIES[name]
 
 
 def test_env_modules_do_not_import_controllers():

@@ -87,3 +87,57 @@ def test_every_listed_version_is_registered():
         assert pettingzoo.spec("parallel", pz_id).entry_point == parallel
         assert pettingzoo.spec("aec", pz_id).entry_point == aec
     assert formation_env.REGISTRY_ID in formation_env.PETTINGZOO_ENVS
+
+
+# ------------------------------------------------------------ experts' and leaders' registries
+def test_map_default_leader_resolves_through_the_entry_point_without_importing_controllers():
+    out = _fresh_python(
+        "import sys\n"
+        "import formation_env\n"
+        "cfg = formation_env.FormationConfig(scenario='office')\n"
+        "print(cfg.leader_policy, 'controllers' in sys.modules)\n"
+        "env = formation_env.parallel_env(scenario='office', n_followers=2)\n"
+        "print(type(env.sim.driver.policy).__name__, 'controllers.navigation.leader' in sys.modules)\n"
+    )
+    assert out.split() == ["des", "False", "DESLeader", "True"]
+
+
+def test_pyproject_leader_entry_points_match_the_registered_leaders():
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+
+    from controllers import factories
+    from formation_env import registry
+
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    eps = meta["project"]["entry-points"][registry.LEADER_GROUP]
+    assert set(eps) == set(factories.LEADER_FACTORIES) == {"des"}
+    for name, target in eps.items():
+        module, attr = target.split(":")
+        assert module == "controllers.factories"
+        assert getattr(factories, attr) is factories.LEADER_FACTORIES[name]
+        assert registry.LEADERS.factories[name] is factories.LEADER_FACTORIES[name]
+    for map_name in ("office", "corridor", "obstacles"):
+        assert formation_env.FormationConfig(scenario=map_name).leader_policy == "des"
+
+
+def test_unknown_leaders_fail_listing_every_known_name(monkeypatch):
+    from formation_env import registry
+
+    with pytest.raises(ValueError) as exc:
+        formation_env.FormationConfig(leader="bogus")
+    msg = str(exc.value)
+    assert msg.startswith("FormationConfig.leader must be one of ['vc_wc', 'vd_wc'")
+    assert "'des'" in msg and msg.endswith(", 'agent' or a callable, got 'bogus'")
+    # nothing registered (a source tree without the installed entry points, controllers
+    # not imported): the map's default leader fails in the config, saying how to fix it
+    monkeypatch.setattr(registry.LEADERS, "factories", {})
+    monkeypatch.setattr(registry, "_entry_points", lambda group: {})
+    with pytest.raises(
+        ValueError,
+        match=r"FormationConfig.leader \(map 'office''s default_leader\) must be one of "
+        r"\['vc_wc', .*'stop'\] \(no leader is registered: `import controllers`, or reinstall "
+        r"formation-env so that its 'formation_env.leaders' entry points are installed\), got 'des'",
+    ):
+        formation_env.FormationConfig(scenario="office")
+    with pytest.raises(ValueError, match=r"leader name must be one of \[\].*got 'des'"):
+        registry.make_leader("des", None)

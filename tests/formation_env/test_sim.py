@@ -282,11 +282,9 @@ class StatefulLeader:
 
 @pytest.fixture
 def stateful_leader(monkeypatch):
-    import formation_env.sim as sim_mod
-    from formation_env import profiles
+    from formation_env import registry
 
-    monkeypatch.setitem(profiles.LEADER_PLUGINS, "stateful", "builtins:print")
-    monkeypatch.setattr(sim_mod, "load_leader_plugin", lambda name: StatefulLeader)
+    monkeypatch.setitem(registry.LEADERS.factories, "stateful", StatefulLeader)
     monkeypatch.setattr(StatefulLeader, "fail", False)
     return StatefulLeader
 

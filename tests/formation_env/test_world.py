@@ -209,7 +209,7 @@ def test_long_random_soak_has_no_nan_or_error():
 
 
 def test_registered_leader_plugin_is_built_from_the_simulator(monkeypatch):
-    from formation_env import profiles
+    from formation_env import registry
 
     built = []
 
@@ -217,16 +217,17 @@ def test_registered_leader_plugin_is_built_from_the_simulator(monkeypatch):
         built.append(sim)
         return lambda state, t: (np.full(len(t), 0.1), np.zeros(len(t)))
 
-    monkeypatch.setitem(profiles.LEADER_PLUGINS, "test_plugin", "builtins:print")
-    monkeypatch.setattr(profiles, "load_leader_plugin", lambda name: factory)
-    import formation_env.sim as sim_mod
-
-    monkeypatch.setattr(sim_mod, "load_leader_plugin", lambda name: factory)
+    monkeypatch.setattr(registry.LEADERS, "factories", dict(registry.LEADERS.factories))
+    registry.register_leader("test_plugin", factory)
+    assert "test_plugin" in registry.leader_names()
     env = formation_env.parallel_env(leader="test_plugin", n_followers=1, motion_noise=False)
     env.reset(seed=0)
     for _ in range(10):
         _, _, _, _, infos = env.step({"follower_0": np.zeros(2)})
     assert built and built[0] is env.sim
     assert infos["follower_0"]["leader_state"][3] == pytest.approx(0.1)
-    with pytest.raises(ValueError, match="is built in"):
-        profiles.register_leader("vc_wc", "x:y")
+    for taken in ("vc_wc", "agent"):
+        with pytest.raises(ValueError, match=f"leader name '{taken}' is built in"):
+            registry.register_leader(taken, factory)
+    with pytest.raises(TypeError, match="leader factory for 'x' must be callable"):
+        registry.register_leader("x", "module:attr")

@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
 
-from formation_env.integrations.rllib import FormationRLlibEnv, ppo_config  # noqa: E402
+from formation_env.integrations.rllib import FormationRLlibEnv, ppo_config
 
 CFG = {"formation": "table3_1", "n_followers": 2, "leader": "vc_wc",
        "leader_info": "communicated", "max_cycles": 30}
