@@ -36,7 +36,7 @@ from controllers.feedforward import (
 from controllers.hybrid import BlendedHybrid, BlendedHybridGains, ThesisHybrid, ThesisHybridGains
 from controllers.lyapunov import Lyapunov, LyapunovGains
 from controllers.posture import PostureGains, posture_command
-from controllers.state import P3AT_LIMITS, PairState, RobotLimits, pair_state
+from controllers.state import PairState, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from controllers.tracking import tracking_errors
 
@@ -57,7 +57,6 @@ __all__ = [
     "CONTROLLERS",
     "EXPERTS",
     "EXPERT_NAMES",
-    "P3AT_LIMITS",
     "ApproxLinearization",
     "ApproxLinearizationGains",
     "BlendedHybrid",
@@ -71,7 +70,6 @@ __all__ = [
     "LyapunovGains",
     "PairState",
     "PostureGains",
-    "RobotLimits",
     "StaticFL",
     "StaticFLGains",
     "ThesisHybrid",

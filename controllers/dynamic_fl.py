@@ -27,14 +27,15 @@ the robot spinning in place; clipping ω keeps ξ the integral of a_s as Eq. 3.1
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.state import MIN_SEPARATION, P3AT_LIMITS, PairState, RobotLimits
+from controllers.state import MIN_SEPARATION, PairState
 from formation_env.geometry import formation_geometry, pair_kinematics
 from formation_env.kinematics import wrap_angle
+from formation_env.robot import P3AT, RobotConfig
 
 __all__ = [
     "DynamicFL",
@@ -59,7 +60,7 @@ class DynamicFLGains:
     k1: float = 0.9  # [1/s]
     k2: float = 0.9  # [1/s²]
     v_lower: float = 0.01  # [m/s], the thesis's starting speed of its followers
-    limits: RobotLimits = field(default_factory=lambda: P3AT_LIMITS)
+    limits: RobotConfig = P3AT
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "v_lower"):

@@ -44,10 +44,11 @@ from controllers.approx_linearization import ApproxLinearization, ApproxLineariz
 from controllers.dynamic_fl import DynamicFL, DynamicFLGains
 from controllers.hybrid import BlendedHybrid, BlendedHybridGains, ThesisHybrid, ThesisHybridGains
 from controllers.lyapunov import Lyapunov, LyapunovGains
-from controllers.state import PairState, RobotLimits, pair_state
+from controllers.state import PairState, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
 from formation_env.registry import make_expert
+from formation_env.robot import RobotConfig
 
 __all__ = [
     "EXPERTS",
@@ -185,7 +186,7 @@ class ExpertPolicy:
         controller: Any,
         obs_layout: Mapping[str, slice],
         agents: list[str],
-        limits: RobotLimits,
+        limits: RobotConfig,
         dt: float,
         tracker_gains: LeaderTrackerGains | None = None,
     ) -> None:
@@ -370,8 +371,7 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
         return make_expert(name, env, **gains)  # type: ignore[no-any-return]
     cls, gains_cls = EXPERTS[name]
     cfg = env.config
-    rob = cfg.robot
-    limits = RobotLimits(v_max=rob.v_max, w_max=rob.w_max, a_max=rob.a_max, alpha_max=rob.alpha_max)
+    limits = cfg.robot
     fields = {f.name for f in dataclasses.fields(gains_cls)}
     if "limits" in fields:
         gains.setdefault("limits", limits)

@@ -1,20 +1,20 @@
-"""Inputs shared by the formation-keeping controllers: the pair state and the robot limits.
+"""Inputs shared by the formation-keeping controllers: the pair state.
 
 A controller sees one leader-follower pair (or a batch of them): the leader's pose and
 its velocities and accelerations (measured, communicated or estimated), the follower's
-own pose and applied velocities, and the desired slot ``(d^d, β^d, θ^d)`` (SPEC §3).
-Every field carries the same leading batch axes ``(...)``.
+own pose and applied velocities, and the desired slot ``(d^d, β^d, θ^d)`` (the
+separation-bearing parameters of Sec. 2.2.4). Every field carries the same leading batch
+axes ``(...)``. The robot's limits are a :class:`formation_env.robot.RobotConfig`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MIN_SEPARATION", "P3AT_LIMITS", "PairState", "RobotLimits", "pair_state"]
+__all__ = ["MIN_SEPARATION", "PairState", "pair_state"]
 
 #: Floor of the separation d in the 1/d terms of the linearizing laws [m]. Their
 #: decoupling matrices are singular at d = 0 (det G1 = o/d, Eq. 3.17; det G2 = ξ/d,
@@ -22,33 +22,6 @@ __all__ = ["MIN_SEPARATION", "P3AT_LIMITS", "PairState", "RobotLimits", "pair_st
 #: use max(d, MIN_SEPARATION) so that the command stays finite there (the robots are
 #: in contact long before, so no reachable formation state is changed).
 MIN_SEPARATION = 1e-3
-
-
-@dataclass(frozen=True, kw_only=True)
-class RobotLimits:
-    """Velocity and acceleration limits of a unicycle robot (Sec. 3.1.1).
-
-    Attributes:
-        v_max: Linear velocity limit [m/s].
-        w_max: Angular velocity limit [rad/s].
-        a_max: Linear acceleration limit [m/s²].
-        alpha_max: Angular acceleration limit [rad/s²].
-    """
-
-    v_max: float = 0.6  # [m/s]
-    w_max: float = 0.75  # [rad/s]
-    a_max: float = 0.3  # [m/s²]
-    alpha_max: float = 0.8  # [rad/s²]
-
-    def __post_init__(self) -> None:
-        for name in ("v_max", "w_max", "a_max", "alpha_max"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"RobotLimits.{name} must be finite and > 0, got {value!r}")
-
-
-#: The Pioneer 3-AT's limits (Sec. 3.1.1).
-P3AT_LIMITS = RobotLimits()
 
 
 class PairState(NamedTuple):

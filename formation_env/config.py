@@ -20,11 +20,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.checks import MAX_COUNT, MAX_VALUE
+from formation_env.checks import count as _count
+from formation_env.checks import finite as _finite
+from formation_env.checks import flag as _flag
+from formation_env.checks import positive as _positive
 from formation_env.formations import SHAPES, formation_slots
 from formation_env.kernels import MAX_SUBSTEPS, SUBSTEP_FRACTION
 from formation_env.kinematics import wrap_angle
 from formation_env.profiles import PROFILES
 from formation_env.registry import LEADERS, expert_names, leader_names, unknown_expert_message
+from formation_env.robot import RobotConfig
 from formation_env.world import MAPS, WorldMap, load_map
 
 __all__ = [
@@ -40,10 +46,6 @@ __all__ = [
 ]
 
 LEADER_INFO = ("measured", "communicated")
-#: Largest number a config takes (lengths [m], speeds, stds, weights, dt [s]).
-MAX_VALUE = 1e5
-#: Largest count a config takes (steps, tries).
-MAX_COUNT = 2**62
 #: Largest communication delay [steps]; the channel keeps this many past states per world.
 MAX_DELAY = 1000
 #: Largest number of rays per sonar cone.
@@ -55,64 +57,6 @@ MAX_SPAWN_TRIES = 10_000
 #: Slip draws beyond this many standard deviations are not sub-stepped for (see
 #: :func:`formation_env.kernels.move`, whose swept test still stops them at walls).
 SLIP_SIGMAS = 4.0
-
-
-def _finite(value: object) -> bool:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an int beyond float range
-        return False
-
-
-def _positive(obj: object, *names: str, allow_zero: bool = False) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        ok = _finite(value) and (value >= 0 if allow_zero else value > 0)
-        if not ok:
-            rel = ">= 0" if allow_zero else "> 0"
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be a finite number {rel}, got {value!r}"
-            )
-        if value > MAX_VALUE:
-            raise ValueError(f"{type(obj).__name__}.{name} must be <= {MAX_VALUE:g}, got {value!r}")
-        if value == 0 and isinstance(value, float):
-            object.__setattr__(obj, name, 0.0)  # -0.0 -> 0.0 (numpy rejects a scale of -0.0)
-
-
-def _count(obj: object, name: str, minimum: int, maximum: int = MAX_COUNT) -> None:
-    value = getattr(obj, name)
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise ValueError(f"{type(obj).__name__}.{name} must be an int >= {minimum}, got {value!r}")
-    if value > maximum:
-        raise ValueError(f"{type(obj).__name__}.{name} must be <= {maximum}, got {value!r}")
-
-
-def _flag(obj: object, name: str, *also: type) -> None:
-    """A bool field (``numpy.bool_`` becomes ``bool``); ``also``: other accepted types."""
-    value = getattr(obj, name)
-    if isinstance(value, np.bool_):
-        object.__setattr__(obj, name, bool(value))
-    elif not isinstance(value, (bool, *also)):
-        alt = "".join(f" or a {cls.__name__}" for cls in also)
-        raise ValueError(f"{type(obj).__name__}.{name} must be a bool{alt}, got {value!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class RobotConfig:
-    """Pioneer 3-AT limits and body (SPEC §2)."""
-
-    v_max: float = 0.6  # [m/s]
-    w_max: float = 0.75  # [rad/s]
-    a_max: float = 0.3  # [m/s²]
-    alpha_max: float = 0.8  # [rad/s²]
-    radius: float = 0.30  # collision radius [m]
-    length: float = 0.50  # body length, for drawing [m]
-    width: float = 0.49  # body width, for drawing [m]
-
-    def __post_init__(self) -> None:
-        _positive(self, "v_max", "w_max", "a_max", "alpha_max", "radius", "length", "width")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -628,34 +628,6 @@ def sonar_rays(
     return np.ascontiguousarray(ray_xy), np.ascontiguousarray(ray_angle)
 
 
-#: P3AT sonar ring (SPEC §2): x, y [mm] and heading [deg] in the robot frame.
-P3AT_SONARS_MM_DEG = np.array(
-    [
-        [147, 136, 90],
-        [193, 119, 50],
-        [227, 79, 30],
-        [245, 27, 10],
-        [245, -27, -10],
-        [227, -79, -30],
-        [193, -119, -50],
-        [147, -136, -90],
-        [-144, -136, -90],
-        [-189, -119, -130],
-        [-223, -79, -150],
-        [-241, -27, -170],
-        [-241, 27, 170],
-        [-223, 79, 150],
-        [-189, 119, 130],
-        [-144, 136, 90],
-    ],
-    dtype=float,
-)
-#: The same in SI units: x, y [m], heading [rad], shape (16, 3).
-P3AT_SONARS = np.column_stack(
-    [P3AT_SONARS_MM_DEG[:, :2] / 1000.0, np.radians(P3AT_SONARS_MM_DEG[:, 2])]
-)
-
-
 def _write_observations(
     ids: NDArray,
     pose: NDArray,

@@ -36,6 +36,7 @@ from formation_env.geometry import feasible_slots, formation_errors, slot_positi
 from formation_env.kinematics import wrap_angle
 from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
 from formation_env.registry import LEADERS
+from formation_env.robot import P3AT_SONARS
 
 __all__ = [
     "ARRIVAL_SLOT_RADIUS",
@@ -150,9 +151,9 @@ class Simulator:
         self.circles = np.zeros((B, world.n_circles, 3))
         self.circles[:] = world.circles if not world.random_circles else 0.0
         self.ray_xy, self.ray_angle = kernels.sonar_rays(
-            kernels.P3AT_SONARS, cfg.sonar.cone_width, cfg.sonar.rays_per_cone
+            P3AT_SONARS, cfg.sonar.cone_width, cfg.sonar.rays_per_cone
         )
-        self.n_sonars = len(kernels.P3AT_SONARS)
+        self.n_sonars = len(P3AT_SONARS)
         self._kernels = kernels.compiled(B * R)
         rob = cfg.robot
         self._limits = np.array([rob.v_max, rob.w_max, rob.a_max, rob.alpha_max])

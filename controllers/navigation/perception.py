@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kernels import P3AT_SONARS
+from formation_env.robot import P3AT_SONARS
 
 __all__ = [
     "GEOMETRY",

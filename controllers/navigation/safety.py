@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kernels import P3AT_SONARS
+from formation_env.robot import P3AT_SONARS
 
 __all__ = ["EchoMemory", "echoes", "free_travel", "govern_speed"]
 

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.state import P3AT_LIMITS, RobotLimits, pair_state
+from controllers.state import pair_state
 from formation_env.geometry import formation_errors, slot_position
 from formation_env.kinematics import limit_acceleration, scale_velocity, unicycle_step
+from formation_env.robot import P3AT, RobotConfig
 
 #: Table 3.1 slots (d^d, β^d, θ^d).
 TABLE3_1 = np.array(
@@ -62,7 +63,7 @@ def run(
     w_l: float = 0.05,
     follower_v: float = 0.3,
     dt: float = 0.1,
-    limits: RobotLimits = P3AT_LIMITS,
+    limits: RobotConfig = P3AT,
     leader_pose: NDArray | None = None,
     profile: Callable[[float], tuple[float, float, float, float]] | None = None,
 ) -> Trace:

@@ -13,14 +13,12 @@ from controller_sim import TABLE3_1, displaced_starts, rms, run
 
 from controllers import (
     CONTROLLERS,
-    P3AT_LIMITS,
     ApproxLinearizationGains,
     BlendedHybrid,
     BlendedHybridGains,
     DynamicFL,
     DynamicFLGains,
     LyapunovGains,
-    RobotLimits,
     StaticFL,
     StaticFLGains,
     ThesisHybrid,
@@ -29,6 +27,7 @@ from controllers import (
 )
 from controllers.static_fl import offset_point
 from formation_env.geometry import formation_errors, slot_position
+from formation_env.robot import P3AT, RobotConfig
 
 STEPS = 600  # step bound: 60 s
 SETTLED = slice(400, None)  # RMS window after the step bound's first 40 s
@@ -86,7 +85,7 @@ def test_dynamic_fl_reset_keeps_xi_off_the_singularity() -> None:
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_commands_respect_p3at_limits(name: str) -> None:
-    lim = P3AT_LIMITS
+    lim = P3AT
     trace = run(CONTROLLERS[name](), START, TABLE3_1, steps=300, follower_v=0.0)
     v, w = trace.applied[..., 0], trace.applied[..., 1]
     assert np.all(np.abs(v) <= lim.v_max + 1e-12) and np.all(np.abs(w) <= lim.w_max + 1e-12)
@@ -106,8 +105,8 @@ def test_extended_controllers_emit_commands_inside_limits(cls) -> None:
     ctrl = cls()
     for _ in range(5):
         v, w = ctrl(state, 0.1)
-        assert np.all(np.abs(v) <= P3AT_LIMITS.v_max + 1e-12)
-        assert np.all(np.abs(w) <= P3AT_LIMITS.w_max + 1e-12)
+        assert np.all(np.abs(v) <= P3AT.v_max + 1e-12)
+        assert np.all(np.abs(w) <= P3AT.w_max + 1e-12)
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
@@ -158,7 +157,7 @@ def test_blended_hybrid_beats_the_hard_switch_through_a_reversal() -> None:
         (lambda: DynamicFLGains(v_lower=0.0), "v_lower"),
         (lambda: ThesisHybridGains(v_threshold=0.001), "v_threshold"),
         (lambda: BlendedHybridGains(band_time=0.0), "band_time"),
-        (lambda: RobotLimits(v_max=-1.0), "RobotLimits.v_max"),
+        (lambda: DynamicFLGains(limits=RobotConfig(v_max=0.005)), "v_lower must be < limits.v_max"),
     ],
 )
 def test_bad_gains_raise_naming_the_parameter(factory, match: str) -> None:

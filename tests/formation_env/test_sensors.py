@@ -5,8 +5,9 @@ import pytest
 
 import formation_env
 from formation_env import kernels
+from formation_env.robot import P3AT_SONARS
 
-SONARS = kernels.P3AT_SONARS
+SONARS = P3AT_SONARS
 
 
 def cast(pose, circles=np.zeros((0, 3)), segments=np.zeros((0, 4)), rays=3, width=np.radians(15)):

@@ -17,7 +17,7 @@ from controllers.navigation.perception import (
     track_wall,
 )
 from controllers.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
-from formation_env.kernels import P3AT_SONARS
+from formation_env.robot import P3AT_SONARS
 from formation_env.world import load_map
 
 CFG = PerceptionConfig()
