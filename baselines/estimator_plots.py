@@ -13,6 +13,7 @@ if present, else the first), profile phase only:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,22 +27,29 @@ if TYPE_CHECKING:
 __all__ = ["plot_all"]
 
 
-def plot_all(res: FilterBench, out: Path) -> list[Path]:
-    """Write every plot of ``res`` into ``out``; returns the PNG paths."""
+def plot_all(res: FilterBench, out: Path, *, errors: Callable[..., Any]) -> list[Path]:
+    """Write every plot of ``res`` into ``out``; returns the PNG paths.
+
+    Args:
+        res: The bench.
+        out: The folder.
+        errors: ``errors(est, rec) -> {metric: (T, W, N)}`` of an estimate, and
+            ``errors(None, rec)`` of the raw measurement (the runner's error functions).
+    """
     plt = pyplot()
     paths: list[Path] = []
     try:
         for noise, table in res.estimation.items():
             for name in table.runs:
-                paths.append(_figure(plt, res, noise, name, out))
+                paths.append(_figure(plt, res, noise, name, out, errors))
     finally:
         plt.close("all")
     return paths
 
 
-def _figure(plt: Any, res: FilterBench, noise: str, name: str, out: Path) -> Path:
-    from baselines.estimators import estimation_errors, measurement_errors
-
+def _figure(
+    plt: Any, res: FilterBench, noise: str, name: str, out: Path, errors: Callable[..., Any]
+) -> Path:
     cfg, rec = res.config, res.recording
     prof = "vd_wd" if "vd_wd" in cfg.profiles else cfg.profiles[0]
     w, f = cfg.profiles.index(prof) * cfg.seeds, 0
@@ -50,8 +58,8 @@ def _figure(plt: Any, res: FilterBench, noise: str, name: str, out: Path) -> Pat
     run = res.estimation[noise].runs[name]
     est, tru = run.mean[win, w, f], rec.leader[win, w, f]
     sd = np.sqrt(run.var[win, w, f])
-    err = estimation_errors(run.mean, rec)
-    m_err = measurement_errors(rec)
+    err = errors(run.mean, rec)
+    m_err = errors(None, rec)
     fig, ax = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
     for i, (lab, unit) in enumerate((("v", "m/s"), ("ω", "rad/s"))):
         ax[i].plot(t, tru[:, i], "k-", lw=1.5, label=f"true {lab}")

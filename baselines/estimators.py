@@ -509,9 +509,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
 
     def plots(out: Path) -> list[Path]:
-        from baselines.estimator_plots import plot_all  # it reads this module's error functions
+        from baselines.estimator_plots import plot_all
 
-        return plot_all(bench, out)
+        def errors(est: NDArray | None, rec: Recording) -> dict[str, NDArray]:
+            return measurement_errors(rec) if est is None else estimation_errors(est, rec)
+
+        return plot_all(bench, out, errors=errors)
 
     report.publish(
         args,

@@ -6,7 +6,8 @@ observation transform) for ``--timesteps`` SB3 steps; the only difference is the
 * native: :func:`formation_env.integrations.sb3.sb3_vec_env` (one batched simulator step for all
   worlds);
 * SuperSuit: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (B PettingZoo
-  envs stepped one after another) through :func:`formation_env.integrations.supersuit.supersuit_vec_env`.
+  envs stepped one after another) through
+  :func:`formation_env.integrations.supersuit.supersuit_vec_env`.
 
 Timings interleave the two (native, SuperSuit, native, …) ``--repeats`` times, so load
 from other processes hits both alike; the reported figure is the median of each. It
