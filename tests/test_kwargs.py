@@ -102,6 +102,12 @@ def _env_method(name: str) -> Callable[[], Any]:
     return call
 
 
+def _policy_env() -> Any:
+    from baselines.experiment import ExperimentConfig, make_policy_env
+
+    return make_policy_env(ExperimentConfig(), "ukf", **{BAD: 1})
+
+
 def _config_from_args() -> Any:
     from baselines.experiment import ExperimentConfig
     from baselines.report import config_from_args, experiment_parser
@@ -149,11 +155,7 @@ CALLS: dict[str, Callable[[], Any]] = {
     "estimators.wrappers.VectorLeaderStateEstimator.__init__": lambda: (
         estimators.VectorLeaderStateEstimator(_venv(), "ekf", **{BAD: 1})
     ),
-    "baselines.experiment.make_policy_env": lambda: importlib.import_module(
-        "baselines.experiment"
-    ).make_policy_env(
-        importlib.import_module("baselines.experiment").ExperimentConfig(), "ukf", **{BAD: 1}
-    ),  # fmt: skip
+    "baselines.experiment.make_policy_env": _policy_env,
     "baselines.report.config_from_args": _config_from_args,
 }
 
