@@ -980,7 +980,7 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     from formation_env.config import FormationConfig
-    from formation_env.render import save_gif
+    from formation_env.gif import save_gif
 
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 import formation_env
 from controllers import EXPERTS, expert_policy
-from formation_env.render import save_gif
+from formation_env.gif import save_gif
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
@@ -18,6 +18,9 @@ from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig
 from formation_env.sim import Simulator, check_seed
+
+if TYPE_CHECKING:
+    from formation_env.render import Frame
 
 __all__ = ["FormationEnv", "as_action", "make_config", "validate_actions"]
 
@@ -400,7 +403,7 @@ class FormationEnv(ParallelEnv):
             self._renderer = Renderer(
                 self.sim.world.bounds, mode=self.render_mode, fps=self.metadata["render_fps"]
             )
-        return self._renderer.draw(**frame_arrays(self.sim, 0, self._trails))
+        return self._renderer.draw(world_frame(self.sim, 0, self._trails))
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -413,11 +416,10 @@ class FormationEnv(ParallelEnv):
         return state
 
 
-def frame_arrays(
-    sim: Simulator, b: int, trails: list[list[NDArray]] | None = None
-) -> dict[str, Any]:
+def world_frame(sim: Simulator, b: int, trails: list[list[NDArray]] | None = None) -> Frame:
     """What the renderer draws of world ``b``: robots, map, sonar cones and hits, slots."""
     from formation_env.geometry import slot_position
+    from formation_env.render import Frame
 
     pose = sim.pose[b]
     c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
@@ -431,20 +433,20 @@ def frame_arrays(
     slots = slot_position(pose[sim.leader_index], sim.slots)
     t = sim.step_count[b] * sim.config.dt
     err = sim.formation_error()[b]
-    return {
-        "poses": pose,
-        "leader_mask": np.arange(sim.R) == 0,
-        "circles": sim.circles[b],
-        "segments": sim.segments,
-        "sonar_origins": np.stack([ox, oy], axis=-1),
-        "sonar_hits": hits,
-        "hit_mask": rng < sim.config.sonar.max_range,
-        "slots": slots,
-        "trails": [np.array(tr) for tr in trails] if trails else None,
-        "goal": sim.world.goal,
-        "text": f"t = {t:6.1f} s   mean |e_d| = {np.abs(err[:, 0]).mean():.3f} m   "
+    return Frame(
+        poses=pose,
+        leader_mask=np.arange(sim.R) == 0,
+        circles=sim.circles[b],
+        segments=sim.segments,
+        sonar_origins=np.stack([ox, oy], axis=-1),
+        sonar_hits=hits,
+        hit_mask=rng < sim.config.sonar.max_range,
+        slots=slots,
+        trails=[np.array(tr) for tr in trails] if trails else None,
+        goal=sim.world.goal,
+        text=f"t = {t:6.1f} s   mean |e_d| = {np.abs(err[:, 0]).mean():.3f} m   "
         f"collisions = {int(sim.collisions[b].sum())}",
-    }
+    )
 
 
 #: Noise in the spaces' bounds is taken up to this many standard deviations: a Gaussian

@@ -1,8 +1,9 @@
-"""Top-down pygame renderer of the formation world, and a GIF writer.
+"""Top-down pygame renderer of the formation world.
 
-The renderer takes plain numpy arrays (poses, obstacles, walls, sonar points), not the
-simulator's objects, so the env, the baselines and offline replays all draw through
-the same code. World coordinates are metres with the y axis up; the screen flips y.
+The renderer draws a :class:`Frame`, plain numpy arrays (poses, obstacles, walls, sonar
+points), not the simulator's objects, so the env, the baselines and offline replays all
+draw through the same code (:func:`formation_env.env.world_frame` builds one of a
+simulated world). GIFs are written by :mod:`formation_env.gif`. World coordinates are metres with the y axis up; the screen flips y.
 
 pygame-ce is imported only inside :class:`Renderer`, so ``import formation_env.render``
 stays cheap; a missing pygame raises :class:`ImportError` with the install command.
@@ -10,13 +11,15 @@ Rendering works headless: ``SDL_VIDEODRIVER`` defaults to ``"dummy"`` for
 ``mode="rgb_array"`` and when no display server is reachable (``setdefault``: a value
 set before the first draw wins, so export ``SDL_VIDEODRIVER`` to pick another driver).
 
-Example::
-
-    renderer = Renderer((-5.0, 5.0, -5.0, 5.0))
-    frame = renderer.draw(poses=poses, leader_mask=is_leader, circles=circles,
-                          segments=walls, text="t = 1.0 s")
-    renderer.close()
-    save_gif([frame], "episode.gif", fps=10)
+>>> import numpy as np
+>>> from formation_env.gif import save_gif
+>>> renderer = Renderer((-5.0, 5.0, -5.0, 5.0), size=200)
+>>> scene = Frame(poses=[[0.0, 0.0, 0.0], [-1.0, 0.5, 0.0]], leader_mask=[True, False],
+...               circles=[[2.0, 2.0, 0.5]], text="t = 1.0 s")
+>>> image = renderer.draw(scene)
+>>> image.shape, image.dtype
+((200, 200, 3), dtype('uint8'))
+>>> renderer.close()
 """
 
 from __future__ import annotations
@@ -32,16 +35,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.gif import record_episode, save_gif  # re-exported: their old home
+
 if TYPE_CHECKING:
     import pygame
 
-__all__ = ["RENDER_MODES", "Palette", "Renderer", "record_episode", "save_gif"]
+# save_gif and record_episode live in formation_env.gif; importable from here as before
+__all__ = ["RENDER_MODES", "Frame", "Palette", "Renderer", "record_episode", "save_gif"]
 
 #: Modes accepted by :class:`Renderer` (the Gymnasium/PettingZoo ``render_mode`` names).
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "human")
 
 _PYGAME_INSTALL = 'pip install "pygame-ce>=2.4"'
-_IMAGEIO_INSTALL = 'pip install "imageio>=2.31" pillow'
 
 Color = tuple[int, int, int]
 
@@ -126,6 +131,116 @@ def _points(name: str, value: ArrayLike | None, width: int) -> NDArray[np.float6
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got non-finite entries")
     return arr
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class Frame:
+    """What one rendered frame shows, checked and stored as float arrays.
+
+    Attributes:
+        poses: Robot poses [x, y, theta], shape (R, 3), [m, m, rad], R >= 1.
+        leader_mask: True for leader robots (drawn in ``Palette.leader``), shape (R,).
+        circles: Circular obstacles [x, y, r], shape (K, 3) [m]; None or empty: none.
+        segments: Wall segments [x1, y1, x2, y2], shape (S, 4) [m]; None: none.
+        sonar_origins: World positions of each robot's sonars, shape (R, B, 2) [m]
+            (B = 16 on the P3AT); given together with ``sonar_hits`` or not at all.
+        sonar_hits: World end points of the readings, shape (R, B, 2) [m].
+        hit_mask: True where a reading is an echo (its cone, ray and dot are drawn);
+            False for no-echo readings at max range (not drawn). Shape (R, B); None:
+            every reading an echo.
+        slots: Desired follower slot positions, shape (N, 2) [m] (hollow markers).
+        trails: Past positions per robot, R arrays of shape (T_i, 2) [m]; trail i takes
+            robot i's colour.
+        goal: Leader goal position, shape (2,) [m], or None.
+        text: Short status line drawn at the top left, or None.
+
+    Raises:
+        ValueError: A field has the wrong shape or non-finite values (naming it).
+    """
+
+    poses: ArrayLike
+    leader_mask: ArrayLike
+    circles: ArrayLike | None = None
+    segments: ArrayLike | None = None
+    sonar_origins: ArrayLike | None = None
+    sonar_hits: ArrayLike | None = None
+    hit_mask: ArrayLike | None = None
+    slots: ArrayLike | None = None
+    trails: Sequence[ArrayLike] | None = None
+    goal: ArrayLike | None = None
+    text: str | None = None
+
+    def __post_init__(self) -> None:
+        pose = _points("poses", self.poses, 3)
+        if pose.shape[0] == 0:
+            raise ValueError("poses must hold at least one robot, shape (R, 3), got none")
+        R = pose.shape[0]
+        leader = np.asarray(self.leader_mask, dtype=bool)
+        if leader.shape != (R,):
+            raise ValueError(f"leader_mask must have shape (R,) = ({R},), got shape {leader.shape}")
+        fixed: dict[str, Any] = {
+            "poses": pose,
+            "leader_mask": leader,
+            "circles": _points("circles", self.circles, 3),
+            "segments": _points("segments", self.segments, 4),
+            "slots": _points("slots", self.slots, 2),
+            "trails": _trails(R, self.trails),
+        }
+        fixed["sonar_origins"], fixed["sonar_hits"], fixed["hit_mask"] = _sonar(
+            R, self.sonar_origins, self.sonar_hits, self.hit_mask
+        )
+        if self.goal is not None:
+            goal = np.asarray(self.goal, dtype=np.float64)
+            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"goal must be a finite (2,) point [m] or None, got {self.goal!r}")
+            fixed["goal"] = goal
+        for name, value in fixed.items():
+            object.__setattr__(self, name, value)
+
+
+def _sonar(
+    R: int,
+    sonar_origins: ArrayLike | None,
+    sonar_hits: ArrayLike | None,
+    hit_mask: ArrayLike | None,
+) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None, NDArray[np.bool_] | None]:
+    """The sonar fields of a :class:`Frame`, checked (all None when not drawn)."""
+    if sonar_origins is None and sonar_hits is None:
+        return None, None, None
+    if sonar_origins is None or sonar_hits is None:
+        raise ValueError("sonar_origins and sonar_hits must be given together, got one")
+    origins = np.asarray(sonar_origins, dtype=np.float64)
+    hits = np.asarray(sonar_hits, dtype=np.float64)
+    if origins.ndim != 3 or origins.shape[0] != R or origins.shape[2] != 2:
+        raise ValueError(
+            f"sonar_origins must have shape (R, B, 2) with R = {R}, got shape {origins.shape}"
+        )
+    if hits.shape != origins.shape:
+        raise ValueError(
+            f"sonar_hits must have the shape of sonar_origins {origins.shape}, "
+            f"got shape {hits.shape}"
+        )
+    if not (np.all(np.isfinite(origins)) and np.all(np.isfinite(hits))):
+        raise ValueError("sonar_origins and sonar_hits must be finite")
+    if hit_mask is None:
+        return origins, hits, np.ones(origins.shape[:2], dtype=bool)
+    mask = np.asarray(hit_mask, dtype=bool)
+    if mask.shape != origins.shape[:2]:
+        raise ValueError(
+            f"hit_mask must have shape (R, B) = {origins.shape[:2]}, got shape {mask.shape}"
+        )
+    return origins, hits, mask
+
+
+def _trails(R: int, trails: Sequence[ArrayLike] | None) -> list[NDArray[np.float64]]:
+    """The trails of a :class:`Frame`, checked."""
+    if trails is None:
+        return []
+    if len(trails) != R:
+        raise ValueError(
+            f"trails must be a list of R = {R} arrays of shape (T_i, 2), got {len(trails)} arrays"
+        )
+    return [_points(f"trails[{i}]", t, 2) for i, t in enumerate(trails)]
 
 
 def _nice_step(span: float, max_lines: int = 12) -> float:
@@ -341,133 +456,104 @@ class Renderer:
         self.close()
 
     # ------------------------------------------------------------------ drawing
-    def draw(
-        self,
-        *,
-        poses: ArrayLike,
-        leader_mask: ArrayLike,
-        circles: ArrayLike | None,
-        segments: ArrayLike | None,
-        sonar_origins: ArrayLike | None = None,
-        sonar_hits: ArrayLike | None = None,
-        hit_mask: ArrayLike | None = None,
-        slots: ArrayLike | None = None,
-        trails: Sequence[ArrayLike] | None = None,
-        goal: ArrayLike | None = None,
-        text: str | None = None,
-    ) -> NDArray[np.uint8] | None:
+    def draw(self, frame: Frame) -> NDArray[np.uint8] | None:
         """Draw one frame.
 
-        Layers, bottom to top: grid, map bounds, trails, sonar cones and rays,
-        obstacles, walls, sonar hit dots, slots, goal, robots, status text.
+        Layers, bottom to top: grid and map bounds, trails, sonar cones and rays,
+        obstacles and walls, sonar hit dots, slots, goal, robots, status text.
 
         Args:
-            poses: Robot poses [x, y, theta], shape (R, 3), [m, m, rad].
-            leader_mask: True for leader robots (drawn in ``palette.leader``), shape (R,).
-            circles: Circular obstacles [x, y, r], shape (K, 3) [m]; None or empty: none.
-            segments: Wall segments [x1, y1, x2, y2], shape (S, 4) [m]; None: none.
-            sonar_origins: World positions of each robot's sonars, shape (R, B, 2) [m]
-                (B = 16 on the P3AT); drawn only together with ``sonar_hits``.
-            sonar_hits: World end points of the readings, shape (R, B, 2) [m].
-            hit_mask: True where a reading is an echo (its cone, ray and dot are drawn); False for
-                no-echo readings at max range (not drawn). Shape (R, B); None: every reading a hit.
-            slots: Desired follower slot positions, shape (N, 2) [m] (hollow markers).
-            trails: Past positions per robot, a list of R arrays of shape (T_i, 2) [m];
-                trail i takes robot i's colour.
-            goal: Leader goal position, shape (2,) [m], or None.
-            text: Short status line drawn at the top left, or None.
+            frame: What to show.
 
         Returns:
-            ``"rgb_array"``: the frame, shape (H, W, 3), uint8. ``"human"``: None (the
+            ``"rgb_array"``: the image, shape (H, W, 3), uint8. ``"human"``: None (the
             window is updated and the call waits to keep ``fps``).
 
         Raises:
-            ValueError: An input has the wrong shape or non-finite values.
+            TypeError: ``frame`` is not a :class:`Frame`.
         """
-        pose = _points("poses", poses, 3)
-        if pose.shape[0] == 0:
-            raise ValueError("poses must hold at least one robot, shape (R, 3), got none")
-        n_robots = pose.shape[0]
-        leader = np.asarray(leader_mask, dtype=bool)
-        if leader.shape != (n_robots,):
-            raise ValueError(
-                f"leader_mask must have shape (R,) = ({n_robots},), got shape {leader.shape}"
-            )
-        circ = _points("circles", circles, 3)
-        seg = _points("segments", segments, 4)
-        slot = _points("slots", slots, 2)
-        origins, hits, mask = self._check_sonar(n_robots, sonar_origins, sonar_hits, hit_mask)
-        trail_list = self._check_trails(n_robots, trails)
-        goal_xy = None
-        if goal is not None:
-            goal_xy = np.asarray(goal, dtype=np.float64)
-            if goal_xy.shape != (2,) or not np.all(np.isfinite(goal_xy)):
-                raise ValueError(f"goal must be a finite (2,) point [m] or None, got {goal!r}")
-
+        if not isinstance(frame, Frame):
+            raise TypeError(f"frame must be a Frame, got {type(frame).__name__}")
+        pose: NDArray[np.float64] = frame.poses  # type: ignore[assignment]
         if self.bounds is None:
             self._update_open_view(pose[:, :2])
         elif self._view is None:
             self._view = self._bounded_view()
-
         pg = self._ensure_surfaces()
-        assert self._canvas is not None and self._overlay is not None
-        pal = self.palette
+        assert self._canvas is not None
         canvas = self._canvas
-        canvas.fill(pal.background)
-        scale = self.scale
+        canvas.fill(self.palette.background)
         self._draw_grid(pg, canvas)
+        self._draw_bounds(pg, canvas)
+        self._draw_trails(pg, canvas, frame)
+        origins, hits, echo = frame.sonar_origins, frame.sonar_hits, frame.hit_mask
+        if origins is not None and hits is not None and echo is not None:
+            # cones with no echo would cover the view with 7 m fans: only echoes are drawn
+            self._draw_sonar(pg, origins[echo], hits[echo])  # type: ignore[index]
+        self._draw_map(pg, canvas, frame)
+        if hits is not None and echo is not None:
+            self._draw_hits(pg, canvas, hits[echo])  # type: ignore[index]
+        self._draw_slots_and_goal(pg, canvas, frame)
+        self._draw_robots(pg, canvas, pose, frame.leader_mask)  # type: ignore[arg-type]
+        if frame.text:
+            self._draw_text(pg, canvas, frame.text)
+        return self._present(pg, canvas)
+
+    def _draw_bounds(self, pg: Any, canvas: pygame.Surface) -> None:
         if self.bounds is not None:
             xmin, xmax, ymin, ymax = self.bounds
             corners = self.world_to_pixel([[xmin, ymax], [xmax, ymax], [xmax, ymin], [xmin, ymin]])
-            pg.draw.lines(canvas, pal.bounds, True, corners.round().tolist(), 1)
+            pg.draw.lines(canvas, self.palette.bounds, True, corners.round().tolist(), 1)
 
-        for i, trail in enumerate(trail_list):
+    def _draw_trails(self, pg: Any, canvas: pygame.Surface, frame: Frame) -> None:
+        pal = self.palette
+        for trail, is_leader in zip(frame.trails or (), frame.leader_mask):  # type: ignore[call-overload]
             if trail.shape[0] >= 2:
-                colour = _blend(pal.leader if leader[i] else pal.follower, pal.background, 0.45)
+                colour = _blend(pal.leader if is_leader else pal.follower, pal.background, 0.45)
                 pg.draw.lines(canvas, colour, False, self.world_to_pixel(trail).tolist(), 2)
 
-        if origins is not None and hits is not None:
-            # cones with no echo would cover the view with 7 m fans: only echoes are drawn
-            echo = mask.reshape(-1) if mask is not None else slice(None)
-            self._draw_sonar(pg, origins.reshape(-1, 2)[echo], hits.reshape(-1, 2)[echo])
-
-        for x, y, r in self._visible_circles(circ):
+    def _draw_map(self, pg: Any, canvas: pygame.Surface, frame: Frame) -> None:
+        """Obstacles (filled discs) and walls."""
+        pal, scale = self.palette, self.scale
+        for x, y, r in self._visible_circles(frame.circles):  # type: ignore[arg-type]
             centre = self.world_to_pixel((x, y)).tolist()
             radius = max(1, round(r * scale))
             pg.draw.circle(canvas, pal.obstacle, centre, radius)
             pg.draw.circle(canvas, pal.obstacle_edge, centre, radius, 1)
-
         wall_px = max(2, round(0.06 * scale))
-        for x1, y1, x2, y2 in self._visible_segments(seg):
+        for x1, y1, x2, y2 in self._visible_segments(frame.segments):  # type: ignore[arg-type]
             ends = self.world_to_pixel([[x1, y1], [x2, y2]]).round().tolist()
             pg.draw.line(canvas, pal.wall, ends[0], ends[1], wall_px)
 
-        if origins is not None and hits is not None and mask is not None:
-            dot = max(2, round(0.04 * scale))
-            for p in self.world_to_pixel(hits[mask]).tolist():
-                pg.draw.circle(canvas, pal.sonar_hit, p, dot)
+    def _draw_hits(self, pg: Any, canvas: pygame.Surface, hits: NDArray[np.float64]) -> None:
+        """A dot at each sonar echo, hits (M, 2) [m]."""
+        dot = max(2, round(0.04 * self.scale))
+        for p in self.world_to_pixel(hits).tolist():
+            pg.draw.circle(canvas, self.palette.sonar_hit, p, dot)
 
+    def _draw_slots_and_goal(self, pg: Any, canvas: pygame.Surface, frame: Frame) -> None:
+        pal, scale = self.palette, self.scale
         slot_px = max(3, round(0.18 * scale))
-        for p in self.world_to_pixel(slot).tolist():
+        for p in self.world_to_pixel(frame.slots).tolist():
             pg.draw.circle(canvas, pal.follower, p, slot_px, 2)
-
-        if goal_xy is not None:
-            gx, gy = self.world_to_pixel(goal_xy).tolist()
+        if frame.goal is not None:
+            gx, gy = self.world_to_pixel(frame.goal).tolist()
             arm = max(4, round(0.25 * scale))
             pg.draw.line(canvas, pal.goal, (gx - arm, gy - arm), (gx + arm, gy + arm), 3)
             pg.draw.line(canvas, pal.goal, (gx - arm, gy + arm), (gx + arm, gy - arm), 3)
             pg.draw.circle(canvas, pal.goal, (gx, gy), arm, 2)
 
-        self._draw_robots(pg, canvas, pose, leader)
+    def _draw_text(self, pg: Any, canvas: pygame.Surface, text: str) -> None:
+        assert self._font is not None
+        pal = self.palette
+        label = self._font.render(str(text), True, pal.text)
+        backing = pg.Surface((label.get_width() + 8, label.get_height() + 4), pg.SRCALPHA)
+        backing.fill((*pal.background, 200))
+        canvas.blit(backing, (4, 4))
+        canvas.blit(label, (8, 6))
 
-        if text:
-            assert self._font is not None
-            label = self._font.render(str(text), True, pal.text)
-            backing = pg.Surface((label.get_width() + 8, label.get_height() + 4), pg.SRCALPHA)
-            backing.fill((*pal.background, 200))
-            canvas.blit(backing, (4, 4))
-            canvas.blit(label, (8, 6))
-
+    def _present(self, pg: Any, canvas: pygame.Surface) -> NDArray[np.uint8] | None:
+        """The image (``"rgb_array"``), or the window updated at ``fps`` (``"human"``)."""
         if self.mode == "human":
             assert self._window is not None and self._clock is not None
             pg.event.pump()
@@ -475,56 +561,8 @@ class Renderer:
             pg.display.flip()
             self._clock.tick(self.fps)
             return None
-        frame = pg.surfarray.array3d(canvas)  # (W, H, 3)
-        return np.ascontiguousarray(frame.transpose(1, 0, 2), dtype=np.uint8)
-
-    def _check_sonar(
-        self,
-        n_robots: int,
-        sonar_origins: ArrayLike | None,
-        sonar_hits: ArrayLike | None,
-        hit_mask: ArrayLike | None,
-    ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None, NDArray[np.bool_] | None]:
-        if sonar_origins is None and sonar_hits is None:
-            return None, None, None
-        if sonar_origins is None or sonar_hits is None:
-            raise ValueError("sonar_origins and sonar_hits must be given together, got one")
-        origins = np.asarray(sonar_origins, dtype=np.float64)
-        hits = np.asarray(sonar_hits, dtype=np.float64)
-        if origins.ndim != 3 or origins.shape[0] != n_robots or origins.shape[2] != 2:
-            raise ValueError(
-                f"sonar_origins must have shape (R, B, 2) with R = {n_robots}, "
-                f"got shape {origins.shape}"
-            )
-        if hits.shape != origins.shape:
-            raise ValueError(
-                f"sonar_hits must have the shape of sonar_origins {origins.shape}, "
-                f"got shape {hits.shape}"
-            )
-        if not (np.all(np.isfinite(origins)) and np.all(np.isfinite(hits))):
-            raise ValueError("sonar_origins and sonar_hits must be finite")
-        if hit_mask is None:
-            mask = np.ones(origins.shape[:2], dtype=bool)
-        else:
-            mask = np.asarray(hit_mask, dtype=bool)
-            if mask.shape != origins.shape[:2]:
-                raise ValueError(
-                    f"hit_mask must have shape (R, B) = {origins.shape[:2]}, got shape {mask.shape}"
-                )
-        return origins, hits, mask
-
-    @staticmethod
-    def _check_trails(
-        n_robots: int, trails: Sequence[ArrayLike] | None
-    ) -> list[NDArray[np.float64]]:
-        if trails is None:
-            return []
-        if len(trails) != n_robots:
-            raise ValueError(
-                f"trails must be a list of R = {n_robots} arrays of shape (T_i, 2), "
-                f"got {len(trails)} arrays"
-            )
-        return [_points(f"trails[{i}]", t, 2) for i, t in enumerate(trails)]
+        image = pg.surfarray.array3d(canvas)  # (W, H, 3)
+        return np.ascontiguousarray(image.transpose(1, 0, 2), dtype=np.uint8)
 
     def _visible_circles(self, circ: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self._view is not None
@@ -606,109 +644,3 @@ def _blend(a: Color, b: Color, t: float) -> Color:
         round(a[1] + t * (b[1] - a[1])),
         round(a[2] + t * (b[2] - a[2])),
     )
-
-
-def save_gif(
-    frames: Sequence[NDArray[np.uint8]] | NDArray[np.uint8],
-    path: str | os.PathLike[str],
-    fps: int = 10,
-) -> pathlib.Path:
-    """Write frames to an animated GIF that loops forever.
-
-    GIF stores frame delays in 1/100 s, so ``fps`` is rounded to that resolution. The
-    Pillow writer merges consecutive identical frames into one longer frame, so a
-    static scene can read back with fewer frames than were written.
-
-    Args:
-        frames: RGB frames, a list of (H, W, 3) uint8 arrays or one (T, H, W, 3) array.
-        path: Output file; a ``.gif`` suffix is expected but not enforced.
-        fps: Playback rate [1/s].
-
-    Returns:
-        The path written.
-
-    Raises:
-        ValueError: No frames, frames of different or wrong shapes, or fps <= 0.
-        ImportError: imageio (with Pillow) is not installed.
-    """
-    if not fps > 0:
-        raise ValueError(f"fps must be > 0 [1/s], got {fps!r}")
-    stack = [np.asarray(f) for f in frames]
-    if not stack:
-        raise ValueError("frames must hold at least one (H, W, 3) frame, got none")
-    first = stack[0].shape
-    if len(first) != 3 or first[2] != 3:
-        raise ValueError(f"frames must be (H, W, 3) RGB arrays, got shape {first}")
-    for i, f in enumerate(stack):
-        if f.shape != first:
-            raise ValueError(f"frames[{i}] has shape {f.shape}, expected {first} like frames[0]")
-    video = np.stack(stack).astype(np.uint8, copy=False)
-    out = pathlib.Path(path)
-    duration_ms = 1000.0 / fps
-    try:
-        import imageio.v3 as iio
-    except ImportError:
-        try:
-            import imageio
-        except ImportError as exc:
-            raise ImportError(
-                f"save_gif needs imageio; install it with: {_IMAGEIO_INSTALL}"
-            ) from exc
-        imageio.mimsave(out, list(video), format="GIF", duration=duration_ms / 1000.0, loop=0)
-        return out
-    iio.imwrite(out, video, extension=".gif", duration=duration_ms, loop=0)
-    return out
-
-
-def record_episode(
-    env: Any,
-    policy: Any = None,
-    path: str | os.PathLike[str] = "episode.gif",
-    *,
-    seed: int | None = None,
-    max_steps: int | None = None,
-    every: int = 1,
-    fps: int = 10,
-) -> pathlib.Path:
-    """Run one episode of a ParallelEnv made with ``render_mode="rgb_array"``; save a GIF.
-
-    Args:
-        env: A :class:`formation_env.FormationEnv` (or any PettingZoo ParallelEnv
-            rendering RGB frames).
-        policy: ``obs dict -> action dict`` (e.g. an expert policy; its ``reset()`` is
-            called after the env's), or None for random actions.
-        path: Output GIF.
-        seed: Reset seed.
-        max_steps: Stop after this many steps (default: the episode's end).
-        every: Keep every k-th frame.
-        fps: Playback rate [1/s].
-
-    Returns:
-        The path written.
-
-    Raises:
-        ValueError: ``env.render_mode`` is not ``"rgb_array"`` or ``every`` < 1.
-    """
-    if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError(
-            f"record_episode needs an env made with render_mode='rgb_array', "
-            f"got {getattr(env, 'render_mode', None)!r}"
-        )
-    if not isinstance(every, int) or every < 1:
-        raise ValueError(f"every must be an int >= 1, got {every!r}")
-    obs, _ = env.reset(seed=seed)
-    reset = getattr(policy, "reset", None)
-    if callable(reset):
-        reset()
-    frames = [env.render()]
-    step = 0
-    while env.agents and (max_steps is None or step < max_steps):
-        if policy is None:
-            actions = {a: env.action_space(a).sample() for a in env.agents}
-        else:
-            actions = policy(obs)
-        obs, *_ = env.step(actions)
-        step += 1
-        if step % every == 0 or not env.agents:
-            frames.append(env.render())
-    return save_gif(frames, path, fps=fps)

@@ -18,7 +18,7 @@ from formation_env.config import FormationConfig
 from formation_env.env import (
     _observation_space,
     as_action,
-    frame_arrays,
+    world_frame,
     make_config,
     validate_actions,
 )
@@ -240,7 +240,7 @@ class FormationVectorEnv:
 
         if self._renderer is None:
             self._renderer = Renderer(self.sim.world.bounds, mode="rgb_array")
-        return self._renderer.draw(**frame_arrays(self.sim, world))
+        return self._renderer.draw(world_frame(self.sim, world))
 
     def close(self) -> None:
         if self._renderer is not None:

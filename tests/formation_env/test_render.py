@@ -1,4 +1,5 @@
-"""Tests of the pygame renderer and the GIF writer (headless, SDL dummy driver)."""
+"""Tests of the pygame renderer (formation_env.render) and the GIF writer
+(formation_env.gif), headless with the SDL dummy driver."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import numpy as np
 import pytest
 
 from formation_env import render
-from formation_env.render import Palette, Renderer, save_gif
+from formation_env.gif import record_episode, save_gif
+from formation_env.render import Frame, Palette, Renderer
 
 PAL = Palette()
 RENDER_PY = pathlib.Path(render.__file__)
@@ -55,14 +57,16 @@ def test_frame_shape_dtype_and_content() -> None:
     origins, hits, mask = _sonar(scene["poses"])
     with Renderer((-5.0, 5.0, -4.0, 4.0), size=320) as renderer:
         frame = renderer.draw(
-            **scene,
-            sonar_origins=origins,
-            sonar_hits=hits,
-            hit_mask=mask,
-            slots=scene["poses"][1:, :2] + 0.2,
-            trails=[np.array([[0.0, 0.0], [-1.0, -0.5]])] * 3,
-            goal=np.array([4.0, 0.0]),
-            text="t = 0.0 s",
+            Frame(
+                **scene,
+                sonar_origins=origins,
+                sonar_hits=hits,
+                hit_mask=mask,
+                slots=scene["poses"][1:, :2] + 0.2,
+                trails=[np.array([[0.0, 0.0], [-1.0, -0.5]])] * 3,
+                goal=np.array([4.0, 0.0]),
+                text="t = 0.0 s",
+            )
         )
     assert frame is not None
     assert frame.dtype == np.uint8
@@ -81,10 +85,12 @@ def test_frame_shape_dtype_and_content() -> None:
 def test_y_axis_points_up() -> None:
     renderer = Renderer((0.0, 10.0, 0.0, 10.0), size=200)
     frame = renderer.draw(
-        poses=[[1.0, 9.0, 0.0], [9.0, 1.0, 0.0]],
-        leader_mask=[True, False],
-        circles=None,
-        segments=None,
+        Frame(
+            poses=[[1.0, 9.0, 0.0], [9.0, 1.0, 0.0]],
+            leader_mask=[True, False],
+            circles=None,
+            segments=None,
+        )
     )
     assert frame is not None
     leader_col, leader_row = _centroid(frame, PAL.leader)
@@ -97,21 +103,21 @@ def test_y_axis_points_up() -> None:
 def test_unbounded_view_follows_robots_far_from_origin() -> None:
     renderer = Renderer(None, size=256, smoothing=0.3)
     scene = _scene(offset=(1000.0, -500.0))
-    frame = renderer.draw(**scene)
+    frame = renderer.draw(Frame(**scene))
     assert frame is not None and frame.shape == (256, 256, 3)
     assert _count(frame, PAL.leader) > 20
     assert _count(frame, PAL.follower) > 40
     # Drive the robots 8 m east: they stay visible while the smoothed view catches up.
     for k in range(1, 31):
         moved = _scene(offset=(1000.0 + min(k, 8) * 1.0, -500.0))
-        frame = renderer.draw(**moved)
+        frame = renderer.draw(Frame(**moved))
         assert frame is not None
         assert _count(frame, PAL.leader) > 10
         assert _count(frame, PAL.follower) > 20
     centre = _centroid(frame, PAL.follower)
     np.testing.assert_allclose(centre, (128.0, 128.0), atol=25.0)
     # A teleport (env reset) snaps the view instead of sweeping across the map.
-    frame = renderer.draw(**_scene(offset=(-3000.0, 4000.0)))
+    frame = renderer.draw(Frame(**_scene(offset=(-3000.0, 4000.0))))
     assert frame is not None
     assert _count(frame, PAL.leader) > 10
     renderer.close()
@@ -119,21 +125,21 @@ def test_unbounded_view_follows_robots_far_from_origin() -> None:
 
 def test_unbounded_without_follow_keeps_first_view() -> None:
     renderer = Renderer(None, size=128, follow=False)
-    renderer.draw(**_scene())
+    renderer.draw(Frame(**_scene()))
     before = renderer.world_to_pixel([0.0, 0.0])
-    renderer.draw(**_scene(offset=(0.5, 0.0)))
+    renderer.draw(Frame(**_scene(offset=(0.5, 0.0))))
     np.testing.assert_allclose(renderer.world_to_pixel([0.0, 0.0]), before)
     renderer.reset_view()
-    renderer.draw(**_scene(offset=(50.0, 0.0)))
+    renderer.draw(Frame(**_scene(offset=(50.0, 0.0))))
     np.testing.assert_allclose(renderer.world_to_pixel([50.0, 0.0]), (64.0, 64.0), atol=20.0)
 
 
 def test_human_mode_headless_and_close_idempotent() -> None:
     renderer = Renderer((-3.0, 3.0, -3.0, 3.0), mode="human", size=96, fps=1000)
-    assert renderer.draw(**_scene()) is None
+    assert renderer.draw(Frame(**_scene())) is None
     renderer.close()
     renderer.close()
-    assert renderer.draw(**_scene()) is None  # a closed renderer reopens on demand
+    assert renderer.draw(Frame(**_scene())) is None  # a closed renderer reopens on demand
     renderer.close()
 
 
@@ -143,9 +149,9 @@ def test_close_without_draw_is_idempotent(monkeypatch: pytest.MonkeyPatch) -> No
         m.setitem(sys.modules, "pygame", None)  # nothing was opened: close needs no pygame
         renderer.close()
         renderer.close()
-    frame = renderer.draw(**_scene())  # and the renderer still works, as a fresh one
+    frame = renderer.draw(Frame(**_scene()))  # and the renderer still works, as a fresh one
     with Renderer((-3.0, 3.0, -3.0, 3.0), size=64) as fresh:
-        expected = fresh.draw(**_scene())
+        expected = fresh.draw(Frame(**_scene()))
     renderer.close()
     assert frame is not None and frame.shape == (64, 64, 3)
     assert _count(frame, PAL.leader) > 0
@@ -159,10 +165,12 @@ def test_save_gif_roundtrip(tmp_path: pathlib.Path) -> None:
     frames = []
     for k in range(5):
         frame = renderer.draw(
-            poses=[[-2.0 + k, 0.0, 0.0], [-3.0 + k, 1.0, 0.0]],
-            leader_mask=[True, False],
-            circles=None,
-            segments=[[-4.0, -3.0, 4.0, -3.0]],
+            Frame(
+                poses=[[-2.0 + k, 0.0, 0.0], [-3.0 + k, 1.0, 0.0]],
+                leader_mask=[True, False],
+                circles=None,
+                segments=[[-4.0, -3.0, 4.0, -3.0]],
+            )
         )
         assert frame is not None
         frames.append(frame)
@@ -191,20 +199,24 @@ def test_bad_inputs_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="bounds must be"):
         Renderer((1.0, 0.0, 0.0, 1.0))
     renderer = Renderer((-1.0, 1.0, -1.0, 1.0), size=64)
+    with pytest.raises(TypeError, match="frame must be a Frame, got dict"):
+        renderer.draw({"poses": [[0.0, 0.0, 0.0]], "leader_mask": [True]})
     with pytest.raises(ValueError, match=r"poses must have shape \(M, 3\)"):
-        renderer.draw(poses=[[0.0, 0.0]], leader_mask=[True], circles=None, segments=None)
+        renderer.draw(Frame(poses=[[0.0, 0.0]], leader_mask=[True], circles=None, segments=None))
     with pytest.raises(ValueError, match="leader_mask must have shape"):
         renderer.draw(
-            poses=[[0.0, 0.0, 0.0]], leader_mask=[True, False], circles=None, segments=None
+            Frame(poses=[[0.0, 0.0, 0.0]], leader_mask=[True, False], circles=None, segments=None)
         )
     with pytest.raises(ValueError, match="sonar_hits must have the shape"):
         renderer.draw(
-            poses=[[0.0, 0.0, 0.0]],
-            leader_mask=[True],
-            circles=None,
-            segments=None,
-            sonar_origins=np.zeros((1, 16, 2)),
-            sonar_hits=np.zeros((1, 8, 2)),
+            Frame(
+                poses=[[0.0, 0.0, 0.0]],
+                leader_mask=[True],
+                circles=None,
+                segments=None,
+                sonar_origins=np.zeros((1, 16, 2)),
+                sonar_hits=np.zeros((1, 8, 2)),
+            )
         )
 
 
@@ -212,7 +224,9 @@ def test_missing_pygame_names_install_command(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` fail
     renderer = Renderer((-1.0, 1.0, -1.0, 1.0), size=64)
     with pytest.raises(ImportError, match="pip install"):
-        renderer.draw(poses=[[0.0, 0.0, 0.0]], leader_mask=[True], circles=None, segments=None)
+        renderer.draw(
+            Frame(poses=[[0.0, 0.0, 0.0]], leader_mask=[True], circles=None, segments=None)
+        )
 
 
 def test_import_does_not_load_pygame() -> None:
@@ -231,7 +245,6 @@ def test_record_episode_writes_a_gif_of_the_env(tmp_path):
     import imageio.v3 as iio
 
     import formation_env
-    from formation_env.render import record_episode
 
     env = formation_env.parallel_env(
         scenario="office", formation="wedge", n_followers=2, max_cycles=12, render_mode="rgb_array"
