@@ -199,8 +199,8 @@ def side_by_side_gif(
     """
     import formation_env
     from controllers import expert_policy
-    from formation_env.integrations.sb3 import SB3Policy, load_metadata
     from formation_env.gif import save_gif
+    from formation_env.integrations.sb3 import SB3Policy, load_metadata
 
     cfg = res.config
     kw = dict(cfg.env_kwargs())

@@ -71,8 +71,8 @@ def record_gif(model: Path, formation: str, seed: int, path: Path) -> Path:
     """World ``seed``, shielded, rendered to a GIF."""
     from controllers.navigation.follower import ShieldedPolicy, des_expert
     from formation_env.env import FormationEnv
-    from formation_env.integrations.sb3 import SB3Policy
     from formation_env.gif import save_gif
+    from formation_env.integrations.sb3 import SB3Policy
 
     env = FormationEnv(**office(formation), render_mode="rgb_array")
     obs, _ = env.reset(seed=seed)

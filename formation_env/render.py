@@ -3,7 +3,8 @@
 The renderer draws a :class:`Frame`, plain numpy arrays (poses, obstacles, walls, sonar
 points), not the simulator's objects, so the env, the baselines and offline replays all
 draw through the same code (:func:`formation_env.env.world_frame` builds one of a
-simulated world). GIFs are written by :mod:`formation_env.gif`. World coordinates are metres with the y axis up; the screen flips y.
+simulated world). GIFs are written by :mod:`formation_env.gif`. World coordinates are
+metres with the y axis up; the screen flips y.
 
 pygame-ce is imported only inside :class:`Renderer`, so ``import formation_env.render``
 stays cheap; a missing pygame raises :class:`ImportError` with the install command.
@@ -27,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import pathlib
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any

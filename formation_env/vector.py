@@ -18,9 +18,9 @@ from formation_env.config import FormationConfig
 from formation_env.env import (
     _observation_space,
     as_action,
-    world_frame,
     make_config,
     validate_actions,
+    world_frame,
 )
 from formation_env.sim import MAX_SEED, Simulator, check_seed
 
