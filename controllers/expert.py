@@ -368,7 +368,7 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
         ValueError: If ``name`` is unknown, listing every registered name.
     """
     if name not in EXPERTS:  # "des" and plugins: their factory, found by name
-        return make_expert(name, env, **gains)  # type: ignore[no-any-return]
+        return make_expert(name, env, **gains)  # type: ignore[no-any-return, unused-ignore]
     cls, gains_cls = EXPERTS[name]
     cfg = env.config
     limits = cfg.robot

@@ -15,6 +15,7 @@ The navigation modules are imported only when an env builds a DES expert or lead
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
@@ -54,7 +55,7 @@ def des_leader(sim: Any) -> Any:
 
 
 #: Factory of each name of :data:`controllers.expert.EXPERT_NAMES`.
-FACTORIES = {
+FACTORIES: dict[str, Callable[..., Any]] = {
     "approx_linearization": approx_linearization,
     "lyapunov": lyapunov,
     "static_fl": static_fl,
@@ -64,7 +65,7 @@ FACTORIES = {
     "des": des,
 }
 #: Factory of each scripted leader of this package.
-LEADER_FACTORIES = {"des": des_leader}
+LEADER_FACTORIES: dict[str, Callable[..., Any]] = {"des": des_leader}
 
 
 def register_experts() -> None:

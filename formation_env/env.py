@@ -442,7 +442,7 @@ def world_frame(sim: Simulator, b: int, trails: list[list[NDArray]] | None = Non
         sonar_hits=hits,
         hit_mask=rng < sim.config.sonar.max_range,
         slots=slots,
-        trails=[np.array(tr) for tr in trails] if trails else None,
+        trails=[np.array(tr) for tr in trails] if trails else (),
         goal=sim.world.goal,
         text=f"t = {t:6.1f} s   mean |e_d| = {np.abs(err[:, 0]).mean():.3f} m   "
         f"collisions = {int(sim.collisions[b].sum())}",

@@ -133,9 +133,14 @@ def _points(name: str, value: ArrayLike | None, width: int) -> NDArray[np.float6
     return arr
 
 
+def _none(width: int) -> Any:
+    """A default of no points, shape (0, width)."""
+    return dataclasses.field(default_factory=lambda: np.empty((0, width)))
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
 class Frame:
-    """What one rendered frame shows, checked and stored as float arrays.
+    """What one rendered frame shows: array-likes in, checked and stored as numpy arrays.
 
     Attributes:
         poses: Robot poses [x, y, theta], shape (R, 3), [m, m, rad], R >= 1.
@@ -150,7 +155,7 @@ class Frame:
             every reading an echo.
         slots: Desired follower slot positions, shape (N, 2) [m] (hollow markers).
         trails: Past positions per robot, R arrays of shape (T_i, 2) [m]; trail i takes
-            robot i's colour.
+            robot i's colour. Empty or None: no trails.
         goal: Leader goal position, shape (2,) [m], or None.
         text: Short status line drawn at the top left, or None.
 
@@ -158,16 +163,16 @@ class Frame:
         ValueError: A field has the wrong shape or non-finite values (naming it).
     """
 
-    poses: ArrayLike
-    leader_mask: ArrayLike
-    circles: ArrayLike | None = None
-    segments: ArrayLike | None = None
-    sonar_origins: ArrayLike | None = None
-    sonar_hits: ArrayLike | None = None
-    hit_mask: ArrayLike | None = None
-    slots: ArrayLike | None = None
-    trails: Sequence[ArrayLike] | None = None
-    goal: ArrayLike | None = None
+    poses: NDArray[np.float64]
+    leader_mask: NDArray[np.bool_]
+    circles: NDArray[np.float64] = _none(3)
+    segments: NDArray[np.float64] = _none(4)
+    sonar_origins: NDArray[np.float64] | None = None
+    sonar_hits: NDArray[np.float64] | None = None
+    hit_mask: NDArray[np.bool_] | None = None
+    slots: NDArray[np.float64] = _none(2)
+    trails: Sequence[NDArray[np.float64]] = ()
+    goal: NDArray[np.float64] | None = None
     text: str | None = None
 
     def __post_init__(self) -> None:
@@ -234,7 +239,7 @@ def _sonar(
 
 def _trails(R: int, trails: Sequence[ArrayLike] | None) -> list[NDArray[np.float64]]:
     """The trails of a :class:`Frame`, checked."""
-    if trails is None:
+    if trails is None or len(trails) == 0:
         return []
     if len(trails) != R:
         raise ValueError(
@@ -474,7 +479,7 @@ class Renderer:
         """
         if not isinstance(frame, Frame):
             raise TypeError(f"frame must be a Frame, got {type(frame).__name__}")
-        pose: NDArray[np.float64] = frame.poses  # type: ignore[assignment]
+        pose = frame.poses
         if self.bounds is None:
             self._update_open_view(pose[:, :2])
         elif self._view is None:
@@ -489,12 +494,12 @@ class Renderer:
         origins, hits, echo = frame.sonar_origins, frame.sonar_hits, frame.hit_mask
         if origins is not None and hits is not None and echo is not None:
             # cones with no echo would cover the view with 7 m fans: only echoes are drawn
-            self._draw_sonar(pg, origins[echo], hits[echo])  # type: ignore[index]
+            self._draw_sonar(pg, origins[echo], hits[echo])
         self._draw_map(pg, canvas, frame)
         if hits is not None and echo is not None:
-            self._draw_hits(pg, canvas, hits[echo])  # type: ignore[index]
+            self._draw_hits(pg, canvas, hits[echo])
         self._draw_slots_and_goal(pg, canvas, frame)
-        self._draw_robots(pg, canvas, pose, frame.leader_mask)  # type: ignore[arg-type]
+        self._draw_robots(pg, canvas, pose, frame.leader_mask)
         if frame.text:
             self._draw_text(pg, canvas, frame.text)
         return self._present(pg, canvas)
@@ -507,7 +512,7 @@ class Renderer:
 
     def _draw_trails(self, pg: Any, canvas: pygame.Surface, frame: Frame) -> None:
         pal = self.palette
-        for trail, is_leader in zip(frame.trails or (), frame.leader_mask):  # type: ignore[call-overload]
+        for trail, is_leader in zip(frame.trails, frame.leader_mask):
             if trail.shape[0] >= 2:
                 colour = _blend(pal.leader if is_leader else pal.follower, pal.background, 0.45)
                 pg.draw.lines(canvas, colour, False, self.world_to_pixel(trail).tolist(), 2)
@@ -515,13 +520,13 @@ class Renderer:
     def _draw_map(self, pg: Any, canvas: pygame.Surface, frame: Frame) -> None:
         """Obstacles (filled discs) and walls."""
         pal, scale = self.palette, self.scale
-        for x, y, r in self._visible_circles(frame.circles):  # type: ignore[arg-type]
+        for x, y, r in self._visible_circles(frame.circles):
             centre = self.world_to_pixel((x, y)).tolist()
             radius = max(1, round(r * scale))
             pg.draw.circle(canvas, pal.obstacle, centre, radius)
             pg.draw.circle(canvas, pal.obstacle_edge, centre, radius, 1)
         wall_px = max(2, round(0.06 * scale))
-        for x1, y1, x2, y2 in self._visible_segments(frame.segments):  # type: ignore[arg-type]
+        for x1, y1, x2, y2 in self._visible_segments(frame.segments):
             ends = self.world_to_pixel([[x1, y1], [x2, y2]]).round().tolist()
             pg.draw.line(canvas, pal.wall, ends[0], ends[1], wall_px)
 

@@ -33,7 +33,7 @@ __all__ = ["SHARED_POLICY", "FormationRLlibEnv", "ppo_config"]
 SHARED_POLICY = "shared_follower"
 
 
-class FormationRLlibEnv(ParallelPettingZooEnv):  # type: ignore[misc]
+class FormationRLlibEnv(ParallelPettingZooEnv):
     """RLlib's ``ParallelPettingZooEnv`` around :class:`formation_env.FormationEnv`.
 
     Args:
