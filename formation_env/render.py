@@ -133,11 +133,6 @@ def _points(name: str, value: ArrayLike | None, width: int) -> NDArray[np.float6
     return arr
 
 
-def _none(width: int) -> Any:
-    """A default of no points, shape (0, width)."""
-    return dataclasses.field(default_factory=lambda: np.empty((0, width)))
-
-
 @dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
 class Frame:
     """What one rendered frame shows: array-likes in, checked and stored as numpy arrays.
@@ -165,12 +160,12 @@ class Frame:
 
     poses: NDArray[np.float64]
     leader_mask: NDArray[np.bool_]
-    circles: NDArray[np.float64] = _none(3)
-    segments: NDArray[np.float64] = _none(4)
+    circles: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty((0, 3)))
+    segments: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty((0, 4)))
     sonar_origins: NDArray[np.float64] | None = None
     sonar_hits: NDArray[np.float64] | None = None
     hit_mask: NDArray[np.bool_] | None = None
-    slots: NDArray[np.float64] = _none(2)
+    slots: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty((0, 2)))
     trails: Sequence[NDArray[np.float64]] = ()
     goal: NDArray[np.float64] | None = None
     text: str | None = None
