@@ -67,6 +67,7 @@ from baselines.experiment import (
     rollout,
 )
 from baselines.thesis import TABLES4_PROFILES as PROFILES
+from formation_env.kinematics import wrap_angle
 
 __all__ = [
     "FILTER_ROWS",
@@ -280,7 +281,7 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
             spent += time.perf_counter() - t0
         m, P = b.mean, b.cov
         e = m - rec.leader[i]
-        e[..., 4] = (e[..., 4] + np.pi) % (2.0 * np.pi) - np.pi
+        e[..., 4] = wrap_angle(e[..., 4])
         mean[i], var[i] = m, np.diagonal(P, axis1=-2, axis2=-1)
         nees[i] = np.einsum("...i,...i->...", e, np.linalg.solve(P, e[..., None])[..., 0])
     return FilterRun(mean, var, nees, spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6)
@@ -299,8 +300,6 @@ def estimation_errors(
     Returns:
         ``{metric: (T, W, N)}`` for v, ω, d, β, θ, pos (see the module docstring).
     """
-    from formation_env.kinematics import wrap_angle
-
     tru, pf = rec.leader, rec.pose
 
     def range_bearing(x: NDArray) -> tuple[NDArray, NDArray]:

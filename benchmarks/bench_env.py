@@ -4,7 +4,7 @@
     python benchmarks/bench_env.py --quick        # fewer steps, no VMAS at 1024 envs
     python benchmarks/bench_env.py --leader route # the office rows with one leader only
 
-Targets (issue #2), 1 leader + 5 followers with 16 sonars each:
+Targets, 1 leader + 5 followers with 16 sonars each:
 single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
 B = 1024 ≥ 10× VMAS ``navigation`` (6 agents, 12-ray lidar, CPU) at 1024 envs;
 ``office`` within 3× of ``open``. MPE2 and VMAS are measured when the ``bench`` extra is

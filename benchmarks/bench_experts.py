@@ -2,7 +2,7 @@
 
 ``python benchmarks/bench_experts.py [--num-envs 1024] [--steps 30]`` prints, per expert and
 leader-information mode, the mean wall time of ``vector_env.step`` and of
-``ExpertPolicy.act_batch`` per call, and their ratio (expert / env). The issue's target:
+``ExpertPolicy.act_batch`` per call, and their ratio (expert / env). The target:
 every expert below 1.0. Both run on the same observations of a ``table3_1`` formation in
 the ``open`` map with noise on; the first steps (numba compile, caches) are not timed.
 """

@@ -1,4 +1,4 @@
-"""Per-filter cost of filterpy's UKF and EKF vs our batched filters (issue 4).
+"""Per-filter cost of filterpy's UKF and EKF vs our batched filters.
 
 One predict + update of the 5-state leader model (Eqs. 4.1–4.2) at dt = 0.5 s.
 filterpy runs one filter per object; ours runs B filters per call. Throughput ratio

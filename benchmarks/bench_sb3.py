@@ -12,7 +12,7 @@ observation transform) for ``--timesteps`` SB3 steps; the only difference is the
 Timings interleave the two (native, SuperSuit, native, …) ``--repeats`` times, so load
 from other processes hits both alike; the reported figure is the median of each. It
 prints PPO steps/s (env + rollout + gradient updates), env-only steps/s, and the ratio.
-The issue's target is a PPO ratio ≥ 3×. Single-threaded torch::
+The target is a PPO ratio ≥ 3×. Single-threaded torch::
 
     python benchmarks/bench_sb3.py --timesteps 40960 --num-worlds 16 --repeats 3
 """

@@ -1,4 +1,4 @@
-"""Discrete event systems with supervisory control (thesis Sec. 5.4, SPEC §6).
+"""Discrete event systems with supervisory control (thesis Sec. 5.4).
 
 An :class:`Automaton` is a deterministic finite automaton whose events are split into
 controllable (Σ_c, the supervisor may disable them) and uncontrollable ones (sensed:

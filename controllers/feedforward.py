@@ -1,4 +1,4 @@
-"""Feed-forward command generation for a virtual follower (Eq. 3.1–3.3, SPEC §4).
+"""Feed-forward command generation for a virtual follower (Eq. 3.1–3.3, Sec. 3.2.1).
 
 The slot is a point fixed in the leader frame, ``(o_x, o_y) = d^d (cos β^d, sin β^d)``.
 Its world position and velocity follow from the leader's motion (Eq. 3.1)::
@@ -20,7 +20,7 @@ rest, ω^f is undefined, and the controllers switch to posture stabilization tow
 slot with heading θ_l − θ^d (remark after Eq. 3.6).
 
 While the formation turns, a follower on its slot heads ``atan2(ω_l o_x, v_l − ω_l o_y)``
-away from the leader (SPEC §4), so Table 3.1's θ^d = 0 is geometrically unreachable;
+away from the leader (Sec. 3.2.1), so Table 3.1's θ^d = 0 is geometrically unreachable;
 :func:`achievable_heading` gives that offset and :func:`achievable_orientation_error`
 the orientation error measured against it.
 """
@@ -134,7 +134,7 @@ def feedforward(
 
 
 def achievable_heading(v_l: ArrayLike, w_l: ArrayLike, slot: ArrayLike) -> NDArray:
-    """Heading of a follower on its slot relative to the leader, θ_s − θ_l (SPEC §4).
+    """Heading of a follower on its slot relative to the leader, θ_s − θ_l (Sec. 3.2.1).
 
     ``atan2(ω_l o_x, v_l − ω_l o_y)``: 0 at β^d = ±π/2, −26.6° at (√8, 3π/4) and
     (3, π) for (v_l, ω_l) = (0.3, 0.05). Exact for constant leader velocities.

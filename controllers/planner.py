@@ -1,4 +1,4 @@
-"""Path planning on the Voronoi decomposition of a map's free space (thesis Sec. 5.2, SPEC §5).
+"""Path planning on the Voronoi decomposition of a map's free space (thesis Sec. 5.2).
 
 The thesis plans the leader's sub-goals by a Voronoi decomposition of the office map
 and A* over its graph. Here:
@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from formation_env.geometry import segment_distance
 
 if TYPE_CHECKING:
     from formation_env.world import WorldMap
@@ -74,11 +76,7 @@ def clearance(points: ArrayLike, segments: ArrayLike, circles: ArrayLike) -> NDA
     circ = np.asarray(circles, dtype=float).reshape(-1, 3)
     best = np.full(len(p), np.inf)
     if len(seg):
-        a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-        rel = p[:, None, :] - a[None]
-        u = np.clip(np.sum(rel * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
-        foot = a[None] + u[..., None] * e[None]
-        best = np.minimum(best, np.min(np.linalg.norm(p[:, None] - foot, axis=-1), axis=1))
+        best = np.minimum(best, np.min(segment_distance(p, seg), axis=1))
     if len(circ):
         dc = np.linalg.norm(p[:, None] - circ[None, :, :2], axis=-1) - circ[None, :, 2]
         best = np.minimum(best, np.min(dc, axis=1))

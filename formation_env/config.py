@@ -61,7 +61,8 @@ SLIP_SIGMAS = 4.0
 
 @dataclass(frozen=True, kw_only=True)
 class SonarConfig:
-    """The 16-sonar ring (SPEC §2): cones sampled by rays, nearest hit wins."""
+    """The 16-sonar ring (thesis Sec. 3.1.1: 8 front, 8 rear, 0.15–7 m): cones sampled by
+    rays, nearest hit wins."""
 
     cone_width: float = math.radians(15.0)  # full width [rad], at most 2π
     rays_per_cone: int = 3
@@ -95,7 +96,7 @@ class MotionNoise:
 
 @dataclass(frozen=True, kw_only=True)
 class SensorNoise:
-    """Sensor noise (SPEC §2): sonar, leader measurement (Sec. 4.3), own pose."""
+    """Sensor noise: sonar, leader measurement (Sec. 4.3), own pose."""
 
     sonar_std: float = 0.01  # [m], plus sonar_rel_std of the range
     sonar_rel_std: float = 0.01  # [-]

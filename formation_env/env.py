@@ -119,24 +119,47 @@ class FormationEnv(ParallelEnv):
     ``TypeError``/``ValueError`` naming the agent.
 
     ## Observation Space
-    One float32 ``Box`` shared by all agents; fields by name in ``env.obs_layout``:
+    One float32 ``Box`` shared by all agents (the role is a feature); fields by name in
+    ``env.obs_layout`` (``obs[env.obs_layout["sonar"]]``). The index column is the
+    default layout (16 sonars, D = 30; ``leader_info="communicated"`` appends
+    ``leader_state``, D = 37). Bounds are the ``Box``'s, taken from the map and the
+    sensors so that bound-based normalisers work; σ are the config's noise stds:
 
-    | field | size | content | unit |
-    |---|---|---|---|
-    | ``sonar`` | 16 | sonar ranges, [0.15, 7], 7 = no echo | m |
-    | ``leader_measurement`` | 3 | range, bearing (own frame), θ_l − θ_f; 0 if unseen | m, rad |
-    | ``leader_visible`` | 1 | 1 if the leader is within 7 m and not behind a wall | – |
-    | ``pose`` | 3 | own measured x, y, θ | m, m, rad |
-    | ``velocity`` | 2 | own applied v, ω | m/s, rad/s |
-    | ``slot`` | 3 | own desired d^d, β^d, θ^d (zeros for ``leader_0``) | m, rad, rad |
-    | ``goal`` | 2 | range and bearing to the map's goal (zeros if none) | m, rad |
-    | ``leader_state`` | 7 | received x, y, θ, v, ω, a, α of own leader (communicated) | SI |
+    | index | field | content | unit | low | high |
+    |---|---|---|---|---|---|
+    | 0–15 | ``sonar`` | sonar ranges, 7 = no echo | m | ``min_range`` 0.15 | ``max_range`` 7 |
+    | 16 | ``leader_measurement`` | range to own leader; 0 if unseen | m | 0 | 7 + 6 σ_range |
+    | 17 | | bearing of it in the own frame | rad | −π | π |
+    | 18 | | θ_l − θ_f | rad | −π | π |
+    | 19 | ``leader_visible`` | 1 if within 7 m and no wall in between | – | 0 | 1 |
+    | 20, 21 | ``pose`` | own measured x, y | m | box − 6 σ_xy | box + 6 σ_xy |
+    | 22 | | own measured θ | rad | −π | π |
+    | 23, 24 | ``velocity`` | own applied v, ω | m/s, rad/s | −v_max, −ω_max | v_max, ω_max |
+    | 25 | ``slot`` | own d^d (0 for ``leader_0``) | m | 0 | max d^d |
+    | 26, 27 | | own β^d, θ^d | rad | −π | π |
+    | 28 | ``goal`` | range to the map's goal (0 if none) | m | 0 | box diagonal |
+    | 29 | | bearing of it in the own frame | rad | −π | π |
+    | 30, 31 | ``leader_state`` | received x, y of own leader | m | box − 6 σ_pos | box + 6 σ_pos |
+    | 32 | | received θ | rad | −π | π |
+    | 33, 34 | | received v, ω | m/s, rad/s | −(limit + 6 σ) | limit + 6 σ |
+    | 35, 36 | | received a, α | m/s², rad/s² | −(limit + 6 σ_acc) | limit + 6 σ_acc |
 
-    The Box's bounds come from the map and the sensors, so bound-based normalisers
-    work: positions lie in the map's bounds widened by 6 σ of their noise (``open``,
-    unbounded: the start ± the farthest a robot gets in one episode,
-    :func:`position_box`), the leader range up to the sonar's ``max_range`` + 6 σ, the
-    goal range up to the widened map's diagonal, angles in [-π, π].
+    "box" is :func:`position_box`: a bounded map's bounds; on the unbounded ``open`` map
+    the start ± the farthest a robot can get in one episode. ``leader_0``'s
+    ``leader_measurement``, ``slot`` and ``leader_state`` are zeros.
+
+    ## Starting State
+    ``reset`` places the leader at the map's ``start`` pose and each follower at its
+    nominal slot (d^d, β^d from its own leader, in order) plus Gaussian offsets of
+    ``spawn_xy_std`` (0.3 m) per axis and ``spawn_theta_std`` (0.2 rad) around the
+    leader's heading, redrawn (up to ``spawn_max_tries``) until the robot overlaps no
+    wall, circle or robot. Where the formation does not fit at the start, the leader's
+    start moves along the map's route in 0.25 m steps to the first place where it does
+    (:meth:`~formation_env.sim.Simulator.reset`); where it fits nowhere, ``reset``
+    raises ``ValueError`` and changes nothing. Every robot starts at rest; the random
+    circles of ``obstacles`` are drawn anew from the seed. A scripted leader first
+    drives ``warmup_steps`` at v = 0.3 m/s, ω = 0.05 rad/s (the thesis's t_p phase,
+    Sec. 3.3.3), then its profile.
 
     ## Rewards
     See :class:`formation_env.config.RewardConfig`: the negative weighted squared
@@ -177,6 +200,19 @@ class FormationEnv(ParallelEnv):
     action on the observation returned with it (the expert is reset with the env, and
     copies and pickles carry its state). Every step returns fresh arrays and dicts.
 
+    ## Example
+    >>> import numpy as np
+    >>> import formation_env
+    >>> env = formation_env.parallel_env(n_followers=3)
+    >>> obs, infos = env.reset(seed=0)
+    >>> env.agents
+    ['follower_0', 'follower_1', 'follower_2']
+    >>> env.observation_space("follower_0").shape, obs["follower_0"][env.obs_layout["sonar"]].shape
+    ((30,), (16,))
+    >>> obs, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
+    >>> sorted(infos["follower_0"])[:4]
+    ['collisions', 'formation_error', 'goal_reached', 'leader_state']
+
     ## Arguments
     ``FormationEnv(config=None, *, render_mode=None, **overrides)``; see
     :class:`formation_env.config.FormationConfig` for every field.
@@ -195,8 +231,21 @@ class FormationEnv(ParallelEnv):
       registry ids are ``formation_env/formation-v1`` (PettingZoo) and
       ``formation_env/Follower-v1`` (Gymnasium, the one-robot view); the v0 names
       raise ``DeprecatedEnv``. The dynamics, observations and the other rewards are
-      those of v0.
-    * v0: initial release.
+      those of v0. Later within v1: a control period's move longer than half the robot
+      radius is resolved in sub-steps with a swept test, so no robot passes through a
+      wall or a circle at any accepted ``dt`` (shorter moves, the default ``dt``'s
+      included, are one step as before); a reset is all or nothing, and the start moves
+      along the map's route when the formation does not fit (v0 raised); out-of-range
+      config values, seeds, leader returns and actions raise naming them.
+    * v0, as last released: besides the first release's dynamics and observations,
+      ``office`` and ``corridor`` default to the ``des`` leader (first: ``route``);
+      the observation ``Box`` takes its bounds from the map and the sensors (first:
+      ±1e5 on every field), so bound-based normalisers work; :attr:`np_random` is
+      seeded by ``reset(seed)``; the AEC forms check each action as the parallel env
+      does (first: PettingZoo's assert-out-of-bounds wrapper).
+    * v0, first release: the leader-follower env of Pioneer 3-AT robots with sonars,
+      the leader measurement and the communication channel; episodes end when the
+      leader reaches the goal.
     """
 
     metadata: dict[str, Any] = {

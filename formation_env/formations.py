@@ -2,7 +2,8 @@
 
 ``table3_1`` is the thesis's five-follower formation (Table 3.1). The other shapes
 (Sec. 5.5) are laid out in the leader frame with a spacing ``s`` [m] and converted to
-``(d, β)`` with β measured as in SPEC §3 (β = π is straight behind, +π/2 on the left):
+``(d, β)`` with β measured as in thesis Sec. 3.2.1, Fig. 3.2 (β = π is straight behind,
++π/2 on the left):
 
 - ``line``: abreast, alternating left/right, at ``s, s, 2s, 2s, …``.
 - ``column``: straight behind at ``s, 2s, 3s, …``.

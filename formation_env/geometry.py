@@ -1,4 +1,4 @@
-"""Leader-follower formation geometry (thesis Sec. 3.2.1, 3.3, Fig. 3.2; SPEC §3).
+"""Leader-follower formation geometry (thesis Sec. 3.2.1, 3.3, Fig. 3.2).
 
 For leader l and follower s::
 
@@ -34,7 +34,9 @@ __all__ = [
     "formation_errors",
     "formation_geometry",
     "pair_kinematics",
+    "point_segment_sq",
     "segment_distance",
+    "segment_offset",
     "slot_candidates",
     "slot_position",
 ]
@@ -112,7 +114,8 @@ def slot_position(leader_pose: ArrayLike, slot: ArrayLike) -> NDArray:
 
 
 def segment_distance(points: ArrayLike, segments: ArrayLike) -> NDArray:
-    """Distance from points to segments.
+    """Distance from points to segments: the point-to-segment primitive for numpy
+    callers (:func:`segment_offset` for compiled code).
 
     Args:
         points: Points, shape (..., 2) [m].
@@ -200,14 +203,27 @@ def _crosses(
 
 
 @nb.njit(cache=True, inline="always")
-def _to_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
-    """Squared distance from point (px, py) to the segment (x1, y1)–(x2, y2)."""
+def segment_offset(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> tuple:
+    """``(dx, dy)`` from the point of the segment (x1, y1)–(x2, y2) nearest to (px, py)
+    to (px, py): the point-to-segment primitive of compiled code (the simulator's
+    collisions and sonar culling, the feasible slots). :func:`segment_distance` is the
+    same for numpy callers. A segment shorter than 1e-6 m is its first end point.
+    """
     ex, ey = x2 - x1, y2 - y1
     ll = ex * ex + ey * ey
     u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
     u = min(1.0, max(0.0, u))
-    dx, dy = px - x1 - u * ex, py - y1 - u * ey
+    return px - (x1 + u * ex), py - (y1 + u * ey)
+
+
+@nb.njit(cache=True, inline="always")
+def point_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
+    """Squared distance from point (px, py) to the segment (x1, y1)–(x2, y2) [m²]."""
+    dx, dy = segment_offset(px, py, x1, y1, x2, y2)
     return dx * dx + dy * dy
+
+
+_to_segment_sq = point_segment_sq
 
 
 @nb.njit(cache=True, inline="always")

@@ -1,7 +1,7 @@
 """Compiled hot paths of the simulator: sonar ray casting, collision resolution, occlusion.
 
 numpy broadcasting over (B, N, rays, shapes) is memory-bound on its temporaries here
-(SPEC §9: ≈ 46,000 robot-steps/s); these ``numba`` loops over flat arrays run 13–21×
+(≈ 46,000 robot-steps/s on these 2-core machines); these ``numba`` loops over flat arrays run 13–21×
 faster. Each kernel is parallel over worlds × robots, culls shapes beyond sonar range,
 and reads the wall segments shared by every world of a map. ``cache=True`` compiles
 once per machine. There is exactly one implementation of each; the simulator calls
@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.geometry import point_segment_sq, segment_offset
 from formation_env.kinematics import arc_step, limit_step, scale_command, wrap_scalar
 
 __all__ = [
@@ -58,12 +59,7 @@ def _ray_circle(
 @nb.njit(cache=True, inline="always")
 def _from_segment(px: float, py: float, segments: NDArray, k: int) -> tuple:
     """Vector ``(dx, dy)`` from the point of segment k nearest to (px, py) to the point."""
-    x1, y1 = segments[k, 0], segments[k, 1]
-    ex, ey = segments[k, 2] - x1, segments[k, 3] - y1
-    ll = ex * ex + ey * ey
-    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
-    u = min(1.0, max(0.0, u))
-    return px - (x1 + u * ex), py - (y1 + u * ey)
+    return segment_offset(px, py, segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3])
 
 
 @nb.njit(cache=True, inline="always")
@@ -437,17 +433,6 @@ def _penetrates(
     return False
 
 
-@nb.njit(cache=True, inline="always")
-def _point_segment_sq(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> float:
-    """Squared distance from (px, py) to the segment (x1, y1)-(x2, y2)."""
-    ex, ey = x2 - x1, y2 - y1
-    ll = ex * ex + ey * ey
-    u = ((px - x1) * ex + (py - y1) * ey) / ll if ll > _EPS else 0.0
-    u = min(1.0, max(0.0, u))
-    dx, dy = px - (x1 + u * ex), py - (y1 + u * ey)
-    return dx * dx + dy * dy
-
-
 @nb.njit(cache=True)
 def _path_blocked(
     ax: float, ay: float, bx: float, by: float, b: int, circles: NDArray, segments: NDArray
@@ -474,15 +459,15 @@ def _path_blocked(
             return True  # proper crossing
         t2 = tol * tol
         if (
-            _point_segment_sq(ax, ay, x1, y1, x2, y2) < t2
-            or _point_segment_sq(bx, by, x1, y1, x2, y2) < t2
-            or _point_segment_sq(x1, y1, ax, ay, bx, by) < t2
-            or _point_segment_sq(x2, y2, ax, ay, bx, by) < t2
+            point_segment_sq(ax, ay, x1, y1, x2, y2) < t2
+            or point_segment_sq(bx, by, x1, y1, x2, y2) < t2
+            or point_segment_sq(x1, y1, ax, ay, bx, by) < t2
+            or point_segment_sq(x2, y2, ax, ay, bx, by) < t2
         ):
             return True
     for k in range(circles.shape[1]):
         cr = circles[b, k, 2]
-        if _point_segment_sq(circles[b, k, 0], circles[b, k, 1], ax, ay, bx, by) < cr * cr:
+        if point_segment_sq(circles[b, k, 0], circles[b, k, 1], ax, ay, bx, by) < cr * cr:
             return True
     return False
 
@@ -647,7 +632,7 @@ def _write_observations(
     max_range: float,
     obs: NDArray,
 ) -> None:
-    """Noisy observations of every agent of the worlds ``ids`` (SPEC §2, Eq. 4.2).
+    """Noisy observations of every agent of the worlds ``ids`` (thesis Sec. 3.1.1, Eq. 4.2).
 
     Args:
         ids: World indices to write, shape (k,).

@@ -29,7 +29,15 @@ _SMALL_TURN = 1e-8
 
 
 def wrap_angle(angle: ArrayLike) -> NDArray[np.floating]:
-    """Wrap angles to (-π, π].
+    """Wrap angles to (-π, π]: the one angle wrap of the project.
+
+    The simulator, the controllers, the estimators' residuals and the baselines' errors
+    all wrap through this function (or :func:`wrap_scalar`, its compiled twin, the same
+    expression), so an angle reads the same everywhere; +π stays +π, −π becomes +π.
+
+    >>> import numpy as np
+    >>> wrap_angle([3 * np.pi / 2, -np.pi, np.pi, 0.25]).round(4).tolist()
+    [-1.5708, 3.1416, 3.1416, 0.25]
 
     Args:
         angle: Angles of any shape [rad].

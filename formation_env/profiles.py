@@ -1,4 +1,5 @@
-"""Leader policies: the SPEC §8 velocity profiles, a waypoint route, and user callables.
+"""Leader policies: the velocity profiles of thesis Sec. 3.3.3 (Fig. 3.13), a waypoint
+route, and user callables.
 
 Every leader policy is batched over worlds: called with the leader states
 ``(B, 5)`` = ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s] and the profile time ``t``

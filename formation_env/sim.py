@@ -1,4 +1,4 @@
-"""The batched simulator: B worlds × R robots stepped together (SPEC §2–3).
+"""The batched simulator: B worlds × R robots stepped together (thesis Sec. 2.1, 3.1.1).
 
 One :class:`Simulator` serves the single env (B = 1) and :func:`formation_env.vector_env`
 alike; there is no second copy of the dynamics. Robot 0 of every world is the leader,
@@ -32,7 +32,12 @@ from scipy.special import ndtri
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.geometry import feasible_slots, formation_errors, slot_position
+from formation_env.geometry import (
+    feasible_slots,
+    formation_errors,
+    segment_distance,
+    slot_position,
+)
 from formation_env.kinematics import wrap_angle
 from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
 from formation_env.registry import LEADERS
@@ -484,12 +489,8 @@ class Simulator:
             return False
         if len(circles) and np.any(np.hypot(*(circles[:, :2] - xy).T) < r + circles[:, 2] + margin):
             return False
-        seg = self.segments
-        if len(seg):
-            p1, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-            u = np.clip(np.sum((xy - p1) * e, 1) / np.maximum(np.sum(e * e, 1), 1e-12), 0, 1)
-            if np.min(np.hypot(*(p1 + u[:, None] * e - xy).T)) < r + margin:
-                return False
+        if len(self.segments) and np.min(segment_distance(xy, self.segments)) < r + margin:
+            return False
         bounds = self.world.bounds
         if bounds is not None:
             xmin, xmax, ymin, ymax = bounds

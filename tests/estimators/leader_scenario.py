@@ -1,5 +1,5 @@
 """Shared test scenario: a `vc_wc` leader (v = 0.3 m/s, ω = 0.05 rad/s, dt = 0.5 s) seen by a
-follower that keeps 1.5 m behind and 1 m to the side of it (SPEC §7, §8)."""
+follower that keeps 1.5 m behind and 1 m to the side of it (thesis Sec. 4.3–4.5, the Tables 4.1–4.4 set-up)."""
 
 from __future__ import annotations
 

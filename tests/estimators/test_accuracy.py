@@ -13,7 +13,7 @@ from formation_env.kinematics import unicycle_step
 
 ALL = list(estimators.FILTERS)
 # RMS bounds on vc_wc at the thesis's noise (after 20 s of convergence); the thesis's
-# EKF on v^c ω^c: 9.1e-3 m/s, 5.1e-4 rad/s, d 0.033 m, θ 6.3e-3 rad (SPEC §7).
+# EKF on v^c ω^c: 9.1e-3 m/s, 5.1e-4 rad/s, d 0.033 m, θ 6.3e-3 rad (thesis Table 4.1).
 # Measured here: every Gaussian filter ≈ 0.0033 m/s, 1.8e-3 rad/s, 0.049 m, 0.018 rad;
 # SPPF and IMM (whose manoeuvre mode admits more noise) ≈ 0.009, 5.5e-3, 0.06–0.08, 0.035.
 BOUNDS = {"v": 0.01, "w": 0.004, "pos": 0.07, "theta": 0.03}

@@ -1,4 +1,4 @@
-"""Automata composition, the supervisors of SPEC §6 and the transition log."""
+"""Automata composition, the supervisors of thesis Sec. 5.4 and the transition log."""
 
 from __future__ import annotations
 
