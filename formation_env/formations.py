@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SHAPES", "formation_slots"]
+__all__ = ["SHAPES", "TABLE3_1", "formation_slots"]
 
 _SQ8 = math.sqrt(8.0)
 #: Table 3.1: (d^d [m], β^d [rad], θ^d [rad]) of the thesis's five followers.

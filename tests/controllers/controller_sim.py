@@ -17,17 +17,6 @@ from formation_env.geometry import formation_errors, slot_position
 from formation_env.kinematics import limit_acceleration, scale_velocity, unicycle_step
 from formation_env.robot import P3AT, RobotConfig
 
-#: Table 3.1 slots (d^d, β^d, θ^d).
-TABLE3_1 = np.array(
-    [
-        [1.0, np.pi / 2, 0.0],
-        [1.0, -np.pi / 2, 0.0],
-        [np.sqrt(8.0), 3 * np.pi / 4, 0.0],
-        [np.sqrt(8.0), -3 * np.pi / 4, 0.0],
-        [3.0, np.pi, 0.0],
-    ]
-)
-
 
 @dataclass
 class Trace:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from controller_sim import TABLE3_1, displaced_starts, rms, run
+from controller_sim import displaced_starts, rms, run
 
 from controllers import (
     CONTROLLERS,
@@ -26,6 +26,7 @@ from controllers import (
     pair_state,
 )
 from controllers.static_fl import offset_point
+from formation_env.formations import TABLE3_1
 from formation_env.geometry import formation_errors, slot_position
 from formation_env.robot import P3AT, RobotConfig
 

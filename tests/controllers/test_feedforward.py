@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from controller_sim import TABLE3_1
 
 from controllers.feedforward import (
     achievable_heading,
@@ -12,6 +11,7 @@ from controllers.feedforward import (
     feedforward,
 )
 from controllers.tracking import tracking_errors
+from formation_env.formations import TABLE3_1
 from formation_env.geometry import slot_position
 from formation_env.kinematics import unicycle_step, wrap_angle
 

@@ -55,15 +55,15 @@ def test_follower_holds_wall_distance_along_corridor(noise, form):
     ex = expert_policy("des", env, form=form)
     d_wall = ex.config.d_wall
     gaps, states = [], []
-    for k in range(350):  # bounded
-        obs = env.sim.step(ex.act_batch(obs)).obs
+    for k in range(350):  # bounded, inside max_cycles: no auto-reset
+        obs, _, _, _, infos = env.step(ex.act_batch(obs))
         states.append(ex.des.state[0])
         if k > 200:  # after the approach (the dynamic form settles in ~15 s)
-            gaps.append(4.0 - env.sim.pose[0, 1, 1])
+            gaps.append(4.0 - infos["pose"][0, 0, 1])
     assert states.count("O2F2") > 150
     gaps = np.array(gaps)
     assert np.all(np.abs(gaps - d_wall) < 0.1), (gaps.min(), gaps.max())
-    assert env.sim.collisions.sum() == 0
+    assert infos["robot_collisions"].sum() == 0
 
 
 @pytest.mark.parametrize("form", FORMS)

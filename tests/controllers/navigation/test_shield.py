@@ -37,11 +37,10 @@ def _office_run(shield: bool) -> tuple[np.ndarray, np.ndarray, int]:
     hits = np.zeros(B, np.int64)
     reached = np.zeros(B, bool)
     for _ in range(600):  # bounded by max_cycles
-        out = env.sim.step(policy.act_batch(obs))
-        obs = out.obs
-        hits[live] = env.sim.collisions[live, 1:].sum(-1)
-        reached |= live & env.sim.goal_reached  # the leader arrived
-        live &= ~(env.sim.goal_reached | out.truncated)
+        obs, _, _, truncated, infos = env.step(policy.act_batch(obs))
+        hits[live] = infos["robot_collisions"][live, 1:].sum(-1)  # before an auto-reset
+        reached |= live & infos["goal_reached"]  # the leader arrived
+        live &= ~(infos["goal_reached"] | truncated[:, 0])
         if not live.any():
             break
     return hits, reached, policy.overrides
