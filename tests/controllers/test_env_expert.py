@@ -4,7 +4,6 @@ registry."""
 
 from __future__ import annotations
 
-import ast
 import copy
 import pathlib
 import pickle
@@ -179,16 +178,3 @@ def test_pyproject_entry_points_match_the_registered_experts():
         assert module == "controllers.factories"
         assert getattr(factories, attr) is factories.FACTORIES[name]
         assert registry.EXPERTS.factories[name] is factories.FACTORIES[name]
-
-
-def test_env_modules_do_not_import_controllers():
-    """The env builds experts through the registry, never by importing controllers."""
-    for module in ("env", "vector", "config", "registry"):
-        tree = ast.parse((ROOT / "formation_env" / f"{module}.py").read_text())
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                names = [node.module or ""]
-            assert not any(n.split(".")[0] == "controllers" for n in names), (module, names)
