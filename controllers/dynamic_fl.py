@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.state import MIN_SEPARATION, PairState
+from controllers.state import MIN_SEPARATION, PairState, check_positive
 from formation_env.geometry import formation_geometry, pair_kinematics
 from formation_env.kinematics import wrap_angle
 from formation_env.robot import P3AT, RobotConfig
@@ -63,10 +63,7 @@ class DynamicFLGains:
     limits: RobotConfig = P3AT
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "v_lower"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"DynamicFLGains.{name} must be finite and > 0, got {value!r}")
+        check_positive(self, "k1", "k2", "v_lower")
         if self.v_lower >= self.limits.v_max:
             raise ValueError(
                 f"DynamicFLGains.v_lower must be < limits.v_max [m/s], got {self.v_lower!r}"

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from controllers.state import check_positive
 from formation_env.kinematics import wrap_angle
 
 __all__ = ["PostureGains", "posture_command"]
@@ -44,10 +45,7 @@ class PostureGains:
     rho_0: float = 0.05  # [m]
 
     def __post_init__(self) -> None:
-        for name in ("k_rho", "k_alpha", "k_theta", "rho_0"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"PostureGains.{name} must be finite and > 0, got {value!r}")
+        check_positive(self, "k_rho", "k_alpha", "k_theta", "rho_0")
 
 
 def posture_command(

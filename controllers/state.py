@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MIN_SEPARATION", "PairState", "pair_state"]
+__all__ = ["MIN_SEPARATION", "PairState", "check_positive", "pair_state"]
 
 #: Floor of the separation d in the 1/d terms of the linearizing laws [m]. Their
 #: decoupling matrices are singular at d = 0 (det G1 = o/d, Eq. 3.17; det G2 = ξ/d,
@@ -22,6 +22,14 @@ __all__ = ["MIN_SEPARATION", "PairState", "pair_state"]
 #: use max(d, MIN_SEPARATION) so that the command stays finite there (the robots are
 #: in contact long before, so no reachable formation state is changed).
 MIN_SEPARATION = 1e-3
+
+
+def check_positive(gains: object, *names: str) -> None:
+    """Raise ``ValueError`` naming ``Class.field`` unless each field is finite and > 0."""
+    for name in names:
+        value = getattr(gains, name)
+        if not np.isfinite(value) or value <= 0.0:
+            raise ValueError(f"{type(gains).__name__}.{name} must be finite and > 0, got {value!r}")
 
 
 class PairState(NamedTuple):

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controllers.feedforward import feedforward
-from controllers.state import MIN_SEPARATION, PairState
+from controllers.state import MIN_SEPARATION, PairState, check_positive
 from formation_env.geometry import formation_geometry
 from formation_env.kinematics import wrap_angle
 
@@ -53,10 +53,7 @@ class StaticFLGains:
     origin_on_slot: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "offset"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"StaticFLGains.{name} must be finite and > 0, got {value!r}")
+        check_positive(self, "k1", "k2", "offset")
 
 
 def offset_point(pose: ArrayLike, offset: float) -> NDArray:

@@ -1,19 +1,6 @@
-"""Deprecated: moved to :mod:`formation_env.integrations.sb3`.
+"""Deprecated: moved to :mod:`formation_env.integrations.sb3` (importing this warns and
+gives that module itself)."""
 
-Importing this module warns (``DeprecationWarning``) and gives that module itself, so
-``formation_env.sb3.X is formation_env.integrations.sb3.X``.
-"""
+from formation_env.integrations._moved import alias
 
-from __future__ import annotations
-
-import sys
-import warnings
-
-from formation_env.integrations import sb3 as _moved
-
-warnings.warn(
-    "formation_env.sb3 moved to formation_env.integrations.sb3; import it from there",
-    DeprecationWarning,
-    stacklevel=2,
-)
-sys.modules[__name__] = _moved
+alias(__name__, "formation_env.integrations.sb3")
