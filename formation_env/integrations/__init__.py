@@ -24,3 +24,16 @@ TorchRL needs no adapter: ``torchrl.envs.PettingZooWrapper(env=formation_env.par
 wraps the env as it is (every agent shares one space and no agent leaves mid-episode;
 ``tests/formation_env/integrations/test_torchrl.py`` runs it).
 """
+
+from __future__ import annotations
+
+__all__ = ["missing_library"]
+
+
+def missing_library(module: str, needs: str, extra: str) -> ImportError:
+    """The error of an integration ``module`` imported without its library ``needs``,
+    with the install command of the project's ``extra``."""
+    return ImportError(
+        f"{module} needs {needs}: pip install torch==2.13.0 && pip install "
+        f"'formation-env[{extra}]' (torch first: the CPU build)"
+    )

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from formation_env.integrations import missing_library
+
 try:
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "formation_env.integrations.rllib needs ray[rllib]: pip install "
-        "'formation-env[distributed]' (keep torch==2.13.0 on the same command line)"
-    ) from exc
+    raise missing_library(__name__, "ray[rllib]", "distributed") from exc
 
 import formation_env
 

@@ -43,13 +43,12 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.integrations import missing_library
+
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "formation_env.integrations.sb3 needs stable-baselines3: pip install torch==2.13.0 && "
-        "pip install 'formation-env[rl]'"
-    ) from exc
+    raise missing_library(__name__, "stable-baselines3", "rl") from exc
 
 from formation_env.config import FormationConfig
 from formation_env.integrations.features import ObsTransform

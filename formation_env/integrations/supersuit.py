@@ -52,14 +52,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from formation_env.integrations import missing_library
+
 try:
     import supersuit
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "formation_env.integrations.supersuit needs supersuit and stable-baselines3: "
-        "pip install torch==2.13.0 && pip install 'formation-env[rl]'"
-    ) from exc
+    raise missing_library(__name__, "supersuit and stable-baselines3", "rl") from exc
 
 from formation_env.config import FormationConfig
 from formation_env.integrations.features import ObsTransform

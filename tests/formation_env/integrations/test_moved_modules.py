@@ -22,3 +22,25 @@ def test_old_path_warns_and_gives_the_moved_module(name):
         old = importlib.import_module(f"formation_env.{name}")
     assert old is moved
     assert sys.modules[f"formation_env.{name}"] is moved
+
+
+@pytest.mark.parametrize(
+    ("name", "library", "needs", "extra"),
+    [
+        ("sb3", "stable_baselines3", "stable-baselines3", "rl"),
+        ("supersuit", "supersuit", "supersuit and stable-baselines3", "rl"),
+        ("rllib", "ray", r"ray\[rllib\]", "distributed"),
+    ],
+)
+def test_a_missing_library_raises_with_the_install_command(monkeypatch, name, library, needs, extra):
+    module = f"formation_env.integrations.{name}"
+    monkeypatch.delitem(sys.modules, module, raising=False)
+    for loaded in [m for m in sys.modules if m == library or m.startswith(library + ".")]:
+        monkeypatch.delitem(sys.modules, loaded)
+    monkeypatch.setitem(sys.modules, library, None)  # `import library` now fails
+    with pytest.raises(
+        ImportError,
+        match=rf"{module} needs {needs}: pip install torch==2.13.0 && pip install "
+        rf"'formation-env\[{extra}\]'",
+    ):
+        importlib.import_module(module)
