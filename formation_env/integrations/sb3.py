@@ -34,7 +34,6 @@ What SB3 needs and gets:
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -51,6 +50,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise missing_library(__name__, "stable-baselines3", "rl") from exc
 
 from formation_env.config import FormationConfig
+from formation_env.integrations._vec_common import EpisodeStats, base_seed, sub_env_indices
 from formation_env.integrations.features import ObsTransform
 
 __all__ = [
@@ -62,11 +62,6 @@ __all__ = [
 ]
 
 _ESTIMATOR_FIELDS = ("leader_estimate", "leader_estimate_var")
-
-
-def _fresh_seed() -> int:
-    """A base seed from OS entropy (no global RNG), for ``seed(None)``."""
-    return int(np.random.SeedSequence().generate_state(1)[0])
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -99,9 +94,7 @@ class FormationSB3VecEnv(VecEnv):
         self._actions: NDArray | None = None
         self._next_seed: int | None = None
         self._last_raw: NDArray | None = None
-        self._ep_return = np.zeros(self.num_envs)
-        self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
-        self._t0 = time.perf_counter()
+        self._episodes = EpisodeStats(self.num_envs)
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -113,12 +106,8 @@ class FormationSB3VecEnv(VecEnv):
         Returns:
             The seed of each sub-env (its world's), length ``B·A``.
         """
-        if seed is None:
-            seed = _fresh_seed()
-        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-            raise ValueError(f"seed must be an int or None, got {seed!r}")
-        self._next_seed = int(seed)
-        return [int(seed) + i // self.A for i in range(self.num_envs)]
+        self._next_seed = base = base_seed(seed)
+        return [base + i // self.A for i in range(self.num_envs)]
 
     # ------------------------------------------------------------------ stepping
     def reset(self) -> NDArray[np.float32]:
@@ -126,8 +115,7 @@ class FormationSB3VecEnv(VecEnv):
         seed, self._next_seed = self._next_seed, None
         obs, _ = self.venv.reset(seed=seed)
         self._last_raw = obs
-        self._ep_return[:] = 0.0
-        self._ep_len[:] = 0
+        self._episodes.clear()
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -154,25 +142,16 @@ class FormationSB3VecEnv(VecEnv):
         term_f = np.asarray(term, dtype=bool).reshape(-1)
         trunc_f = np.asarray(trunc, dtype=bool).reshape(-1)
         dones = term_f | trunc_f
-        self._ep_return += rewards
-        self._ep_len += 1
+        self._episodes.add(rewards)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
-            final = self._final_obs(info, obs)
-            terminal = self._flat(final)
-            now = round(time.perf_counter() - self._t0, 6)
-            for i in np.flatnonzero(dones):
+            terminal = self._flat(self._final_obs(info, obs))
+            for i, episode in self._episodes.finish(dones).items():
                 infos[i] = {
                     "terminal_observation": terminal[i],
                     "TimeLimit.truncated": bool(trunc_f[i] and not term_f[i]),
-                    "episode": {
-                        "r": float(self._ep_return[i]),
-                        "l": int(self._ep_len[i]),
-                        "t": now,
-                    },
+                    "episode": episode,
                 }
-            self._ep_return[dones] = 0.0
-            self._ep_len[dones] = 0
         self._last_raw = obs
         return self._flat(obs), rewards, dones, infos
 
@@ -190,11 +169,7 @@ class FormationSB3VecEnv(VecEnv):
         self.venv.close()
 
     def _indices(self, indices: Any) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        if isinstance(indices, (int, np.integer)):
-            return [int(indices)]
-        return [int(i) for i in indices]
+        return sub_env_indices(indices, self.num_envs)
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """An attribute of the vector env, once per requested sub-env (they share it)."""

@@ -43,7 +43,6 @@ workers share seeds. The native :mod:`formation_env.integrations.sb3` VecEnv is 
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -61,14 +60,10 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise missing_library(__name__, "supersuit and stable-baselines3", "rl") from exc
 
 from formation_env.config import FormationConfig
+from formation_env.integrations._vec_common import EpisodeStats, base_seed, sub_env_indices
 from formation_env.integrations.features import ObsTransform
 
 __all__ = ["SuperSuitVecEnv", "supersuit_vec_env"]
-
-
-def _fresh_seed() -> int:
-    """A base seed from OS entropy (no global RNG), for ``seed(None)``."""
-    return int(np.random.SeedSequence().generate_state(1)[0])
 
 
 class SuperSuitVecEnv(VecEnv):
@@ -111,32 +106,25 @@ class SuperSuitVecEnv(VecEnv):
         self._next_seed: int | None = None
         self._actions: NDArray | None = None
         self._started = False
-        self._ep_return = np.zeros(self.num_envs)
-        self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
-        self._t0 = time.perf_counter()
+        self._episodes = EpisodeStats(self.num_envs)
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next ``reset()``: copy k gets ``seed + k``; returns per-sub-env seeds."""
-        if seed is None:
-            seed = _fresh_seed()
-        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-            raise ValueError(f"seed must be an int or None, got {seed!r}")
-        self._next_seed = int(seed)
-        return [int(seed) + i // self.A for i in range(self.num_envs)]
+        self._next_seed = base = base_seed(seed)
+        return [base + i // self.A for i in range(self.num_envs)]
 
     def reset(self) -> NDArray[np.float32]:
         """Reset every copy with distinct seeds → obs (copies·A, F)."""
         seed = self._next_seed
         if seed is None:  # never leave the copies to their (possibly cloned) RNG state
-            seed = _fresh_seed()
+            seed = base_seed(None)
         self._next_seed = None
         obs, infos = self.concat.reset(seed=seed)  # ConcatVecEnv: copy k gets seed + k
         self.reset_infos = list(infos)
         self._started = True
         self._reset_seeds()
         self._reset_options()
-        self._ep_return[:] = 0.0
-        self._ep_len[:] = 0
+        self._episodes.clear()
         return self.transform(obs)
 
     def step_async(self, actions: NDArray) -> None:
@@ -158,10 +146,9 @@ class SuperSuitVecEnv(VecEnv):
         trunc = np.asarray(trunc, dtype=bool)
         dones = term | trunc
         rewards = np.asarray(rew, dtype=np.float32)
-        self._ep_return += rewards
-        self._ep_len += 1
+        self._episodes.add(rewards)
+        episodes = self._episodes.finish(dones)
         out: list[dict[str, Any]] = []
-        now = round(time.perf_counter() - self._t0, 6)
         for i, info in enumerate(infos):
             if not dones[i]:
                 out.append(info)
@@ -171,10 +158,8 @@ class SuperSuitVecEnv(VecEnv):
             info = {**kept.step_infos[agent], "terminal_observation": info["terminal_observation"]}
             info["terminal_observation"] = self.transform(info["terminal_observation"])
             info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            info["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]), "t": now}
+            info["episode"] = episodes[i]
             out.append(info)
-        self._ep_return[dones] = 0.0
-        self._ep_len[dones] = 0
         return self.transform(obs), rewards, dones, out
 
     def close(self) -> None:
@@ -182,11 +167,7 @@ class SuperSuitVecEnv(VecEnv):
         self.concat.close()
 
     def _indices(self, indices: Any) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        if isinstance(indices, (int, np.integer)):
-            return [int(indices)]
-        return [int(i) for i in indices]
+        return sub_env_indices(indices, self.num_envs)
 
     def _par(self, i: int) -> Any:
         return self._pars[i // self.A]

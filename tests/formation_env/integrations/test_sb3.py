@@ -126,16 +126,20 @@ def test_truncation_sets_time_limit_flag_and_terminal_observation(make):
     venv.seed(0)
     venv.reset()
     act = np.zeros((venv.num_envs, 2), np.float32)
+    total = np.zeros(venv.num_envs)
     for t in range(1, 120):
-        _, _, dones, infos = venv.step(act)
+        _, rewards, dones, infos = venv.step(act)
+        total += rewards
         assert not dones.any(), f"done at step {t} before max_cycles"
         assert all("TimeLimit.truncated" not in i for i in infos)
     last_obs = venv.transform(_last_raw(venv))
-    obs, _, dones, infos = venv.step(act)
+    obs, rewards, dones, infos = venv.step(act)
+    total += rewards
     assert dones.all()
     for i, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True
         assert info["episode"]["l"] == 120
+        assert info["episode"]["r"] == pytest.approx(total[i], rel=1e-6)  # as Monitor logs it
         assert info["terminal_observation"].shape == obs[i].shape
         assert not np.array_equal(info["terminal_observation"], obs[i])  # obs is the new episode
     assert last_obs.shape == obs.shape
