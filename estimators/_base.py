@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
 
 __all__ = [
+    "MAX_DT",
     "MAX_INNOVATION_SIGMAS",
     "SYMMETRY_RTOL",
     "Innovation",
@@ -24,6 +26,7 @@ __all__ = [
     "check_covariance",
     "check_dt",
     "check_innovation",
+    "check_mask",
 ]
 
 
@@ -88,17 +91,47 @@ def check_array(name: str, a: ArrayLike, last: tuple[int, ...]) -> NDArray[np.fl
     return arr
 
 
+#: Longest sampling period a filter takes [s]: the leader model's process noise grows
+#: as dt⁴ σ², and much longer steps take it and the predicted positions out of float range.
+MAX_DT = 1e5
+
+
 def check_dt(dt: object) -> float:
     """``dt`` as a float.
 
     Raises:
-        ValueError: If ``dt`` is not a finite real number > 0.
+        ValueError: If ``dt`` is not a finite real number in (0, :data:`MAX_DT`].
     """
-    if isinstance(dt, bool) or not (
-        isinstance(dt, (int, float, np.integer, np.floating)) and np.isfinite(dt) and dt > 0
-    ):
+    value = math.nan
+    if isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, bool):
+        try:
+            value = float(dt)
+        except OverflowError:  # an int beyond float range
+            value = math.inf
+    if not (math.isfinite(value) and value > 0):
         raise ValueError(f"dt must be a finite float > 0 [s], got {dt!r}")
-    return float(dt)
+    if value > MAX_DT:
+        raise ValueError(f"dt must be <= {MAX_DT:g} [s], got {dt!r}")
+    return value
+
+
+def check_mask(mask: ArrayLike | None, batch: tuple[int, ...]) -> NDArray[np.bool_]:
+    """The measured elements, shape ``batch`` (every one when ``mask`` is None).
+
+    Raises:
+        ValueError: If ``mask`` does not broadcast to the batch shape.
+    """
+    if mask is None:
+        return np.ones(batch, dtype=bool)
+    m = np.asarray(mask, dtype=bool)
+    if m.shape != batch:
+        try:
+            m = np.broadcast_to(m, batch)
+        except ValueError:
+            raise ValueError(
+                f"mask must broadcast to the batch shape {batch}, got shape {m.shape}"
+            ) from None
+    return m
 
 
 #: Asymmetry of an initial covariance taken as rounding (and symmetrized away),
@@ -155,9 +188,11 @@ def check_covariance(
     return sym, chol
 
 
-#: Largest innovation, in standard deviations, an update takes: its square (the NIS,
-#: the log-likelihood) must stay a finite float.
-MAX_INNOVATION_SIGMAS = float(np.sqrt(np.finfo(float).max))
+#: Largest innovation, in standard deviations, an update takes. Further out a
+#: measurement tells a float belief nothing: the posterior mean would move so far beyond
+#: its spread that rounding leaves the covariance, or its factor, singular (from about
+#: 1e14 σ), and from 1e154 σ the NIS and the log-likelihood overflow.
+MAX_INNOVATION_SIGMAS = 1e8
 
 
 def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None:
@@ -314,12 +349,8 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         mdl = self.model
         batch = b.mean.shape[:-1]
         z = np.asarray(z, dtype=float)
-        if mask is None:
-            m = np.ones(batch, dtype=bool)
-        else:
-            m = np.asarray(mask, dtype=bool)
-            if m.shape != batch:
-                m = np.broadcast_to(m, batch)
+        m = check_mask(mask, batch)
+        if mask is not None:
             z = np.where(m[..., None], z, 0.0)
         z = check_array("z", z, (mdl.dim_z,))
         if mdl.dim_aux:

@@ -26,6 +26,7 @@ from estimators._base import (
     innovation_stats,
 )
 from estimators.gaussian import Gaussian
+from estimators.linalg import floor_eigenvalues, symmetrize
 from estimators.models import StateSpaceModel
 
 __all__ = ["FilterpyEKF", "FilterpyUKF"]
@@ -82,9 +83,11 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
         self._kf = self._build()
 
     def _out(self, x: NDArray, P: NDArray) -> Gaussian:
-        return Gaussian(
-            self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), np.array(P, dtype=float)
-        )
+        """Our belief from filterpy's ``x, P``; ``P`` symmetrized, and its eigenvalues
+        floored where filterpy's update left it indefinite (long steps, wild
+        measurements), as the numpy filters do."""
+        cov = floor_eigenvalues(symmetrize(np.array(P, dtype=float)))
+        return Gaussian(self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), cov)
 
     def update_with_innovation(
         self,
@@ -94,6 +97,11 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
         mask: ArrayLike | None = None,
     ) -> tuple[Gaussian, Innovation | None]:
         """Update of one belief with ``z`` (m,) seen from ``follower_pose`` (3,)."""
+        if mask is not None and np.asarray(mask).size != 1:
+            raise ValueError(
+                f"mask of a filterpy filter (one belief) must be one bool, got shape "
+                f"{np.shape(mask)}"
+            )
         if z is None or (mask is not None and not bool(np.asarray(mask))):
             return belief, None
         mdl = self.model

@@ -17,6 +17,7 @@ linear-Gaussian test model of ``tests/estimators``.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Literal
 
@@ -193,9 +194,15 @@ def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.f
     return H
 
 
+#: Largest noise std of :class:`LeaderNoise` (squared, and with ``dt⁴``, it must stay a float).
+MAX_STD = 1e5
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class LeaderNoise:
     """Noise levels of the leader model (SPEC §2 leader measurement, §7).
+
+    Every std is a finite number in (0, :data:`MAX_STD`].
 
     Attributes:
         accel_std: σ of the leader's linear acceleration p_v [m/s²].
@@ -214,8 +221,15 @@ class LeaderNoise:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and np.isfinite(val) and val > 0):
+            ok = isinstance(val, (int, float)) and not isinstance(val, bool)
+            try:
+                ok = ok and math.isfinite(val) and val > 0
+            except OverflowError:  # an int beyond float range
+                ok = False
+            if not ok:
                 raise ValueError(f"LeaderNoise.{f.name} must be a finite float > 0, got {val!r}")
+            if val > MAX_STD:
+                raise ValueError(f"LeaderNoise.{f.name} must be <= {MAX_STD:g}, got {val!r}")
 
     @property
     def R(self) -> NDArray[np.float64]:

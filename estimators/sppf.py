@@ -37,6 +37,7 @@ from estimators._base import (
     check_covariance,
     check_dt,
     check_innovation,
+    check_mask,
     innovation_stats,
 )
 from estimators.gaussian import Gaussian
@@ -271,7 +272,7 @@ class SPPF(UpdateFromInnovation):
         mdl = self.model
         batch = belief.particles.shape[:-2]
         z = np.asarray(z, dtype=float)
-        m = np.ones(batch, bool) if mask is None else np.broadcast_to(np.asarray(mask, bool), batch)
+        m = check_mask(mask, batch)
         z = check_array("z", np.where(m[..., None], z, 0.0), (mdl.dim_z,))
         if mdl.dim_aux:
             if follower_pose is None:

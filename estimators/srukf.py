@@ -94,7 +94,8 @@ class SRUKF(_SquareRootBase):
         dt: Sampling period [s].
         alpha, beta, kappa: Scaling of the sigma points.
         posterior: ``"downdate"`` (van der Merwe & Wan: m rank-1 downdates of S⁻ by
-            the columns of ``K S_z``) or ``"qr"``: one QR of
+            the columns of ``K S_z``; an update whose downdate rounding makes fail, a
+            nearly singular posterior, is done the ``"qr"`` way) or ``"qr"``: one QR of
             ``[√W^c_i (ΔX_i − K ΔZ_i), K L_R]``, the square-root Joseph form (same P,
             cannot fail on a downdate, and cheaper for small batches).
         kernel: ``"auto"`` (the compiled :mod:`estimators.kernels` path for the leader
@@ -164,7 +165,7 @@ class SRUKF(_SquareRootBase):
         sp = self.sigma
         assert b.chol is not None
         shape = b.mean.shape
-        x, S, P, nu, Pzz, ok = srukf_update(
+        args = (
             np.ascontiguousarray(b.mean.reshape(-1, 5)),
             np.ascontiguousarray(b.chol.reshape(-1, 5, 5)),
             np.ascontiguousarray(b.cov.reshape(-1, 5, 5)),
@@ -172,8 +173,10 @@ class SRUKF(_SquareRootBase):
             np.ascontiguousarray(aux.reshape(-1, 3)),
             np.ascontiguousarray(m.reshape(-1)),
             sp.c, sp.Wm, sp.Wc, np.ascontiguousarray(self.model.R_sqrt, dtype=float),
-            self.posterior == "qr",
         )  # fmt: skip
+        x, S, P, nu, Pzz, ok = srukf_update(*args, self.posterior == "qr")
+        if not ok and self.posterior == "downdate":  # rounding broke a downdate: QR instead
+            x, S, P, nu, Pzz, ok = srukf_update(*args, True)
         if not ok:
             raise np.linalg.LinAlgError(_DOWNDATE_FAILED)
         post = Gaussian(x.reshape(shape), P.reshape(*shape, 5), S.reshape(*shape, 5))
@@ -214,7 +217,10 @@ class SRUKF(_SquareRootBase):
         Dz = mdl.z_residual(Z, zhat[..., None, :])
         Pxz = outer_sum(sp.Wc, Dx, Dz)
         if self.posterior == "downdate":
-            return self._finish_update(b, z, zhat, Pxz, Sz)
+            try:
+                return self._finish_update(b, z, zhat, Pxz, Sz)
+            except np.linalg.LinAlgError:
+                pass  # rounding broke a downdate (a nearly singular posterior): QR instead
         Pzz = Sz @ _T(Sz)
         K = self._gain(Pxz, Pzz)
         nu = mdl.z_residual(z, zhat)

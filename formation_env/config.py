@@ -163,6 +163,17 @@ class RewardConfig:
         _positive(self, *(f.name for f in fields(self)), allow_zero=True)
 
 
+def _brief(value: object, width: int = 120) -> str:
+    """``repr(value)``, cut to ``width`` characters (a message stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _more(bad: NDArray[np.bool_]) -> str:
+    n = int(bad.sum())
+    return f" ({n} bad slots in all)" if n > 1 else ""
+
+
 def _leader_name(leader: object) -> str:
     return leader if isinstance(leader, str) else getattr(leader, "__name__", type(leader).__name__)
 
@@ -242,11 +253,11 @@ class FormationConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        if self.scenario not in MAPS:
+        if not isinstance(self.scenario, str) or self.scenario not in MAPS:
             raise ValueError(
                 f"FormationConfig.scenario must be one of {MAPS}, got {self.scenario!r}"
             )
-        if self.leader_info not in LEADER_INFO:
+        if not isinstance(self.leader_info, str) or self.leader_info not in LEADER_INFO:
             raise ValueError(
                 f"FormationConfig.leader_info must be one of {LEADER_INFO}, "
                 f"got {self.leader_info!r}"
@@ -352,7 +363,7 @@ class FormationConfig:
             if formation not in SHAPES:
                 raise ValueError(
                     f"FormationConfig.formation must be one of {SHAPES} or a list of (d, beta) "
-                    f"slots, got {formation!r}"
+                    f"slots, got {_brief(formation)}"
                 )
             n = 5 if self.n_followers is None else self.n_followers
             return formation_slots(formation, n, self.spacing)
@@ -363,7 +374,7 @@ class FormationConfig:
         if arr.ndim != 2 or arr.shape[1] not in (2, 3) or len(arr) == 0:
             raise ValueError(
                 "FormationConfig.formation must be a shape name or a non-empty list of (d, beta) "
-                f"or (d, beta, theta) slots, got {formation!r}"
+                f"or (d, beta, theta) slots, got {_brief(formation)}"
             )
         if len(arr) > MAX_FOLLOWERS:
             raise ValueError(
@@ -427,15 +438,19 @@ class FormationConfig:
 
     # ------------------------------------------------------------------ checks
     def _check_slots(self, slots: NDArray) -> None:
-        if not np.all(np.isfinite(slots)) or np.any(slots[:, 0] <= 0):
+        bad = ~np.all(np.isfinite(slots), axis=1) | ~(slots[:, 0] > 0)
+        if bad.any():
+            k = int(np.argmax(bad))  # the first bad slot: a message of one line at any size
             raise ValueError(
                 "FormationConfig.formation slots need finite values and d > 0 [m], "
-                f"got {slots.tolist()}"
+                f"got slot {k} = {slots[k].tolist()}{_more(bad)}"
             )
-        if np.any(slots[:, 0] > MAX_VALUE):
+        bad = slots[:, 0] > MAX_VALUE
+        if bad.any():
+            k = int(np.argmax(bad))
             raise ValueError(
                 f"FormationConfig.formation slots need d <= {MAX_VALUE:g} [m], "
-                f"got {slots[:, 0].tolist()}"
+                f"got d = {slots[k, 0]!r} in slot {k}{_more(bad)}"
             )
         if self.leader_ids is not None:
             return  # slots of a hierarchy are relative to different leaders
@@ -446,9 +461,16 @@ class FormationConfig:
         min_gap = 2 * self.robot.radius
         if gap.min() < min_gap:
             i, j = np.unravel_index(np.argmin(gap), gap.shape)
+            shape = self.formation if self.formation is not None else self.world.default_formation
+            hint = (
+                f"; the {shape!r} shape at spacing={self.spacing!r} m is too tight"
+                if isinstance(shape, str)
+                else ""
+            )
             raise ValueError(
                 f"FormationConfig.formation has overlapping slots: robots {i} and {j} would be "
-                f"{gap[i, j]:.3f} m apart, at least {min_gap:.2f} m (2 x robot radius) is needed"
+                f"{gap[i, j]:.3f} m apart, at least {min_gap:.2f} m (2 x robot radius) is "
+                f"needed{hint}"
             )
 
     def _check_step_length(self) -> None:
@@ -468,11 +490,14 @@ class FormationConfig:
     def _check_leader_ids(self, n: int) -> None:
         if self.leader_ids is None:
             return
-        ids = list(self.leader_ids)
+        try:
+            ids = list(self.leader_ids)
+        except TypeError:  # not a sequence
+            ids = []
         if len(ids) != n or not all(isinstance(i, (int, np.integer)) for i in ids):
             raise ValueError(
                 f"FormationConfig.leader_ids must be {n} ints (one per follower), "
-                f"got {self.leader_ids!r}"
+                f"got {_brief(self.leader_ids)}"
             )
         for k, lid in enumerate(ids):
             # a follower's leader must come before it, so the hierarchy is a tree rooted at 0

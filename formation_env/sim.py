@@ -323,7 +323,15 @@ class Simulator:
         self.team_arrived[ids] = False
         self._bonus_paid[ids] = False
         if self.driver is not None:
-            self.driver.reset(ids, profile_rngs)
+            try:
+                self.driver.reset(ids, profile_rngs)
+            except (ValueError, TypeError) as err:  # a leader plugin that cannot start here
+                policy = self.config.leader_policy
+                name = policy if isinstance(policy, str) else getattr(policy, "__name__", policy)
+                raise (ValueError if isinstance(err, ValueError) else TypeError)(
+                    f"FormationConfig.leader {name!r} could not start in scenario "
+                    f"{self.config.scenario!r}: {err}"
+                ) from err
             self.driver.waypoint[ids] = waypoint  # the route's next waypoint from the start
         self.received[ids] = self._true_state()[ids][:, self.leader_index]
         self._goal_dist[ids] = self._distance_to_goal()[ids]
