@@ -450,7 +450,7 @@ class FormationConfig:
             k = int(np.argmax(bad))
             raise ValueError(
                 f"FormationConfig.formation slots need d <= {MAX_VALUE:g} [m], "
-                f"got d = {slots[k, 0]!r} in slot {k}{_more(bad)}"
+                f"got d = {float(slots[k, 0])!r} in slot {k}{_more(bad)}"
             )
         if self.leader_ids is not None:
             return  # slots of a hierarchy are relative to different leaders

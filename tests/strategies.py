@@ -161,9 +161,48 @@ def assert_parallel_output(env: Any, obs: dict, infos: dict, rewards: dict | Non
             assert np.isfinite(info["expert_action"]).all(), f"{agent}: {info['expert_action']}"
 
 
-def snapshot(env: Any) -> bytes:
-    """Everything an env holds, as bytes (arrays, generators, seed streams, flags)."""
-    return pickle.dumps(env)
+def snapshot(env: Any) -> Any:
+    """Everything an env holds, as a comparable tree: arrays by dtype, shape and bytes,
+    generators by state, seed streams by entropy and children, every object by its
+    attributes (shared objects and cycles by their first path); sets sorted, so that
+    equal states compare equal whatever their hash order."""
+    seen: dict[int, int] = {}
+    keep: list[Any] = []  # holds what was visited, so that no id is reused
+
+    def walk(x: Any) -> Any:
+        if x is None or isinstance(x, (bool, int, str, bytes, complex)):
+            return x
+        if isinstance(x, float):
+            return ("float", x.hex())
+        if id(x) in seen:
+            return ("ref", seen[id(x)])
+        seen[id(x)] = len(seen)
+        keep.append(x)
+        if isinstance(x, np.ndarray):
+            return ("nd", x.dtype.str, x.shape, np.ascontiguousarray(x).tobytes())
+        if isinstance(x, np.generic):
+            return ("np", x.dtype.str, x.tobytes())
+        if isinstance(x, np.random.Generator):
+            return ("rng", walk(x.bit_generator.state))
+        if isinstance(x, np.random.SeedSequence):
+            return ("seq", x.entropy, x.spawn_key, x.pool_size, x.n_children_spawned)
+        if isinstance(x, dict):
+            items = sorted(x.items(), key=lambda kv: repr(kv[0]))
+            return ("dict", [(walk(k), walk(v)) for k, v in items])
+        if isinstance(x, (list, tuple)):
+            return (type(x).__name__, [walk(v) for v in x])
+        if isinstance(x, (set, frozenset)):
+            return ("set", sorted((walk(v) for v in x), key=repr))
+        if isinstance(x, (type, types.FunctionType, types.ModuleType)) or hasattr(x, "py_func"):
+            return ("name", getattr(x, "__module__", ""), getattr(x, "__qualname__", repr(x)))
+        state = getattr(x, "__dict__", None)
+        if state is not None:
+            if hasattr(type(x), "__getstate__") and type(x).__getstate__ is not object.__getstate__:
+                state = x.__getstate__()
+            return (type(x).__qualname__, walk(state))
+        return (type(x).__qualname__, pickle.dumps(x))
+
+    return walk(env)
 
 
 # ---------------------------------------------------------------------------- values
