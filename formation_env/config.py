@@ -36,6 +36,7 @@ from formation_env.world import MAPS, WorldMap, load_map
 __all__ = [
     "MAX_COUNT",
     "MAX_VALUE",
+    "MIN_DT",
     "CommConfig",
     "FormationConfig",
     "MotionNoise",
@@ -46,6 +47,9 @@ __all__ = [
 ]
 
 LEADER_INFO = ("measured", "communicated")
+#: Shortest control period a config takes [s] (1 kHz; the P3AT's loop runs at 10 Hz).
+#: Experts differentiate observations over dt: far shorter periods overflow them.
+MIN_DT = 1e-3
 #: Largest communication delay [steps]; the channel keeps this many past states per world.
 MAX_DELAY = 1000
 #: Largest number of rays per sonar cone.
@@ -200,7 +204,7 @@ class FormationConfig:
             ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
             broadcast leader state, see :class:`CommConfig`).
-        dt: Control period [s]. A robot may move at most
+        dt: Control period [s], at least :data:`MIN_DT` (1 ms). A robot may move at most
             ``MAX_SUBSTEPS × SUBSTEP_FRACTION × robot.radius`` (9.6 m for the P3AT) in one
             period at ``robot.v_max`` plus 4 ``motion_noise.v_std``: the simulator
             sub-steps longer moves so that nothing passes through walls
@@ -284,6 +288,8 @@ class FormationConfig:
                 f"got {leader!r}"
             )
         _positive(self, "dt", "spacing", "goal_radius")
+        if self.dt < MIN_DT:
+            raise ValueError(f"FormationConfig.dt must be >= {MIN_DT:g} [s], got {self.dt!r}")
         _positive(self, "spawn_xy_std", "spawn_theta_std", allow_zero=True)
         if self.max_cycles is not None:
             _count(self, "max_cycles", 1)

@@ -596,6 +596,61 @@ def _run_vector(env: Any, case: ConfigCase, obs: np.ndarray, infos: dict) -> str
     return "ran"
 
 
+# ---------------------------------------------------------------------------- walls
+
+
+@dataclass(frozen=True)
+class WallCase:
+    """Every robot driven at full speed with random turns, on a map with walls, for
+    ``steps`` periods: the config's robot, slip and ``dt`` decide how far a period goes."""
+
+    overrides: dict[str, Any]
+    seed: int
+    steps: int
+
+
+@st.composite
+def wall_cases(draw: st.DrawFn) -> WallCase:
+    scenario = draw(st.sampled_from(["corridor", "office", "obstacles"]))
+    robot = {k: draw(v) for k, v in SUB_FIELDS[RobotConfig].items() if draw(st.booleans())}
+    overrides: dict[str, Any] = {
+        "scenario": scenario,
+        "formation": "column" if scenario == "corridor" else draw(st.sampled_from(SHAPES[1:])),
+        "n_followers": draw(st.integers(1, 4)),
+        "leader": "agent",
+        "dt": draw(st.one_of(reals(0.05, 1.0), st.sampled_from([0.5, 1.0]))),
+        "max_cycles": 10**6,
+        "robot": Sub(RobotConfig, robot),
+        "motion_noise": draw(
+            st.one_of(st.booleans(), _sub(MotionNoise, SUB_FIELDS[MotionNoise], False))
+        ),
+    }
+    return WallCase(overrides, draw(st.integers(0, 2**32)), draw(st.integers(10, 30)))
+
+
+def run_walls(case: WallCase) -> str:
+    """Drive three worlds into the walls: no robot inside a wall or circle after any
+    step, none crossing one during it; the robots do move."""
+    names = {*case.overrides, *case.overrides["robot"].names()}
+    try:
+        env = formation_env.vector_env(3, **build_overrides(case))  # type: ignore[arg-type]
+        env.reset(seed=case.seed)
+    except (ValueError, TypeError) as err:  # a period too long for the sub-steps; no fit
+        assert_clear(err, names | set(formation_env.FormationConfig.field_names()))
+        return "error"
+    sim, rng = env.sim, np.random.default_rng(case.seed)
+    acts = np.ones((3, env.num_agents, 2))
+    assert_free(sim)
+    for k in range(case.steps):
+        if k % 5 == 0:
+            acts[..., 1] = rng.uniform(-1.0, 1.0, acts.shape[:2])
+        before = sim.pose.copy()
+        _, _, _, _, infos = env.step(acts)
+        assert_free(sim)
+        assert_no_crossing(sim, before, np.flatnonzero(~infos["done"]))
+    return "ran"
+
+
 # ---------------------------------------------------------------------------- actions
 
 _FLOATS = (np.float64, np.float32, np.float16)
@@ -1098,6 +1153,7 @@ def run_filter(case: FilterCase) -> str:
 #: Each property: its strategy and its check.
 PROPERTIES: dict[str, tuple[Callable[..., st.SearchStrategy[Any]], Callable[[Any], str]]] = {
     "configs": (config_cases, run_config),
+    "walls": (wall_cases, run_walls),
     "actions": (action_cases, run_actions),
     "resets": (reset_cases, run_reset),
     "filters": (filter_cases, run_filter),

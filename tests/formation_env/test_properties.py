@@ -6,7 +6,7 @@ inside the observation space, no robot in a wall or an obstacle and none crossin
 wall between two steps, finite and positive definite beliefs; a rejected step or reset
 leaves the env bit-equal to before. The strategies and checks live in
 ``tests/strategies.py`` and are shared with ``benchmarks/fuzz.py``, which draws far
-more inputs. Derandomized (the same examples every run), sized to about a minute.
+more inputs. Derandomized (the same examples every run); the file runs in about a minute.
 
 The second half holds the regression tests of the defects these properties found.
 """
@@ -34,7 +34,9 @@ from strategies import (
     run_config,
     run_filter,
     run_reset,
+    run_walls,
     snapshot,
+    wall_cases,
 )
 
 import estimators
@@ -53,31 +55,37 @@ def budget(n: int) -> settings:
     )
 
 
-@budget(250)
+@budget(500)
 @given(config_cases())
 def test_a_config_is_rejected_naming_its_field_or_runs_in_free_space(case):
     assert run_config(case) in ("error", "ran")
 
 
-@budget(300)
+@budget(100)
+@given(wall_cases())
+def test_robots_driven_into_walls_stay_out_of_them_and_cross_none(case):
+    assert run_walls(case) in ("error", "ran")
+
+
+@budget(400)
 @given(action_cases())
 def test_actions_are_rejected_naming_the_agent_leaving_the_env_as_it_was_or_run(case):
     assert run_actions(case) == ("error" if case.culprits else "ran")
 
 
-@budget(120)
+@budget(200)
 @given(reset_cases())
 def test_a_seed_is_rejected_naming_seed_leaving_the_env_as_it_was_or_starts_a_valid_episode(case):
     assert run_reset(case) == ("ran" if case.valid else "error")
 
 
-@budget(300)
+@budget(500)
 @given(filter_cases())
 def test_filters_reject_inputs_naming_them_or_return_definite_beliefs(case):
     assert run_filter(case) in ("error", "ran")
 
 
-@budget(15)
+@budget(20)
 @given(config_cases(), st.integers(0, 2**16))
 def test_pettingzoo_api_tests_pass_on_drawn_configs(case, seed):
     """PettingZoo's parallel and AEC API tests (the AEC one checks every observation
@@ -101,6 +109,18 @@ def test_pettingzoo_api_tests_pass_on_drawn_configs(case, seed):
 
 # ---------------------------------------------------------------------------- regressions
 # Defects the properties above (or benchmarks/fuzz.py, which runs them on more inputs) found.
+
+
+def test_a_control_period_below_a_millisecond_is_refused():
+    # was: accepted down to 5e-324 s; the approx_linearization expert's feedforward, which
+    # differentiates observations over dt, then overflowed to NaN actions (dt = 1e-300)
+    with pytest.raises(ValueError, match=r"^FormationConfig.dt must be >= 0.001 \[s\], got 1e-300"):
+        formation_env.FormationConfig(dt=1e-300)
+    env = formation_env.parallel_env(expert="approx_linearization", dt=1e-3, max_cycles=5)
+    _, infos = env.reset(seed=59162)
+    for _ in range(4):
+        _, _, _, _, infos = env.step({a: np.array([0.5, -0.5]) for a in env.agents})
+        assert all(np.isfinite(i["expert_action"]).all() for i in infos.values())
 
 
 def test_a_leader_ids_that_is_not_a_sequence_is_named():
