@@ -1,11 +1,12 @@
 """Fuzz the env and the filters with the property suite's strategies, and count outcomes.
 
     python benchmarks/fuzz.py                      # 10000 configs, 1000 of each other input
-    python benchmarks/fuzz.py --configs 500 --actions 200 --resets 0 --filters 0
+    python benchmarks/fuzz.py --configs 500 --actions 200 --walls 0 --resets 0 --filters 0
     python benchmarks/fuzz.py --seed 3             # another draw of the same spaces
 
 Draws configs (``FormationConfig`` and its sub-configs, built, reset and stepped in the
-parallel or the vector env), actions dicts, reset seeds and filter runs from the
+parallel or the vector env), robots driven into walls, actions dicts, reset seeds and
+filter runs from the
 hypothesis strategies of ``tests/strategies.py``, the ones
 ``tests/formation_env/test_properties.py`` asserts on (generation only: no shrinking,
 no example database), and prints per input space how many were rejected with a clear
@@ -77,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         "property suite's hypothesis strategies; print the outcome counts.",
     )
     parser.add_argument("--configs", type=int, default=10_000, help="configs (default 10000)")
+    parser.add_argument(
+        "--walls", type=int, default=1000, help="robots driven into walls (default 1000)"
+    )
     parser.add_argument("--actions", type=int, default=1000, help="actions dicts (default 1000)")
     parser.add_argument("--resets", type=int, default=1000, help="reset seeds (default 1000)")
     parser.add_argument("--filters", type=int, default=1000, help="filter runs (default 1000)")
@@ -85,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         "--light", action="store_true", help="configs as the test suite draws them (cheaper)"
     )
     args = parser.parse_args(argv)
-    for flag in ("configs", "actions", "resets", "filters"):
+    for flag in PROPERTIES:
         if getattr(args, flag) < 0:
             parser.error(f"--{flag} must be >= 0, got {getattr(args, flag)}")
     rows = {}
@@ -101,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in rows.items():
         drawn = r["error"] + r["ran"] + r["failed"]
         print(
-            f"| {name} | {drawn} | {r['error']} | {r['ran']} | {r['failed']} "
-            f"| {r['seconds']:.0f} |"
+            f"| {name} | {drawn} | {r['error']} | {r['ran']} | {r['failed']} | {r['seconds']:.0f} |"
         )
     failed = False
     for name, r in rows.items():

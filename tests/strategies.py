@@ -6,15 +6,18 @@ the fuzzer's counts are counts of the very properties the suite asserts. It live
 ``tests/`` because it needs hypothesis (the ``dev`` extra), which the installed packages
 do not; the fuzzer puts this folder on ``sys.path``.
 
-Four input spaces:
+Five input spaces:
 
 - :func:`config_cases`: keyword overrides of :class:`~formation_env.FormationConfig`
   (its sub-configs as :class:`Sub`, built inside the check), valid or broken;
+- :func:`wall_cases`: robot, slip and ``dt`` configs on the maps with walls, every
+  robot driven at full speed into them;
 - :func:`action_cases`: the actions dict of a parallel env, one agent's entry or the
   dict itself wrong, or none;
 - :func:`reset_cases`: seeds of every type and size, and options;
-- :func:`filter_cases`: a leader-state filter, its initial belief and a few predicts
-  and updates.
+- :func:`filter_cases`: a leader-state filter, its initial belief and up to 40
+  predicts and updates (measurements of a leader moving as the model says, ones that
+  fit no trajectory, and ones far beyond any prediction).
 
 Each ``run_*`` function takes a case and returns ``"error"`` (the input was rejected
 with a ``ValueError``/``TypeError`` naming the field, argument or agent) or ``"ran"`` (a
@@ -41,7 +44,7 @@ from hypothesis.extra import numpy as hnp
 
 import estimators
 import formation_env
-from estimators.models import LeaderNoise
+from estimators.models import LeaderNoise, measurement_model, process_model
 from formation_env import (
     CommConfig,
     MotionNoise,
@@ -1000,7 +1003,8 @@ def filter_cases(draw: st.DrawFn) -> FilterCase:
     if broken == "backend":
         backend = draw(st.sampled_from(["cuda", "", None, 1]))
     batch: tuple[int, ...] = () if backend == "filterpy" else draw(st.sampled_from([(), (3,)]))
-    dt = draw(junk() if broken == "dt" else st.one_of(reals(1e-3, 20.0), st.sampled_from([0.5])))
+    long_steps = st.sampled_from([0.5, 5.0, 10.0])
+    dt = draw(junk() if broken == "dt" else st.one_of(reals(1e-3, 20.0), long_steps))
     noise_value = st.one_of(reals(1e-4, 10.0), junk()) if broken == "noise" else reals(1e-4, 10.0)
     noise = draw(
         st.one_of(
@@ -1021,6 +1025,7 @@ def filter_cases(draw: st.DrawFn) -> FilterCase:
          rng.uniform(-4, 4, (*batch, 1))],
         axis=-1,
     )  # fmt: skip
+    mean0 = mean.copy()
     kind = draw(st.sampled_from(["nan", "shape", "list"] if broken == "mean" else ["ok", "list"]))
     if kind == "nan":
         mean = _with(mean.reshape(-1), 0, np.nan).reshape(mean.shape)
@@ -1048,24 +1053,25 @@ def filter_cases(draw: st.DrawFn) -> FilterCase:
     elif kind == "batched":
         cov = _spd(rng, scale, batch)
     steps = []
-    n_steps = draw(st.integers(1, 5))
+    n_steps = draw(st.integers(1, 40))
+    truth = mean0
     bad_step = draw(st.integers(0, n_steps - 1))
     for k in range(n_steps):
         if draw(st.booleans()) and not (broken in ("z", "follower_pose", "mask") and k == bad_step):
             steps.append(("predict", None, None))
+            if isinstance(dt, float) and 0.0 < dt <= 20.0:
+                truth = process_model(truth, dt)  # the leader moves as the model says
             continue
-        z: Any = np.stack(
-            [
-                np.full(
-                    batch,
-                    draw(st.one_of(reals(0.0, 10.0), reals(0.0, 300.0).map(lambda e: 10.0**e))),
-                ),
-                np.full(batch, draw(reals(-1e3, 1e3))),
-                np.full(batch, draw(reals(-1e3, 1e3))),
-            ],
-            axis=-1,
-        )
         pose: Any = rng.uniform(-10, 10, 3)
+        zk = draw(st.sampled_from(["seen", "seen", "seen", "random", "far"]))
+        z: Any
+        if zk == "seen":  # the leader, moving from where the belief started, measured
+            z = measurement_model(truth, pose) + rng.normal(0.0, [0.1, 0.05, 0.05], (*batch, 3))
+        elif zk == "random":  # a measurement that fits no trajectory
+            z = rng.uniform([0.0, -4.0, -4.0], [10.0, 4.0, 4.0], (*batch, 3))
+        else:  # far beyond any prediction: up to 1e300 m
+            far = [10.0 ** draw(reals(0.0, 300.0)), draw(reals(-1e3, 1e3)), draw(reals(-1e3, 1e3))]
+            z = np.broadcast_to(far, (*batch, 3)).copy()
         mask: Any = None
         if batch and draw(st.booleans()):
             mask = draw(

@@ -79,7 +79,7 @@ def test_a_seed_is_rejected_naming_seed_leaving_the_env_as_it_was_or_starts_a_va
     assert run_reset(case) == ("ran" if case.valid else "error")
 
 
-@budget(500)
+@budget(300)
 @given(filter_cases())
 def test_filters_reject_inputs_naming_them_or_return_definite_beliefs(case):
     assert run_filter(case) in ("error", "ran")
