@@ -274,8 +274,9 @@ class Simulator:
 
         Raises:
             ValueError: a seed is not None or an int in range; or the robots could not be
-                placed without overlap anywhere on the start or the route. Any error
-                leaves every world as it was before the call.
+                placed without overlap anywhere on the start or the route; or the leader
+                policy's ``reset`` refused the map (naming ``FormationConfig.leader``). Any
+                error leaves every world as it was before the call.
         """
         ids = np.arange(self.B) if ids is None else np.asarray(ids, dtype=np.int64)
         seeds = [None] * len(ids) if seeds is None else [check_seed(s) for s in seeds]
