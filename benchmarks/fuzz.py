@@ -28,7 +28,10 @@ from typing import Any
 
 from tqdm import tqdm
 
+# tests/ for the strategies, and the repo's packages before it (tests/formation_env and
+# tests/estimators, folders without __init__, must not shadow them)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hypothesis_seed
