@@ -68,6 +68,7 @@ from baselines.experiment import (
 )
 from baselines.thesis import TABLES4_PROFILES as PROFILES
 from formation_env.kinematics import wrap_angle
+from formation_env.leader_state import leader_pose_from_measurement
 
 __all__ = [
     "FILTER_ROWS",
@@ -92,9 +93,6 @@ FILTER_ROWS: tuple[str, ...] = ("ekf", "ukf", "cdkf", "sppf", "srukf", "srcdkf",
 NOISES: tuple[str, ...] = ("thesis", "tuned")
 #: χ²₅ 95 % interval of the NEES of a consistent filter (n = 5).
 NEES_INTERVAL: tuple[float, float] = (0.8312116, 12.832502)
-#: Initial σ of [v, ω, x, y, θ] (as the estimator wrappers start).
-_INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
-_LOST_STD = 10.0  # [m], initial σ of x, y when the leader is not seen at reset
 #: Sizes of ``--quick``.
 QUICK = {"seeds": 1, "steps": 120, "warmup_steps": 40, "particles": 10}
 
@@ -218,31 +216,6 @@ def record(cfg: EstimationConfig, progress: Any = None) -> Recording:
     return Recording(time=cfg.times, seconds=time.perf_counter() - t0, **rec)
 
 
-def _measured_pose(z: NDArray, pose_meas: NDArray) -> NDArray:
-    """Leader [x, y, θ] from a measurement and the measured own pose, shape (..., 3)."""
-    from formation_env.kinematics import wrap_angle
-
-    ang = pose_meas[..., 2] + z[..., 1]
-    return np.stack(
-        [
-            pose_meas[..., 0] + z[..., 0] * np.cos(ang),
-            pose_meas[..., 1] + z[..., 0] * np.sin(ang),
-            wrap_angle(pose_meas[..., 2] + z[..., 2]),
-        ],
-        -1,
-    )
-
-
-def initial_belief(f: Any, z: NDArray, seen: NDArray, pose_meas: NDArray) -> Any:
-    """Start beliefs (..., 5) from a first measurement, as the estimator wrappers do."""
-    p = _measured_pose(z, pose_meas)
-    mean = np.zeros((*z.shape[:-1], 5))
-    mean[..., 2:] = np.where(seen[..., None], p, pose_meas)
-    sd = np.broadcast_to(_INIT_STD, mean.shape).copy()
-    sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], _LOST_STD)
-    return f.initial_belief(mean, sd[..., :, None] * np.eye(5) * sd[..., None, :])
-
-
 @dataclass
 class FilterRun:
     """One filter over a recording.
@@ -262,15 +235,13 @@ class FilterRun:
 
 def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> FilterRun:
     """Run filter ``name`` at process noise ``noise`` batched over every follower of ``rec``."""
-    from estimators import NOISE_PRESETS, make_filter
+    from estimators import initial_leader_belief, make_filter
 
-    f = make_filter(
-        name, dt=cfg.dt, noise=NOISE_PRESETS[noise], **cfg.filter_params(name, cfg.base_seed)
-    )
+    f = make_filter(name, dt=cfg.dt, noise=noise, **cfg.filter_params(name, cfg.base_seed))
     T = rec.z.shape[0]
     mean = np.empty((*rec.z.shape[:-1], 5))
     var, nees = np.empty_like(mean), np.empty(rec.z.shape[:-1])
-    b = initial_belief(f, rec.z[0], rec.seen[0], rec.pose_meas[0])
+    b = initial_leader_belief(f, rec.z[0], rec.seen[0], rec.pose_meas[0])
     spent = 0.0
     for i in range(T):
         if i:
@@ -321,7 +292,7 @@ def estimation_errors(
 
 def measurement_errors(rec: Recording) -> dict[str, NDArray]:
     """:func:`estimation_errors` of the raw measurement turned into a leader pose."""
-    meas = _measured_pose(rec.z, rec.pose_meas)
+    meas = leader_pose_from_measurement(rec.z, rec.pose_meas)
     state = np.concatenate([np.zeros((*meas.shape[:-1], 2)), meas], -1)
     return estimation_errors(state, rec, has_velocity=False)
 
@@ -339,13 +310,13 @@ def closed_loop(name: str, noise: str, cfg: EstimationConfig, progress: Any = No
         (e_d, e_β, e_θ), shape (T, W, N, 3) [m, rad, rad].
     """
     from controllers import expert_policy
-    from estimators import NOISE_PRESETS
+    from estimators import leader_noise
 
     env = make_policy_env(
         cfg,
         name,
         leader_info="measured",
-        noise=NOISE_PRESETS[noise],  # the thesis's R even when --sensor-scale changes the sensor
+        noise=leader_noise(noise),  # the thesis's R even when --sensor-scale changes the sensor
         **cfg.filter_params(name, cfg.base_seed),
     )
     fol = _followers(env)

@@ -47,6 +47,7 @@ from controllers.lyapunov import Lyapunov, LyapunovGains
 from controllers.state import PairState, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
+from formation_env.leader_state import leader_pose_from_measurement
 from formation_env.registry import make_expert
 from formation_env.robot import RobotConfig
 
@@ -261,16 +262,7 @@ class ExpertPolicy:
             visible = (rows[..., L["leader_visible"]][..., 0] > 0.5) & measured
             if not measured.all():
                 m = np.where(measured[..., None], m, 0.0)
-            ang = own[..., 2] + m[..., 1]
-            z = np.stack(
-                [
-                    own[..., 0] + m[..., 0] * np.cos(ang),
-                    own[..., 1] + m[..., 0] * np.sin(ang),
-                    wrap_angle(own[..., 2] + m[..., 2]),
-                ],
-                -1,
-            )
-            lp, lv = self.tracker.update(z, visible)
+            lp, lv = self.tracker.update(leader_pose_from_measurement(m, own), visible)
             la = np.zeros_like(lv)
         return pair_state(
             lp, lv, own, rows[..., L["slot"]], leader_acc=la, follower_vel=rows[..., L["velocity"]]

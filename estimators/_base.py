@@ -5,13 +5,14 @@ from __future__ import annotations
 import abc
 import dataclasses
 import functools
+import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.gaussian import Gaussian
-from estimators.kernels import innovations_ok
 from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
 
@@ -158,6 +159,18 @@ def check_covariance(
 #: Largest innovation, in standard deviations, an update takes: its square (the NIS,
 #: the log-likelihood) must stay a finite float.
 MAX_INNOVATION_SIGMAS = float(np.sqrt(np.finfo(float).max))
+
+
+@nb.njit(cache=True)
+def innovations_ok(nu: NDArray, S: NDArray, limit: float) -> bool:
+    """Whether every innovation ``nu`` (B, m) is below ``limit`` standard deviations of
+    its covariance ``S`` (B, m, m), every variance > 0 (NaN fails)."""
+    for b in range(nu.shape[0]):
+        for i in range(nu.shape[1]):
+            var = S[b, i, i]
+            if not (var > 0.0 and abs(nu[b, i]) < limit * math.sqrt(var)):
+                return False
+    return True
 
 
 def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None:

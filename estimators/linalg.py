@@ -1,31 +1,138 @@
 """Batched linear algebra the square-root filters need and NumPy/filterpy lack.
 
-Written here: a batched Cholesky rank-1 update/downdate (``cholupdate``; filterpy has
-none, SciPy only unbatched ``qr_update``) and the "tria" operation (the lower
-triangular factor of ``A Aᵀ`` from a batched QR of ``Aᵀ``). Everything runs over
-arbitrary leading batch axes; the only Python loops are over the matrix dimension.
+Written here: a Cholesky rank-1 update/downdate (``cholupdate``; filterpy has none,
+SciPy only unbatched ``qr_update``), the "tria" operation (the lower triangular factor
+of ``A Aᵀ`` from a QR of ``Aᵀ``) and a definiteness test. Like
+:mod:`formation_env.kinematics`, each is a scalar-loop ``numba`` function on one
+matrix (:func:`tria_into`, :func:`cholupdate_into`, :func:`cholesky_ok`), which the
+compiled filter steps (:mod:`estimators.kernels`) call directly, exposed to numpy
+callers as a generalized ufunc over arbitrary leading batch axes (:func:`tria`,
+:func:`cholupdate`).
 """
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.kernels import cholesky_ok
-
 __all__ = [
     "EIGEN_FLOOR",
+    "cholesky_ok",
     "cholupdate",
+    "cholupdate_into",
     "floor_eigenvalues",
     "not_positive_definite",
     "symmetrize",
     "tria",
+    "tria_into",
 ]
 
 #: Smallest eigenvalue, relative to the largest, that :func:`floor_eigenvalues` lifts
 #: a covariance without a Cholesky factor to (a condition number of 1e12, far from
 #: where the factorization fails).
 EIGEN_FLOOR = 1e-12
+
+
+@nb.njit(cache=True)
+def tria_into(A: NDArray, S: NDArray) -> None:
+    """Lower ``S`` (n, n), non-negative diagonal, with ``S Sᵀ = A Aᵀ``; A (n, k) is overwritten.
+
+    Householder QR of ``Aᵀ`` done in place on the rows of A (row j of A is column j of
+    Aᵀ); ``S = Rᵀ`` with each column's sign flipped to make the diagonal positive.
+    """
+    n, k = A.shape
+    for j in range(n):
+        norm2 = 0.0
+        for t in range(j, k):
+            norm2 += A[j, t] * A[j, t]
+        norm = math.sqrt(norm2)
+        if norm == 0.0:
+            continue
+        x0 = A[j, j]
+        alpha = -norm if x0 >= 0.0 else norm
+        v0 = x0 - alpha
+        vnorm2 = norm2 - x0 * x0 + v0 * v0
+        A[j, j] = v0  # v = (x0 − α, x_{j+1:}), kept in row j until the others are reflected
+        for r in range(j + 1, n):
+            dot = 0.0
+            for t in range(j, k):
+                dot += A[j, t] * A[r, t]
+            s = 2.0 * dot / vnorm2
+            for t in range(j, k):
+                A[r, t] -= s * A[j, t]
+        A[j, j] = alpha
+    for i in range(n):
+        for j in range(n):
+            S[i, j] = 0.0
+    for j in range(n):
+        sign = -1.0 if A[j, j] < 0.0 else 1.0
+        for i in range(j, n):
+            S[i, j] = sign * A[i, j]  # S = Rᵀ, R[j, i] = (Aᵀ reflected)[j, i]
+
+
+@nb.njit(cache=True)
+def cholupdate_into(S: NDArray, x: NDArray, weight: float) -> bool:
+    """In place ``S ← S'`` with ``S' S'ᵀ = S Sᵀ + weight x xᵀ`` (x is overwritten).
+
+    Classic column-by-column Givens form (Golub & Van Loan §6.5.4). Returns False
+    (leaving S partly updated) if a downdate would make the matrix indefinite.
+    """
+    n = S.shape[0]
+    sign = 1.0 if weight > 0.0 else (-1.0 if weight < 0.0 else 0.0)
+    root = math.sqrt(abs(weight))
+    for i in range(n):
+        x[i] *= root
+    for k in range(n):
+        Skk = S[k, k]
+        r = math.sqrt(max(Skk * Skk + sign * x[k] * x[k], 0.0))
+        if not (Skk > 0.0 and r > 0.0):
+            return False
+        c = r / Skk
+        s = x[k] / Skk
+        S[k, k] = r
+        for i in range(k + 1, n):
+            col = (S[i, k] + sign * s * x[i]) / c
+            x[i] = c * x[i] - s * col
+            S[i, k] = col
+    return True
+
+
+@nb.njit(cache=True)
+def cholesky_ok(P: NDArray) -> NDArray:
+    """Whether each matrix of ``P`` (B, n, n) has a Cholesky factor, with margin.
+
+    Pivot j must exceed ``n·ε·P_jj``: what is left of the diagonal entry after
+    elimination is above its own rounding (NaN fails). Scale-free: a well-determined
+    variance of 1e-18 beside one of 1 passes; a near-singular correlation does not.
+    True here means ``np.linalg.cholesky`` succeeds too. Only the lower triangle is
+    read.
+
+    Returns:
+        Bool, shape (B,).
+    """
+    B, n = P.shape[0], P.shape[1]
+    out = np.ones(B, dtype=np.bool_)
+    L = np.empty((n, n))
+    eps = n * 2.220446049250313e-16
+    for b in range(B):
+        for j in range(n):
+            acc = P[b, j, j]
+            for k in range(j):
+                acc -= L[j, k] * L[j, k]
+            if not acc > eps * P[b, j, j]:  # also catches NaN and P_jj <= 0
+                out[b] = False
+                break
+            d = math.sqrt(acc)
+            L[j, j] = d
+            for i in range(j + 1, n):
+                acc = P[b, i, j]
+                for k in range(j):
+                    acc -= L[i, k] * L[j, k]
+                L[i, j] = acc / d
+    return out
 
 
 def symmetrize(P: NDArray) -> NDArray:
@@ -37,7 +144,7 @@ def not_positive_definite(P: NDArray) -> NDArray[np.bool_] | None:
     """Which matrices of ``P`` (..., n, n) need repair: None if every one has a
     Cholesky factor.
 
-    One compiled Cholesky attempt per matrix (:func:`estimators.kernels.cholesky_ok`:
+    One compiled Cholesky attempt per matrix (:func:`cholesky_ok`:
     each pivot above the rounding of its diagonal entry). A ``P`` with NaN or inf gives
     an all-False mask: there is nothing to repair, and the caller reports it.
     """
@@ -76,8 +183,23 @@ def floor_eigenvalues(P: NDArray, bad: NDArray[np.bool_] | None = None) -> NDArr
     return np.where(bad[..., None, None], fixed, P)
 
 
+@nb.guvectorize(["void(float64[:, :], float64[:, :])"], "(n,k)->(n,n)", cache=True)
+def _tria_gu(A, S):
+    tria_into(A.copy(), S)
+
+
+@nb.guvectorize(
+    ["void(float64[:, :], float64[:], float64, float64[:, :], boolean[:])"],
+    "(n,n),(n),()->(n,n),()",
+    cache=True,
+)
+def _cholupdate_gu(S, x, weight, out, ok):
+    out[:, :] = S
+    ok[0] = cholupdate_into(out, x.copy(), weight)
+
+
 def tria(A: NDArray) -> NDArray:
-    """Lower triangular ``S`` with ``S Sᵀ = A Aᵀ``, from a QR of ``Aᵀ``.
+    """Lower triangular ``S`` with ``S Sᵀ = A Aᵀ``, from a QR of ``Aᵀ`` (:func:`tria_into`).
 
     Args:
         A: Compound matrices, shape (..., n, k) with k ≥ n.
@@ -85,17 +207,13 @@ def tria(A: NDArray) -> NDArray:
     Returns:
         ``S``, shape (..., n, n), lower triangular with a non-negative diagonal.
     """
-    r = np.linalg.qr(np.swapaxes(A, -1, -2), mode="r")  # (..., n, n) upper: Aᵀ = Q r
-    S = np.swapaxes(r, -1, -2)
-    sign = np.where(np.diagonal(S, axis1=-2, axis2=-1) < 0.0, -1.0, 1.0)
-    return S * sign[..., None, :]
+    return np.asarray(_tria_gu(np.asarray(A, dtype=float)))
 
 
 def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     """Rank-1 update of a lower Cholesky factor: ``S' S'ᵀ = S Sᵀ + weight · x xᵀ``.
 
-    A negative ``weight`` is a downdate. Classic column-by-column Givens form
-    (Golub & Van Loan §6.5.4), vectorized over the batch.
+    A negative ``weight`` is a downdate (:func:`cholupdate_into` on each matrix).
 
     Args:
         S: Lower Cholesky factors, shape (..., n, n), positive diagonal.
@@ -108,27 +226,11 @@ def cholupdate(S: NDArray, x: NDArray, weight: float | NDArray) -> NDArray:
     Raises:
         numpy.linalg.LinAlgError: If a downdate would leave the matrix indefinite.
     """
-    S = np.array(S, dtype=float, copy=True)
-    w = np.asarray(weight, dtype=float)
-    sign = np.sign(w)
-    x = np.array(x, dtype=float, copy=True) * np.sqrt(np.abs(w))[..., None]
-    x = np.broadcast_to(x, S.shape[:-1]).copy()
-    sign = np.broadcast_to(sign, S.shape[:-2])
-    n = S.shape[-1]
-    with np.errstate(divide="ignore", invalid="ignore"):  # failures: checked below
-        for k in range(n):
-            Skk = S[..., k, k]
-            # a failed downdate gives r = 0 here; the final diagonal check reports it
-            r = np.sqrt(np.maximum(Skk**2 + sign * x[..., k] ** 2, 0.0))
-            c = r / Skk
-            s = x[..., k] / Skk
-            S[..., k, k] = r
-            if k + 1 < n:
-                col = (S[..., k + 1 :, k] + (sign * s)[..., None] * x[..., k + 1 :]) / c[..., None]
-                x[..., k + 1 :] = c[..., None] * x[..., k + 1 :] - s[..., None] * col
-                S[..., k + 1 :, k] = col
-    if not np.all(np.diagonal(S, axis1=-2, axis2=-1) > 0.0):
+    out, ok = _cholupdate_gu(
+        np.asarray(S, dtype=float), np.asarray(x, dtype=float), np.asarray(weight, dtype=float)
+    )
+    if not np.all(ok):
         raise np.linalg.LinAlgError(
             "cholupdate: the downdate would make the matrix not positive definite"
         )
-    return S
+    return np.asarray(out)

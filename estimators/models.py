@@ -1,6 +1,6 @@
 """Process and measurement models of the leader state (thesis Sec. 4.2, Eqs. 4.1–4.2).
 
-State ``X = [v, ω, x, y, θ]`` of the leader (SPEC §7), in [m/s, rad/s, m, m, rad].
+State ``X = [v, ω, x, y, θ]`` of the leader (Eq. 4.1), in [m/s, rad/s, m, m, rad].
 Measurement ``z = [d, φ, Δθ]``: range [m], bearing of the leader in the follower's
 frame [rad] and relative orientation ``θ − θ_f`` [rad], taken by a follower at pose
 ``(x_f, y_f, θ_f)``.
@@ -9,32 +9,43 @@ Naming follows filterpy, not the thesis: ``Q`` is the *process* covariance and `
 the *measurement* covariance (the thesis swaps the letters in Appendix A).
 
 Every function works over arbitrary leading batch axes: a state ``(..., 5)`` and a
-follower pose broadcastable to ``(..., 3)``. The filters do not call these functions
-directly; they see a :class:`StateSpaceModel`, so the same filter code also runs the
-linear-Gaussian test model of ``tests/estimators``.
+follower pose broadcastable to ``(..., 3)``. As in :mod:`formation_env.kinematics`,
+each equation is written once, as a scalar ``numba`` function (:func:`leader_motion`,
+:func:`leader_measurement`, :func:`noise_map_into`) that the compiled SRUKF steps
+(:mod:`estimators.kernels`) call directly, exposed to numpy callers as a generalized
+ufunc. The filters do not call these functions directly; they see a
+:class:`StateSpaceModel`, so the same filter code also runs the linear-Gaussian test
+model of ``tests/estimators``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Literal
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.sigma_points import weighted_mean
-from formation_env.kinematics import wrap_angle
+from formation_env.kinematics import wrap_angle, wrap_scalar
 
 __all__ = [
     "NOISE_PRESETS",
+    "LeaderModel",
     "LeaderNoise",
     "NoiseFactor",
     "StateSpaceModel",
+    "leader_measurement",
     "leader_model",
+    "leader_motion",
+    "leader_noise",
     "measurement_jacobian",
     "measurement_model",
     "noise_map",
+    "noise_map_into",
     "process_covariance",
     "process_jacobian",
     "process_model",
@@ -44,10 +55,28 @@ __all__ = [
 STATE_ANGLES: tuple[int, ...] = (4,)
 MEASUREMENT_ANGLES: tuple[int, ...] = (1, 2)
 _TWO_PI = 2.0 * np.pi
+_TWO = np.zeros(2)  # the noise dimension of noise_map
+
+
+@nb.njit(cache=True)
+def leader_motion(v: float, w: float, x: float, y: float, th: float, dt: float) -> tuple:
+    """Eq. 4.1 with p = 0 for one leader: ``(x', y', θ')`` (v and ω are kept)."""
+    c, s = math.cos(th), math.sin(th)
+    return (
+        x + v * c * dt - 0.5 * v * w * s * dt**2,  # Eq. (4.1)
+        y + v * s * dt + 0.5 * v * w * c * dt**2,  # Eq. (4.1)
+        wrap_scalar(th + w * dt),  # Eq. (4.1)
+    )
+
+
+@nb.guvectorize(["void(float64[:], float64, float64[:])"], "(n),()->(n)", cache=True)
+def _process_gu(x, dt, out):
+    out[0], out[1] = x[0], x[1]
+    out[2], out[3], out[4] = leader_motion(x[0], x[1], x[2], x[3], x[4], dt)
 
 
 def process_model(x: ArrayLike, dt: float) -> NDArray[np.float64]:
-    """Noise-free leader motion over one step (Eq. 4.1 with p = 0).
+    """Noise-free leader motion over one step (Eq. 4.1 with p = 0; :func:`leader_motion`).
 
     ``v' = v``, ``ω' = ω``, ``x' = x + v cos θ dt − ½ v ω sin θ dt²``,
     ``y' = y + v sin θ dt + ½ v ω cos θ dt²``, ``θ' = θ + ω dt``.
@@ -59,20 +88,11 @@ def process_model(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     Returns:
         Predicted states, shape (..., 5), θ wrapped to (-π, π].
     """
-    x = np.asarray(x, dtype=float)
-    v, w, px, py, th = (x[..., i] for i in range(5))
-    c, s = np.cos(th), np.sin(th)
-    out = np.empty_like(x)
-    out[..., 0] = v
-    out[..., 1] = w
-    out[..., 2] = px + v * c * dt - 0.5 * v * w * s * dt**2  # Eq. (4.1)
-    out[..., 3] = py + v * s * dt + 0.5 * v * w * c * dt**2  # Eq. (4.1)
-    out[..., 4] = wrap_angle(th + w * dt)  # Eq. (4.1)
-    return out
+    return np.asarray(_process_gu(np.asarray(x, dtype=float), float(dt)))
 
 
 def process_jacobian(x: ArrayLike, dt: float) -> NDArray[np.float64]:
-    """Jacobian ``G = ∂f/∂X`` of :func:`process_model` (SPEC §7, thesis Sec. 4.3).
+    """Jacobian ``G = ∂f/∂X`` of :func:`process_model` (thesis Sec. 4.3).
 
     Args:
         x: Leader states, shape (..., 5), [m/s, rad/s, m, m, rad].
@@ -100,11 +120,30 @@ def process_jacobian(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     return G
 
 
+@nb.njit(cache=True)
+def noise_map_into(th: float, dt: float, W: NDArray) -> None:
+    """``W`` (5, 2) of :func:`noise_map` at heading ``th`` into W."""
+    W[:, :] = 0.0
+    W[0, 0] = dt
+    W[1, 1] = dt
+    W[2, 0] = 0.5 * math.cos(th) * dt**2
+    W[3, 0] = 0.5 * math.sin(th) * dt**2
+    W[4, 1] = 0.5 * dt**2
+
+
+@nb.guvectorize(
+    ["void(float64[:], float64, float64[:], float64[:, :])"], "(n),(),(q)->(n,q)", cache=True
+)
+def _noise_map_gu(x, dt, like, W):  # like: (2,), for the noise dimension
+    noise_map_into(x[4], dt, W)
+
+
 def noise_map(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     """Map ``W`` of the acceleration noise ``p = [p_v, p_ω]`` into the state (Eq. 4.1).
 
-    ``W = [[dt,0],[0,dt],[½cos θ dt²,0],[½sin θ dt²,0],[0,½dt²]]`` (the printed y-row's
-    ``p_ω sin θ`` is read as ``p_v sin θ``, SPEC §7).
+    ``W = [[dt,0],[0,dt],[½cos θ dt²,0],[½sin θ dt²,0],[0,½dt²]]``. Eq. 4.1 prints
+    ``p_ω sin θ`` in the y-row; it is read as ``p_v sin θ``, the linear acceleration
+    the x-row has as ``p_v cos θ`` (a p_ω there would mix units: rad/s² into m).
 
     Args:
         x: Leader states, shape (..., 5).
@@ -113,15 +152,7 @@ def noise_map(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     Returns:
         ``W``, shape (..., 5, 2), [s, s; s², s²; ...].
     """
-    x = np.asarray(x, dtype=float)
-    th = x[..., 4]
-    W = np.zeros((*x.shape[:-1], 5, 2))
-    W[..., 0, 0] = dt
-    W[..., 1, 1] = dt
-    W[..., 2, 0] = 0.5 * np.cos(th) * dt**2
-    W[..., 3, 0] = 0.5 * np.sin(th) * dt**2
-    W[..., 4, 1] = 0.5 * dt**2
-    return W
+    return np.asarray(_noise_map_gu(np.asarray(x, dtype=float), float(dt), _TWO))
 
 
 def process_covariance(x: ArrayLike, dt: float, accel_std: float, alpha_std: float) -> NDArray:
@@ -140,8 +171,25 @@ def process_covariance(x: ArrayLike, dt: float, accel_std: float, alpha_std: flo
     return np.einsum("...ik,...jk->...ij", L, L)
 
 
+@nb.njit(cache=True)
+def leader_measurement(x: float, y: float, th: float, xf: float, yf: float, thf: float) -> tuple:
+    """Eq. 4.2 without noise for one leader pose seen from one follower pose: ``(d, φ, Δθ)``."""
+    dx, dy = x - xf, y - yf
+    return (
+        math.hypot(dx, dy),  # Eq. (4.2)
+        wrap_scalar(math.atan2(dy, dx) - thf),  # Eq. (4.2), follower frame
+        wrap_scalar(th - thf),  # Eq. (4.2)
+    )
+
+
+@nb.guvectorize(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(m)", cache=True)
+def _measurement_gu(x, pose, z):
+    z[0], z[1], z[2] = leader_measurement(x[2], x[3], x[4], pose[0], pose[1], pose[2])
+
+
 def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.float64]:
-    """Range, bearing in the follower frame and relative orientation (Eq. 4.2).
+    """Range, bearing in the follower frame and relative orientation (Eq. 4.2;
+    :func:`leader_measurement`).
 
     ``d = ‖p − p_f‖``, ``φ = atan2(y − y_f, x − x_f) − θ_f``, ``Δθ = θ − θ_f``.
 
@@ -155,14 +203,7 @@ def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.floa
     """
     x = np.asarray(x, dtype=float)
     fp = np.asarray(follower_pose, dtype=float)
-    dx = x[..., 2] - fp[..., 0]
-    dy = x[..., 3] - fp[..., 1]
-    shape = (*np.broadcast_shapes(x.shape[:-1], fp.shape[:-1]), 3)
-    z = np.empty(shape)
-    z[..., 0] = np.hypot(dx, dy)  # Eq. (4.2)
-    z[..., 1] = wrap_angle(np.arctan2(dy, dx) - fp[..., 2])  # Eq. (4.2), follower frame
-    z[..., 2] = wrap_angle(x[..., 4] - fp[..., 2])  # Eq. (4.2)
-    return z
+    return np.asarray(_measurement_gu(x, fp))
 
 
 def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.float64]:
@@ -195,7 +236,7 @@ def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.f
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class LeaderNoise:
-    """Noise levels of the leader model (SPEC §2 leader measurement, §7).
+    """Noise levels of the leader model (thesis Sec. 4.3: Eq. 4.1's p and Eq. 4.2's o).
 
     Attributes:
         accel_std: σ of the leader's linear acceleration p_v [m/s²].
@@ -224,11 +265,49 @@ class LeaderNoise:
 
 
 #: ``"thesis"``: Sec. 4.3's σ 0.003 m/s², 0.1°/s²; ``"tuned"`` (default): σ 0.02 m/s²,
-#: 2°/s², which tracks a manoeuvring leader far better (issue 4, "Tuning matters").
+#: 2°/s², which tracks a manoeuvring leader far better: at the thesis's noise the
+#: filters' NEES is ≈ 160 on the manoeuvring profiles (``python -m baselines.estimators``).
 NOISE_PRESETS: dict[str, LeaderNoise] = {
     "thesis": LeaderNoise(accel_std=0.003, alpha_std=float(np.deg2rad(0.1))),
     "tuned": LeaderNoise(),
 }
+
+
+def leader_noise(noise: LeaderNoise | str) -> LeaderNoise:
+    """The :class:`LeaderNoise` that ``noise`` names: itself, or a preset of
+    :data:`NOISE_PRESETS` (the one place a preset name is looked up).
+
+    Raises:
+        ValueError: If ``noise`` is a string that names no preset.
+        TypeError: If ``noise`` is neither a :class:`LeaderNoise` nor a string.
+    """
+    if isinstance(noise, LeaderNoise):
+        return noise
+    if not isinstance(noise, str):
+        raise TypeError(f"noise must be a LeaderNoise or a preset name, got {type(noise)!r}")
+    if noise not in NOISE_PRESETS:
+        raise ValueError(
+            f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}"
+        )
+    return NOISE_PRESETS[noise]
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseFactor:
+    """``L_Q(x, dt) = W(x, dt) diag(σ_a, σ_α)``, a factor of ``Q = W Σp Wᵀ`` (Eq. 4.1).
+
+    A picklable callable (a closure would not be), shape (..., 5, 2).
+
+    Attributes:
+        accel_std: σ of p_v [m/s²].
+        alpha_std: σ of p_ω [rad/s²].
+    """
+
+    accel_std: float
+    alpha_std: float
+
+    def __call__(self, x: NDArray, dt: float) -> NDArray:
+        return noise_map(x, dt) * np.array([self.accel_std, self.alpha_std])  # W Σp^½
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -272,6 +351,19 @@ class StateSpaceModel:
     residual_z_fn: Callable[[NDArray, NDArray], NDArray] | None = None
     x_mean_fn: Callable[[NDArray, NDArray], NDArray] | None = None
     z_mean_fn: Callable[[NDArray, NDArray], NDArray] | None = None
+
+    def with_changes(self, **changes: object) -> StateSpaceModel:
+        """A plain :class:`StateSpaceModel` with these fields changed (any subclass,
+        e.g. :class:`LeaderModel`, is dropped with its fixed equations).
+
+        Raises:
+            TypeError: For a name that is not a field.
+        """
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(StateSpaceModel)}
+        unknown = sorted(set(changes) - set(fields))
+        if unknown:
+            raise TypeError(f"StateSpaceModel has no field(s) {unknown}; it has {sorted(fields)}")
+        return StateSpaceModel(**{**fields, **changes})
 
     def Q(self, x: NDArray, dt: float) -> NDArray:
         """Process covariance at ``x``, shape (..., n, n)."""
@@ -328,26 +420,50 @@ def _wrap_idx(a: NDArray, idx: tuple[int, ...]) -> NDArray:
     return a
 
 
-@dataclasses.dataclass(frozen=True)
-class NoiseFactor:
-    """``L_Q(x, dt) = W(x, dt) diag(σ_a, σ_α)``, a factor of ``Q = W Σp Wᵀ`` (Eq. 4.1).
+class LeaderModel(StateSpaceModel):
+    """The leader model of Eqs. 4.1–4.2: a :class:`StateSpaceModel` whose callables are
+    fixed and whose only parameter is its :class:`LeaderNoise`.
 
-    A picklable callable (a closure would not be), shape (..., 5, 2).
+    ``Q_sqrt = W diag(σ_a, σ_α)`` (Eq. 4.1), ``R_sqrt = diag(σ_d, σ_φ, σ_Δθ)`` (Eq. 4.2).
+    Being this type is what lets the SRUKF take its compiled steps
+    (:mod:`estimators.kernels`, built from the same scalar equations): the callables
+    cannot be swapped (``dataclasses.replace(model, fx=...)`` raises ``TypeError``), so
+    a model with other equations or hooks is a plain :class:`StateSpaceModel`
+    (:meth:`~StateSpaceModel.with_changes`) and runs on numpy.
+
+    Args:
+        noise: The noise levels.
 
     Attributes:
-        accel_std: σ of p_v [m/s²].
-        alpha_std: σ of p_ω [rad/s²].
+        noise: The noise levels.
     """
 
-    accel_std: float
-    alpha_std: float
+    noise: LeaderNoise
 
-    def __call__(self, x: NDArray, dt: float) -> NDArray:
-        return noise_map(x, dt) * np.array([self.accel_std, self.alpha_std])  # W Σp^½
+    def __init__(self, noise: LeaderNoise) -> None:
+        if not isinstance(noise, LeaderNoise):
+            raise TypeError(f"noise must be a LeaderNoise, got {type(noise)!r}")
+        super().__init__(
+            dim_x=5,
+            dim_z=3,
+            dim_aux=3,
+            fx=process_model,
+            F_jac=process_jacobian,
+            Q_sqrt=NoiseFactor(noise.accel_std, noise.alpha_std),
+            hx=measurement_model,
+            H_jac=measurement_jacobian,
+            R_sqrt=np.diag([noise.range_std, noise.bearing_std, noise.orientation_std]),
+            x_angles=STATE_ANGLES,
+            z_angles=MEASUREMENT_ANGLES,
+        )
+        object.__setattr__(self, "noise", noise)
+
+    def __reduce__(self) -> tuple:
+        return (LeaderModel, (self.noise,))
 
 
-def leader_model(noise: LeaderNoise | Literal["thesis", "tuned"] = "tuned") -> StateSpaceModel:
-    """The leader model of Eqs. 4.1–4.2 as a :class:`StateSpaceModel`.
+def leader_model(noise: LeaderNoise | Literal["thesis", "tuned"] = "tuned") -> LeaderModel:
+    """The leader model of Eqs. 4.1–4.2 (:class:`LeaderModel`).
 
     Args:
         noise: A :class:`LeaderNoise` or the name of a preset in :data:`NOISE_PRESETS`.
@@ -358,24 +474,6 @@ def leader_model(noise: LeaderNoise | Literal["thesis", "tuned"] = "tuned") -> S
 
     Raises:
         ValueError: If ``noise`` names no preset.
+        TypeError: If ``noise`` is neither a :class:`LeaderNoise` nor a string.
     """
-    if isinstance(noise, str):
-        if noise not in NOISE_PRESETS:
-            raise ValueError(f"noise must be one of {sorted(NOISE_PRESETS)}, got {noise!r}")
-        noise = NOISE_PRESETS[noise]
-    if not isinstance(noise, LeaderNoise):
-        raise TypeError(f"noise must be a LeaderNoise or a preset name, got {type(noise)!r}")
-    q_sqrt = NoiseFactor(noise.accel_std, noise.alpha_std)
-    return StateSpaceModel(
-        dim_x=5,
-        dim_z=3,
-        dim_aux=3,
-        fx=process_model,
-        F_jac=process_jacobian,
-        Q_sqrt=q_sqrt,
-        hx=measurement_model,
-        H_jac=measurement_jacobian,
-        R_sqrt=np.diag([noise.range_std, noise.bearing_std, noise.orientation_std]),
-        x_angles=STATE_ANGLES,
-        z_angles=MEASUREMENT_ANGLES,
-    )
+    return LeaderModel(leader_noise(noise))

@@ -5,8 +5,8 @@ lower Cholesky factor S of P, propagated by QR of the compound matrix
 (:func:`estimators.linalg.tria`) and Cholesky rank-1 up/downdates
 (:func:`estimators.linalg.cholupdate`); P itself is never re-factorized (it is only
 formed, ``S Sᵀ``, for the reader). The SRUKF of the leader model has a second,
-compiled path for small batches (:mod:`estimators.kernels`): same arithmetic, no
-per-call numpy overhead.
+compiled path (:mod:`estimators.kernels`): the same scalar functions, no per-call numpy
+overhead.
 """
 
 from __future__ import annotations
@@ -19,15 +19,15 @@ from estimators.cdkf import central_differences
 from estimators.gaussian import Gaussian
 from estimators.kernels import srukf_predict, srukf_update
 from estimators.linalg import cholupdate, tria
-from estimators.models import (
-    MEASUREMENT_ANGLES,
-    STATE_ANGLES,
-    NoiseFactor,
-    StateSpaceModel,
-    measurement_model,
-    process_model,
+from estimators.models import LeaderModel, LeaderNoise, StateSpaceModel
+from estimators.sigma_points import (
+    cdkf_set,
+    merwe_set,
+    outer_sum,
+    points,
+    sqrt_moments,
+    unscented_transform,
 )
-from estimators.sigma_points import cdkf_set, merwe_set, outer_sum, points
 
 __all__ = ["SRCDKF", "SRUKF"]
 
@@ -38,24 +38,6 @@ def _T(a: NDArray) -> NDArray:
 
 def _with_cov(x: NDArray, S: NDArray) -> Gaussian:
     return Gaussian(x, S @ _T(S), S)
-
-
-def is_leader_model(model: StateSpaceModel) -> bool:
-    """Whether ``model`` is Eqs. 4.1–4.2 as :func:`estimators.models.leader_model` builds
-    it (the model the compiled kernels write out), with no custom residual or mean."""
-    return (
-        model.fx is process_model
-        and model.hx is measurement_model
-        and type(model.Q_sqrt) is NoiseFactor
-        and (model.dim_x, model.dim_z, model.dim_aux) == (5, 3, 3)
-        and np.shape(model.R_sqrt) == (3, 3)
-        and model.x_angles == STATE_ANGLES
-        and model.z_angles == MEASUREMENT_ANGLES
-        and model.residual_x_fn is None
-        and model.residual_z_fn is None
-        and model.x_mean_fn is None
-        and model.z_mean_fn is None
-    )
 
 
 _DOWNDATE_FAILED = "cholupdate: the downdate would make the matrix not positive definite"
@@ -97,10 +79,11 @@ class SRUKF(_SquareRootBase):
             the columns of ``K S_z``) or ``"qr"``: one QR of
             ``[√W^c_i (ΔX_i − K ΔZ_i), K L_R]``, the square-root Joseph form (same P,
             cannot fail on a downdate, and cheaper for small batches).
-        kernel: ``"auto"`` (the compiled :mod:`estimators.kernels` path for the leader
-            model, 2.4–8× faster at every batch size; numpy for any other model),
-            ``"numpy"`` or ``"numba"`` (the leader model only). Both paths give the
-            same beliefs to rounding.
+        kernel: ``"auto"`` (the compiled :mod:`estimators.kernels` path for a
+            :class:`~estimators.models.LeaderModel`: 2.4–8×
+            faster at every batch size; numpy for any other model), ``"numpy"`` or
+            ``"numba"`` (the leader model only). Both paths give the same beliefs to
+            rounding.
     """
 
     name = "srukf"
@@ -121,8 +104,7 @@ class SRUKF(_SquareRootBase):
             raise ValueError(f"posterior must be 'downdate' or 'qr', got {posterior!r}")
         if kernel not in ("auto", "numpy", "numba"):
             raise ValueError(f"kernel must be 'auto', 'numpy' or 'numba', got {kernel!r}")
-        leader = is_leader_model(model)
-        if kernel == "numba" and not leader:
+        if kernel == "numba" and not isinstance(model, LeaderModel):
             raise ValueError(
                 "kernel='numba' compiles the leader model of estimators.leader_model only; "
                 "use kernel='auto' or 'numpy' for another model"
@@ -131,7 +113,10 @@ class SRUKF(_SquareRootBase):
         self.posterior = posterior
         self.kernel = kernel
         self.sigma = merwe_set(model.dim_x, self.alpha, self.beta, self.kappa)
-        self._compilable = leader and kernel != "numpy"
+        #: The leader model's noise when the compiled steps run it, else None (numpy).
+        self._compiled: LeaderNoise | None = None
+        if isinstance(model, LeaderModel) and kernel != "numpy":
+            self._compiled = model.noise
 
     def _params_repr(self) -> str:
         a, b, k = self.alpha, self.beta, self.kappa
@@ -139,13 +124,9 @@ class SRUKF(_SquareRootBase):
             f"alpha={a}, beta={b}, kappa={k}, posterior={self.posterior!r}, kernel={self.kernel!r}"
         )
 
-    def _compiled(self, b: Gaussian) -> bool:
-        """Whether this call takes the compiled path (the leader model, unless numpy)."""
-        return self._compilable
-
     def _predict_compiled(self, b: Gaussian) -> Gaussian:
-        sp, q = self.sigma, self.model.Q_sqrt
-        assert b.chol is not None and isinstance(q, NoiseFactor)
+        sp, q = self.sigma, self._compiled
+        assert b.chol is not None and q is not None
         shape = b.mean.shape
         x, S, P, ok = srukf_predict(
             np.ascontiguousarray(b.mean.reshape(-1, 5)),
@@ -159,7 +140,7 @@ class SRUKF(_SquareRootBase):
     def _update_masked(
         self, b: Gaussian, z: NDArray, aux: NDArray, m: NDArray
     ) -> tuple[Gaussian, NDArray, NDArray]:
-        if not self._compiled(b):
+        if self._compiled is None:
             return super()._update_masked(b, z, aux, m)
         sp = self.sigma
         assert b.chol is not None
@@ -179,28 +160,30 @@ class SRUKF(_SquareRootBase):
         post = Gaussian(x.reshape(shape), P.reshape(*shape, 5), S.reshape(*shape, 5))
         return post, nu.reshape(*shape[:-1], 3), Pzz.reshape(*shape[:-1], 3, 3)
 
-    def _sqrt_moments(
-        self, Y: NDArray, mean: NDArray, resid: object, noise_sqrt: NDArray
-    ) -> NDArray:
-        """``S`` with ``S Sᵀ = Σ W^c_i ΔY_i ΔY_iᵀ + L Lᵀ``: QR of the compound matrix,
-        the centre point inside it when ``W^c_0 ≥ 0``, else a Cholesky downdate."""
+    def _moments(
+        self,
+        Y: NDArray,
+        angles: tuple[int, ...],
+        mean_fn: object,
+        residual_fn: object,
+        noise_sqrt: NDArray,
+    ) -> tuple[NDArray, NDArray, NDArray]:
+        """:func:`~estimators.sigma_points.unscented_transform` in square-root form."""
         sp = self.sigma
-        D = resid(Y, mean[..., None, :])  # type: ignore[operator]
-        w0 = sp.Wc[0]
-        first = 0 if w0 >= 0.0 else 1
-        Dw = _T(D[..., first:, :]) * np.sqrt(np.abs(sp.Wc[first:]))  # (..., n, k)
-        noise = np.broadcast_to(noise_sqrt, Dw.shape[:-1] + noise_sqrt.shape[-1:])
-        S = tria(np.concatenate([Dw, noise], axis=-1))
-        return S if first == 0 else cholupdate(S, D[..., 0, :], w0)
+        return unscented_transform(
+            Y, sp.Wm, sp.Wc, noise_sqrt, angles=angles, mean_fn=mean_fn,  # type: ignore[arg-type]
+            residual_fn=residual_fn, square_root=True,  # type: ignore[arg-type]
+        )  # fmt: skip
 
     def _predict(self, b: Gaussian) -> Gaussian:
-        if self._compiled(b):
+        if self._compiled is not None:
             return self._predict_compiled(b)
         mdl, sp = self.model, self.sigma
         assert b.chol is not None
         Y = mdl.fx(points(b.mean, b.chol, sp), self.dt)
-        x = mdl.x_mean(Y, sp.Wm)
-        S = self._sqrt_moments(Y, x, mdl.x_residual, mdl.Q_sqrt(b.mean, self.dt))
+        x, S, _ = self._moments(
+            Y, mdl.x_angles, mdl.x_mean_fn, mdl.residual_x_fn, mdl.Q_sqrt(b.mean, self.dt)
+        )
         return _with_cov(x, S)
 
     def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
@@ -208,10 +191,8 @@ class SRUKF(_SquareRootBase):
         assert b.chol is not None
         X = points(b.mean, b.chol, sp)
         Z = mdl.hx(X, aux[..., None, :])
-        zhat = mdl.z_mean(Z, sp.Wm)
-        Sz = self._sqrt_moments(Z, zhat, mdl.z_residual, mdl.R_sqrt)
+        zhat, Sz, Dz = self._moments(Z, mdl.z_angles, mdl.z_mean_fn, mdl.residual_z_fn, mdl.R_sqrt)
         Dx = mdl.x_residual(X, b.mean[..., None, :])
-        Dz = mdl.z_residual(Z, zhat[..., None, :])
         Pxz = outer_sum(sp.Wc, Dx, Dz)
         if self.posterior == "downdate":
             return self._finish_update(b, z, zhat, Pxz, Sz)
@@ -220,12 +201,7 @@ class SRUKF(_SquareRootBase):
         nu = mdl.z_residual(z, zhat)
         x = mdl.x_wrap(b.mean + np.einsum("...ij,...j->...i", K, nu))
         E = Dx - np.einsum("...ij,...kj->...ki", K, Dz)  # ΔX_i − K ΔZ_i, (..., k, n)
-        w0 = sp.Wc[0]
-        first = 0 if w0 >= 0.0 else 1
-        cols = _T(E[..., first:, :]) * np.sqrt(np.abs(sp.Wc[first:]))
-        S = tria(np.concatenate([cols, K @ mdl.R_sqrt], axis=-1))
-        if first:
-            S = cholupdate(S, E[..., 0, :], w0)
+        S = sqrt_moments(E, sp.Wc, K @ mdl.R_sqrt)  # the square-root Joseph form
         return _with_cov(x, S), nu, Pzz
 
 

@@ -22,6 +22,7 @@ from estimators.sigma_points import (
     merwe_set,
     outer_sum,
     points,
+    unscented_transform,
 )
 
 __all__ = ["CKF", "UKF"]
@@ -67,21 +68,22 @@ class UKF(KalmanFilterBase):
 
     def _predict(self, b: Gaussian) -> Gaussian:
         mdl, sp = self.model, self.sigma
-        X = points(b.mean, np.linalg.cholesky(b.cov), sp)
-        Y = mdl.fx(X, self.dt)
-        x = mdl.x_mean(Y, sp.Wm)
-        D = mdl.x_residual(Y, x[..., None, :])
-        P = outer_sum(sp.Wc, D, D) + mdl.Q(b.mean, self.dt)
+        Y = mdl.fx(points(b.mean, np.linalg.cholesky(b.cov), sp), self.dt)
+        x, P, _ = unscented_transform(
+            Y, sp.Wm, sp.Wc, mdl.Q(b.mean, self.dt), angles=mdl.x_angles,
+            mean_fn=mdl.x_mean_fn, residual_fn=mdl.residual_x_fn,
+        )  # fmt: skip
         return Gaussian(x, symmetrize(P))
 
     def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
         mdl, sp = self.model, self.sigma
         X = points(b.mean, np.linalg.cholesky(b.cov), sp)
         Z = mdl.hx(X, aux[..., None, :])
-        zhat = mdl.z_mean(Z, sp.Wm)
-        Dz = mdl.z_residual(Z, zhat[..., None, :])
+        zhat, Pzz, Dz = unscented_transform(
+            Z, sp.Wm, sp.Wc, mdl.R, angles=mdl.z_angles,
+            mean_fn=mdl.z_mean_fn, residual_fn=mdl.residual_z_fn,
+        )  # fmt: skip
         Dx = mdl.x_residual(X, b.mean[..., None, :])
-        Pzz = outer_sum(sp.Wc, Dz, Dz) + mdl.R
         Pxz = outer_sum(sp.Wc, Dx, Dz)
         K = self._gain(Pxz, Pzz)
         nu = mdl.z_residual(z, zhat)

@@ -1,4 +1,4 @@
-"""Observation wrappers that add a filtered leader state (issue 4, thesis Ch. 4).
+"""Observation wrappers that add a filtered leader state (thesis Ch. 4).
 
 :class:`LeaderStateEstimator` wraps the PettingZoo parallel ``FormationEnv`` and
 :class:`VectorLeaderStateEstimator` the batched ``FormationVectorEnv``. Both run one
@@ -33,7 +33,8 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.models import NOISE_PRESETS, LeaderNoise
+from estimators.factory import initial_leader_belief, make_filter
+from estimators.models import LeaderNoise, leader_noise
 from formation_env.kinematics import wrap_angle
 
 __all__ = ["LeaderStateEstimator", "VectorLeaderStateEstimator"]
@@ -45,19 +46,13 @@ _BIG = 1.0e6
 _EST_LOW = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG])
 _EST_HIGH = np.array([_BIG, _BIG, np.pi, _BIG, _BIG])
 _VAR_MAX = _BIG
-#: Initial σ of [v, ω, x, y, θ] when the leader is seen at reset; unseen: x, y get _LOST_STD.
-_INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
-_LOST_STD = 10.0  # [m]
 
 
 def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
+    """``noise`` itself, or the preset it names with the env's sensor σ as R."""
     if isinstance(noise, LeaderNoise):
         return noise
-    if noise not in NOISE_PRESETS:
-        raise ValueError(
-            f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}"
-        )
-    base = NOISE_PRESETS[noise]
+    base = leader_noise(noise)
     sn = getattr(env.config, "sensor_noise", True)
     if sn is True or sn is False or sn is None:
         return base
@@ -76,8 +71,6 @@ class _Tracker:
     def __init__(
         self, env: Any, agents: list[str], filter: str, noise: Any, params: Mapping[str, Any]
     ) -> None:
-        from estimators import make_filter
-
         self.layout = dict(env.obs_layout)
         for key in ("leader_measurement", "leader_visible", "pose"):
             if key not in self.layout:
@@ -105,15 +98,7 @@ class _Tracker:
     def initial(self, rows: NDArray) -> Any:
         """A belief per row from the first measurement (own pose if the leader is unseen)."""
         z, seen, pose = self._fields(rows)
-        ang = pose[..., 2] + z[..., 1]
-        mean = np.zeros((*rows.shape[:-1], 5))
-        mean[..., 2] = np.where(seen, pose[..., 0] + z[..., 0] * np.cos(ang), pose[..., 0])
-        mean[..., 3] = np.where(seen, pose[..., 1] + z[..., 0] * np.sin(ang), pose[..., 1])
-        mean[..., 4] = wrap_angle(np.where(seen, pose[..., 2] + z[..., 2], pose[..., 2]))
-        sd = np.broadcast_to(_INIT_STD, mean.shape).copy()
-        sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], _LOST_STD)
-        cov = sd[..., :, None] * np.eye(5) * sd[..., None, :]
-        return self.filter.initial_belief(mean, cov)
+        return initial_leader_belief(self.filter, z, seen, pose)
 
     def step(self, belief: Any, rows: NDArray) -> tuple[Any, NDArray]:
         """Predict, update the seen rows; returns the belief and NIS (NaN where unseen)."""

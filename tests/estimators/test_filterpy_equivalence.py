@@ -161,10 +161,9 @@ def _atan2_mean(sigmas, w):
 
 def test_filterpy_style_hooks_are_used(data):
     """A custom x_mean_fn hook in the model reaches our UKF and filterpy's alike."""
-    import dataclasses
 
     truth, fp, z = data
-    mdl = dataclasses.replace(leader_model("tuned"), x_mean_fn=_atan2_mean)
+    mdl = leader_model("tuned").with_changes(x_mean_fn=_atan2_mean)
     ours = estimators.make_filter("ukf", model=mdl, alpha=0.5)
     theirs = estimators.make_filter("ukf", model=mdl, alpha=0.5, backend="filterpy")
     default = estimators.make_filter("ukf", alpha=0.5)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+import pickle
+
 import numpy as np
 import pytest
 from leader_scenario import initial_guess, simulate_vc_wc
 
 import estimators
-from estimators import kernels, srukf
-from estimators.linalg import cholupdate, tria
-from estimators.models import leader_model
+from estimators import srukf
+from estimators.linalg import cholesky_ok, cholupdate, cholupdate_into, tria, tria_into
+from estimators.models import LeaderModel, StateSpaceModel, leader_model
 
 PARAMS = [
     {"posterior": "qr"},  # the wrappers' default
@@ -76,20 +79,24 @@ def test_auto_compiles_the_leader_model_only(monkeypatch):
     forced = estimators.make_filter("srukf", kernel="numpy")
     forced.predict(forced.initial_belief(np.zeros((7, 5)), np.eye(5)))
     assert calls == [5, 1024]  # numpy forced: not compiled
-    assert not estimators.make_filter("srukf", kernel="numpy")._compiled(
-        forced.initial_belief(np.zeros(5), np.eye(5))
-    )
+    assert estimators.make_filter("srukf", kernel="numpy")._compiled is None
 
 
 def test_kernel_option_is_checked():
     with pytest.raises(ValueError, match="kernel must be 'auto', 'numpy' or 'numba'"):
         estimators.make_filter("srukf", kernel="cuda")
     mdl = leader_model("tuned")
-    other = type(mdl)(**{**mdl.__dict__, "x_mean_fn": lambda Y, W: W @ Y})
-    assert not srukf.is_leader_model(other) and srukf.is_leader_model(mdl)
+    other = mdl.with_changes(x_mean_fn=lambda Y, W: W @ Y)
+    assert type(other) is StateSpaceModel
+    with pytest.raises(TypeError, match=r"no field\(s\) \['fxx'\]"):
+        mdl.with_changes(fxx=None)
+    with pytest.raises(TypeError):  # the leader model's equations cannot be swapped
+        dataclasses.replace(mdl, x_mean_fn=lambda Y, W: W @ Y)
     with pytest.raises(ValueError, match="compiles the leader model"):
         estimators.make_filter("srukf", model=other, kernel="numba")
-    assert not estimators.make_filter("srukf", model=other)._compilable  # auto: numpy
+    assert estimators.make_filter("srukf", model=other)._compiled is None  # auto: numpy
+    assert estimators.make_filter("srukf", model=mdl)._compiled is mdl.noise
+    assert isinstance(pickle.loads(pickle.dumps(mdl)), LeaderModel)
 
 
 def test_compiled_path_rejects_nan_like_numpy():
@@ -103,24 +110,29 @@ def test_compiled_path_rejects_nan_like_numpy():
     assert np.isfinite(f.update(f.predict(b), z, np.zeros(3), mask=mask).mean).all()
 
 
-def test_tria_and_cholupdate_kernels_equal_linalg():
+def test_tria_and_cholupdate_are_the_factors_lapack_gives():
     rng = np.random.default_rng(5)
     for k in (5, 8, 14):
         A = rng.standard_normal((5, k))
         S = np.empty((5, 5))
-        kernels._tria(A.copy(), S)
-        np.testing.assert_allclose(S, tria(A), rtol=0, atol=1e-13)
+        tria_into(A.copy(), S)
+        np.testing.assert_array_equal(S, tria(A))  # the gufunc is the scalar core
+        np.testing.assert_allclose(S, np.linalg.cholesky(A @ A.T), rtol=0, atol=1e-12)
         x = rng.standard_normal(5)
         for w in (0.3, -0.01):
             S1 = S.copy()
-            assert kernels._cholupdate(S1, x.copy(), w)
-            np.testing.assert_allclose(S1, cholupdate(S, x, w), rtol=0, atol=1e-13)
-    assert not kernels._cholupdate(np.eye(2), np.array([2.0, 0.0]), -1.0)  # indefinite
+            assert cholupdate_into(S1, x.copy(), w)
+            np.testing.assert_array_equal(S1, cholupdate(S, x, w))
+            ref = np.linalg.cholesky(S @ S.T + w * np.outer(x, x))
+            np.testing.assert_allclose(S1, ref, rtol=0, atol=1e-12)
+    assert not cholupdate_into(np.eye(2), np.array([2.0, 0.0]), -1.0)  # indefinite
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        cholupdate(np.eye(2), np.array([2.0, 0.0]), -1.0)
+    batch = rng.standard_normal((3, 4, 5, 7))  # leading axes broadcast
+    assert tria(batch).shape == (3, 4, 5, 5)
 
 
 def test_cholesky_ok_agrees_with_lapack_and_is_scale_free():
-    from estimators.kernels import cholesky_ok
-
     rng = np.random.default_rng(3)
     A = rng.standard_normal((400, 5, 5))
     P = A @ A.swapaxes(-1, -2) + 1e-3 * np.eye(5)

@@ -88,7 +88,7 @@ def test_measurement_is_in_follower_frame_and_wrapped():
 
 def test_noise_presets_and_validation():
     assert leader_model("tuned").R_sqrt[0, 0] == 0.1
-    with pytest.raises(ValueError, match="noise must be one of"):
+    with pytest.raises(ValueError, match="noise must be a LeaderNoise or one of"):
         leader_model("loud")
     with pytest.raises(ValueError, match=r"LeaderNoise.range_std must be a finite float > 0"):
         LeaderNoise(range_std=-1.0)
