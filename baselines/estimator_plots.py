@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from baselines.report import pyplot
+from formation_env.leader_state import OMEGA, V
 
 if TYPE_CHECKING:
     from baselines.estimators import FilterBench
@@ -61,13 +62,13 @@ def _figure(
     err = errors(run.mean, rec)
     m_err = errors(None, rec)
     fig, ax = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
-    for i, (lab, unit) in enumerate((("v", "m/s"), ("ω", "rad/s"))):
-        ax[i].plot(t, tru[:, i], "k-", lw=1.5, label=f"true {lab}")
-        ax[i].plot(t, est[:, i], "C0-", lw=1.0, label=f"{name} estimate")
+    for i, (j, lab, unit) in enumerate(((V, "v", "m/s"), (OMEGA, "ω", "rad/s"))):
+        ax[i].plot(t, tru[:, j], "k-", lw=1.5, label=f"true {lab}")
+        ax[i].plot(t, est[:, j], "C0-", lw=1.0, label=f"{name} estimate")
         ax[i].fill_between(
             t,
-            est[:, i] - 2 * sd[:, i],
-            est[:, i] + 2 * sd[:, i],
+            est[:, j] - 2 * sd[:, j],
+            est[:, j] + 2 * sd[:, j],
             color="C0",
             alpha=0.2,
             label="±2σ",

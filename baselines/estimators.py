@@ -68,7 +68,16 @@ from baselines.experiment import (
 )
 from baselines.thesis import TABLES4_PROFILES as PROFILES
 from formation_env.kinematics import wrap_angle
-from formation_env.leader_state import leader_pose_from_measurement
+from formation_env.leader_state import (
+    N_ESTIMATED,
+    OMEGA,
+    POSE,
+    THETA,
+    V,
+    X,
+    Y,
+    leader_pose_from_measurement,
+)
 
 __all__ = [
     "FILTER_ROWS",
@@ -168,7 +177,7 @@ class Recording:
         seen: Leader visible, shape (T, W, N).
         pose_meas: Measured own poses, shape (T, W, N, 3) [m, m, rad].
         pose: True follower poses, shape (T, W, N, 3).
-        leader: True leader state [v, ω, x, y, θ] (filter order), shape (T, W, N, 5).
+        leader: True leader state [x, y, θ, v, ω] (the filters' order), shape (T, W, N, 5).
         err: Formation errors (e_d, e_β, e_θ) of the expert on the true leader state,
             shape (T, W, N, 3) [m, rad, rad].
         seconds: Wall time [s].
@@ -208,7 +217,7 @@ def record(cfg: EstimationConfig, progress: Any = None) -> Recording:
             "seen": rows[..., L["leader_visible"]][..., 0] > 0.5,
             "pose_meas": rows[..., L["pose"]],
             "pose": info["pose"][:, fol],
-            "leader": info["leader_state"][:, fol][..., [3, 4, 0, 1, 2]],  # → v, ω, x, y, θ
+            "leader": info["leader_state"][:, fol][..., :N_ESTIMATED],
             "err": info["formation_error"][:, fol],
         }
 
@@ -221,7 +230,7 @@ class FilterRun:
     """One filter over a recording.
 
     Attributes:
-        mean: Posterior means [v, ω, x, y, θ], shape (T, W, N, 5).
+        mean: Posterior means [x, y, θ, v, ω], shape (T, W, N, 5).
         var: Posterior variances, shape (T, W, N, 5).
         nees: NEES per record, shape (T, W, N).
         us_per_step: Wall time of predict + update per filter-step [µs].
@@ -252,7 +261,7 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
             spent += time.perf_counter() - t0
         m, P = b.mean, b.cov
         e = m - rec.leader[i]
-        e[..., 4] = wrap_angle(e[..., 4])
+        e[..., THETA] = wrap_angle(e[..., THETA])
         mean[i], var[i] = m, np.diagonal(P, axis1=-2, axis2=-1)
         nees[i] = np.einsum("...i,...i->...", e, np.linalg.solve(P, e[..., None])[..., 0])
     return FilterRun(mean, var, nees, spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6)
@@ -261,7 +270,7 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
 def estimation_errors(
     est: NDArray, rec: Recording, *, has_velocity: bool = True
 ) -> dict[str, NDArray]:
-    """Errors of an estimate [v, ω, x, y, θ] (..., 5) against the truth of ``rec``.
+    """Errors of an estimate [x, y, θ, v, ω] (..., 5) against the truth of ``rec``.
 
     Args:
         est: Estimates, shape (T, W, N, 5); v and ω ignored without ``has_velocity``.
@@ -274,26 +283,27 @@ def estimation_errors(
     tru, pf = rec.leader, rec.pose
 
     def range_bearing(x: NDArray) -> tuple[NDArray, NDArray]:
-        dx, dy = x[..., 2] - pf[..., 0], x[..., 3] - pf[..., 1]
-        return np.hypot(dx, dy), wrap_angle(-x[..., 4] + np.pi + np.arctan2(dy, dx))  # β_ls
+        dx, dy = x[..., X] - pf[..., 0], x[..., Y] - pf[..., 1]
+        return np.hypot(dx, dy), wrap_angle(-x[..., THETA] + np.pi + np.arctan2(dy, dx))  # β_ls
 
     d_hat, b_hat = range_bearing(est)
     d, b = range_bearing(tru)
     nan = np.full(d.shape, np.nan)
     return {
-        "v": est[..., 0] - tru[..., 0] if has_velocity else nan,
-        "w": est[..., 1] - tru[..., 1] if has_velocity else nan,
+        "v": est[..., V] - tru[..., V] if has_velocity else nan,
+        "w": est[..., OMEGA] - tru[..., OMEGA] if has_velocity else nan,
         "d": d_hat - d,
         "beta": wrap_angle(b_hat - b),
-        "theta": wrap_angle(est[..., 4] - tru[..., 4]),
-        "pos": np.hypot(est[..., 2] - tru[..., 2], est[..., 3] - tru[..., 3]),
+        "theta": wrap_angle(est[..., THETA] - tru[..., THETA]),
+        "pos": np.hypot(est[..., X] - tru[..., X], est[..., Y] - tru[..., Y]),
     }
 
 
 def measurement_errors(rec: Recording) -> dict[str, NDArray]:
     """:func:`estimation_errors` of the raw measurement turned into a leader pose."""
     meas = leader_pose_from_measurement(rec.z, rec.pose_meas)
-    state = np.concatenate([np.zeros((*meas.shape[:-1], 2)), meas], -1)
+    state = np.zeros((*meas.shape[:-1], N_ESTIMATED))
+    state[..., POSE] = meas
     return estimation_errors(state, rec, has_velocity=False)
 
 
@@ -345,8 +355,8 @@ def _estimation_metrics(
     for key, x in (("nees", run.nees), ("nees_in", (run.nees >= lo) & (run.nees <= hi))):
         m[key] = cfg.per_world(cfg.profile_phase(x).mean(axis=0))
     var = run.var
-    sd = {"sd_v": var[..., 0], "sd_w": var[..., 1], "sd_theta": var[..., 4]}
-    sd["sd_pos"] = var[..., 2] + var[..., 3]
+    sd = {"sd_v": var[..., V], "sd_w": var[..., OMEGA], "sd_theta": var[..., THETA]}
+    sd["sd_pos"] = var[..., X] + var[..., Y]
     m.update({k: _rms(np.sqrt(v), cfg) for k, v in sd.items()})
     return m
 

@@ -26,7 +26,7 @@ from estimators.models import leader_model
 def _data(batch: int, steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     mdl = leader_model("tuned")
-    x = np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)) + rng.normal(0.0, 0.05, (batch, 5))
+    x = np.tile([3.0, 1.0, 0.4, 0.3, 0.05], (batch, 1)) + rng.normal(0.0, 0.05, (batch, 5))
     fp = np.array([0.0, 0.0, 0.2])
     zs = []
     for _ in range(steps):
@@ -39,7 +39,7 @@ def time_filterpy(name: str, steps: int) -> float:
     """µs per predict + update of one filterpy filter."""
     f = estimators.make_filter(name, backend="filterpy")
     _, fp, zs = _data(1, steps)
-    b = f.initial_belief(np.array([0.3, 0.05, 3.0, 1.0, 0.4]), np.eye(5) * 0.01)
+    b = f.initial_belief(np.array([3.0, 1.0, 0.4, 0.3, 0.05]), np.eye(5) * 0.01)
     t0 = time.perf_counter()
     for k in range(steps):
         b = f.update(f.predict(b), zs[k, 0], fp)
@@ -60,7 +60,7 @@ def time_filterpy_plain_ukf(steps: int) -> float:
         dim_x=5, dim_z=3, dt=0.5, hx=lambda x: mdl.hx(x, fp), fx=mdl.fx,
         points=MerweScaledSigmaPoints(5, alpha=1.0, beta=2.0, kappa=0.0),
     )  # fmt: skip
-    ukf.x, ukf.P, ukf.R = np.array([0.3, 0.05, 3.0, 1.0, 0.4]), np.eye(5) * 0.01, mdl.R
+    ukf.x, ukf.P, ukf.R = np.array([3.0, 1.0, 0.4, 0.3, 0.05]), np.eye(5) * 0.01, mdl.R
     ukf.Q = mdl.Q(ukf.x, 0.5)
     t0 = time.perf_counter()
     for k in range(steps):
@@ -73,7 +73,7 @@ def time_batched(name: str, batch: int, steps: int, **params: Any) -> float:
     """µs per predict + update per filter, for ``batch`` filters in one call."""
     f = estimators.make_filter(name, **params)
     _, fp, zs = _data(batch, steps)
-    b = f.initial_belief(np.tile([0.3, 0.05, 3.0, 1.0, 0.4], (batch, 1)), np.eye(5) * 0.01)
+    b = f.initial_belief(np.tile([3.0, 1.0, 0.4, 0.3, 0.05], (batch, 1)), np.eye(5) * 0.01)
     b = f.update(f.predict(b), zs[0], fp)  # warm-up
     t0 = time.perf_counter()
     for k in range(steps):

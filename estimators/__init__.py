@@ -7,8 +7,9 @@ One shape for every filter::
     b = f.predict(b)
     b = f.update(b, z, follower_pose)                    # z (..., 3) or None
 
-State order ``[v, ω, x, y, θ]``; measurement ``[range, bearing (follower frame),
-θ − θ_f]``. Filters hold configuration only (the SPPF also its ``Generator``).
+State order ``[x, y, θ, v, ω]`` (:mod:`formation_env.leader_state`); measurement
+``[range, bearing (follower frame), θ − θ_f]``. Filters hold configuration only (the
+SPPF also its ``Generator``).
 
 What is ours and what is filterpy's: filterpy's EKF, UKF, CKF and IMM run one filter
 per object, so the batched EKF, UKF, CKF and IMM here are ours, tested equal to

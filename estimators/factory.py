@@ -20,13 +20,13 @@ from estimators.models import LeaderNoise, StateSpaceModel, leader_model, leader
 from estimators.sppf import SPPF
 from estimators.srukf import SRCDKF, SRUKF
 from estimators.ukf import CKF, UKF
-from formation_env.leader_state import leader_pose_from_measurement
+from formation_env.leader_state import N_ESTIMATED, POSE, X, Y, leader_pose_from_measurement
 
 __all__ = ["FILTERS", "INITIAL_STD", "LOST_STD", "initial_leader_belief", "make_filter"]
 
-#: Initial σ of [v, ω, x, y, θ] when the leader is seen at the start; unseen, x and y
+#: Initial σ of [x, y, θ, v, ω] when the leader is seen at the start; unseen, x and y
 #: get :data:`LOST_STD` and the mean is the follower's own pose.
-INITIAL_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])  # [m/s, rad/s, m, m, rad]
+INITIAL_STD = np.array([0.3, 0.3, 0.2, 0.3, 0.2])  # [m, m, rad, m/s, rad/s]
 LOST_STD = 10.0  # [m]
 
 _KALMAN: dict[str, type[KalmanFilterBase]] = {
@@ -137,11 +137,12 @@ def initial_leader_belief(f: Any, z: NDArray, seen: NDArray, follower_pose: NDAr
         follower_pose: The followers' measured poses, shape (..., 3), [m, m, rad].
 
     Returns:
-        ``f.initial_belief(mean (..., 5), cov (..., 5, 5))``.
+        ``f.initial_belief(mean (..., 5), cov (..., 5, 5))``, state [x, y, θ, v, ω].
     """
     p = leader_pose_from_measurement(z, follower_pose)
-    mean = np.zeros((*z.shape[:-1], 5))
-    mean[..., 2:] = np.where(seen[..., None], p, follower_pose)
+    mean = np.zeros((*z.shape[:-1], N_ESTIMATED))
+    mean[..., POSE] = np.where(seen[..., None], p, follower_pose)
     sd = np.broadcast_to(INITIAL_STD, mean.shape).copy()
-    sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], LOST_STD)
-    return f.initial_belief(mean, sd[..., :, None] * np.eye(5) * sd[..., None, :])
+    xy = slice(X, Y + 1)
+    sd[..., xy] = np.where(seen[..., None], sd[..., xy], LOST_STD)
+    return f.initial_belief(mean, sd[..., :, None] * np.eye(N_ESTIMATED) * sd[..., None, :])

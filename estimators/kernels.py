@@ -40,12 +40,13 @@ from estimators.sigma_points import (
     wrap_residual,
 )
 from formation_env.kinematics import wrap_scalar
+from formation_env.leader_state import OMEGA, THETA, V, X, Y
 
 __all__ = ["srukf_predict", "srukf_update"]
 
 _N, _M = 5, 3  # state and measurement dimensions of the leader model
 #: Angular entries of the leader state (θ) and of the measurement (φ, Δθ).
-_X_ANGLE = np.array([False, False, False, False, True])
+_X_ANGLE = np.array([False, False, True, False, False])
 _Z_ANGLE = np.array([False, True, True])
 
 
@@ -75,7 +76,7 @@ def srukf_predict(
     """SRUKF time update of B leader filters (Eq. 4.1, additive process noise).
 
     Args:
-        mean: Posterior means [v, ω, x, y, θ], shape (B, 5).
+        mean: Posterior means [x, y, θ, v, ω], shape (B, 5).
         chol: Lower Cholesky factors of their covariances, shape (B, 5, 5).
         dt: Sampling period [s].
         c, Wm, Wc: Spread and weights (11,) of the scaled sigma-point set.
@@ -90,21 +91,21 @@ def srukf_predict(
     x_out = np.empty((B, _N))
     S_out = np.empty((B, _N, _N))
     P_out = np.empty((B, _N, _N))
-    X = np.empty((k, _N))
+    P = np.empty((k, _N))  # the sigma points
     D = np.empty((k, _N))
     L = np.empty((_N, 2))
     ok = True
     for b in range(B):
-        points_into(mean[b], chol[b], c, X)
+        points_into(mean[b], chol[b], c, P)
         for i in range(k):  # Eq. (4.1) with p = 0, in place
-            X[i, 2], X[i, 3], X[i, 4] = leader_motion(
-                X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], dt
+            P[i, X], P[i, Y], P[i, THETA] = leader_motion(
+                P[i, V], P[i, OMEGA], P[i, X], P[i, Y], P[i, THETA], dt
             )
-        noise_map_into(mean[b, 4], dt, L)  # L_Q = W(x̄) diag(σ_a, σ_α), at the prior mean
+        noise_map_into(mean[b, THETA], dt, L)  # L_Q = W(x̄) diag(σ_a, σ_α), at the prior mean
         for j in range(_N):
             L[j, 0] *= accel_std
             L[j, 1] *= alpha_std
-        ok &= unscented_transform_into(X, Wm, Wc, L, _X_ANGLE, True, x_out[b], D, S_out[b])
+        ok &= unscented_transform_into(P, Wm, Wc, L, _X_ANGLE, True, x_out[b], D, S_out[b])
         _outer(S_out[b], P_out[b])
     return x_out, S_out, P_out, ok
 
@@ -181,7 +182,7 @@ def srukf_update(
     P_out = np.empty((B, _N, _N))
     nu_out = np.empty((B, _M))
     Pzz_out = np.empty((B, _M, _M))
-    X = np.empty((k, _N))
+    P = np.empty((k, _N))  # the sigma points
     Z = np.empty((k, _M))
     Dx = np.empty((k, _N))
     Dz = np.empty((k, _M))
@@ -194,12 +195,14 @@ def srukf_update(
     ok = True
     for b in range(B):
         mb = mean[b]
-        points_into(mb, chol[b], c, X)
+        points_into(mb, chol[b], c, P)
         xf, yf, thf = pose[b, 0], pose[b, 1], pose[b, 2]
         for i in range(k):  # Eq. (4.2)
-            Z[i, 0], Z[i, 1], Z[i, 2] = leader_measurement(X[i, 2], X[i, 3], X[i, 4], xf, yf, thf)
+            Z[i, 0], Z[i, 1], Z[i, 2] = leader_measurement(
+                P[i, X], P[i, Y], P[i, THETA], xf, yf, thf
+            )
         ok &= unscented_transform_into(Z, Wm, Wc, R_sqrt, _Z_ANGLE, True, zhat, Dz, Sz)
-        residuals_into(X, mb, _X_ANGLE, Dx)
+        residuals_into(P, mb, _X_ANGLE, Dx)
         for j in range(_N):  # P_xz = Σ W^c_i ΔX_i ΔZ_iᵀ
             for t in range(_M):
                 acc = 0.0
@@ -220,7 +223,7 @@ def srukf_update(
             for t in range(_M):
                 acc += K[j, t] * nu[t]
             xb[j] = mb[j] + acc
-        xb[4] = wrap_scalar(xb[4])
+        xb[THETA] = wrap_scalar(xb[THETA])
         Sb = S_out[b]
         if qr_posterior:  # tria([√W^c (ΔX_i − K ΔZ_i), K L_R]), reusing Dx for the E_i
             for i in range(k):

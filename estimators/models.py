@@ -1,6 +1,8 @@
 """Process and measurement models of the leader state (thesis Sec. 4.2, Eqs. 4.1–4.2).
 
-State ``X = [v, ω, x, y, θ]`` of the leader (Eq. 4.1), in [m/s, rad/s, m, m, rad].
+State ``X = [x, y, θ, v, ω]`` of the leader, in [m, m, rad, m/s, rad/s]: the order of
+:mod:`formation_env.leader_state` (the env's and the controllers'), indexed by its names
+``X, Y, THETA, V, OMEGA``. Eq. 4.1 lists the same entries as ``[v, ω, x, y, θ]``.
 Measurement ``z = [d, φ, Δθ]``: range [m], bearing of the leader in the follower's
 frame [rad] and relative orientation ``θ − θ_f`` [rad], taken by a follower at pose
 ``(x_f, y_f, θ_f)``.
@@ -31,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from estimators.sigma_points import weighted_mean
 from formation_env.kinematics import wrap_angle, wrap_scalar
+from formation_env.leader_state import OMEGA, THETA, V, X, Y
 
 __all__ = [
     "NOISE_PRESETS",
@@ -52,7 +55,7 @@ __all__ = [
 ]
 
 #: Indices of angular entries in the leader state and in the measurement.
-STATE_ANGLES: tuple[int, ...] = (4,)
+STATE_ANGLES: tuple[int, ...] = (THETA,)
 MEASUREMENT_ANGLES: tuple[int, ...] = (1, 2)
 _TWO_PI = 2.0 * np.pi
 _TWO = np.zeros(2)  # the noise dimension of noise_map
@@ -71,8 +74,8 @@ def leader_motion(v: float, w: float, x: float, y: float, th: float, dt: float) 
 
 @nb.guvectorize(["void(float64[:], float64, float64[:])"], "(n),()->(n)", cache=True)
 def _process_gu(x, dt, out):
-    out[0], out[1] = x[0], x[1]
-    out[2], out[3], out[4] = leader_motion(x[0], x[1], x[2], x[3], x[4], dt)
+    out[V], out[OMEGA] = x[V], x[OMEGA]
+    out[X], out[Y], out[THETA] = leader_motion(x[V], x[OMEGA], x[X], x[Y], x[THETA], dt)
 
 
 def process_model(x: ArrayLike, dt: float) -> NDArray[np.float64]:
@@ -82,7 +85,7 @@ def process_model(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     ``y' = y + v sin θ dt + ½ v ω cos θ dt²``, ``θ' = θ + ω dt``.
 
     Args:
-        x: Leader states [v, ω, x, y, θ], shape (..., 5), [m/s, rad/s, m, m, rad].
+        x: Leader states [x, y, θ, v, ω], shape (..., 5), [m, m, rad, m/s, rad/s].
         dt: Sampling period [s].
 
     Returns:
@@ -95,28 +98,28 @@ def process_jacobian(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     """Jacobian ``G = ∂f/∂X`` of :func:`process_model` (thesis Sec. 4.3).
 
     Args:
-        x: Leader states, shape (..., 5), [m/s, rad/s, m, m, rad].
+        x: Leader states [x, y, θ, v, ω], shape (..., 5).
         dt: Sampling period [s].
 
     Returns:
         ``G``, shape (..., 5, 5).
     """
     x = np.asarray(x, dtype=float)
-    v, w, th = x[..., 0], x[..., 1], x[..., 4]
+    v, w, th = x[..., V], x[..., OMEGA], x[..., THETA]
     c, s = np.cos(th), np.sin(th)
     G = np.zeros((*x.shape, 5))
-    G[..., 0, 0] = 1.0
-    G[..., 1, 1] = 1.0
-    G[..., 2, 0] = c * dt - 0.5 * w * s * dt**2
-    G[..., 2, 1] = -0.5 * v * s * dt**2
-    G[..., 2, 2] = 1.0
-    G[..., 2, 4] = -v * s * dt - 0.5 * v * w * c * dt**2
-    G[..., 3, 0] = s * dt + 0.5 * w * c * dt**2
-    G[..., 3, 1] = 0.5 * v * c * dt**2
-    G[..., 3, 3] = 1.0
-    G[..., 3, 4] = v * c * dt - 0.5 * v * w * s * dt**2
-    G[..., 4, 1] = dt
-    G[..., 4, 4] = 1.0
+    G[..., V, V] = 1.0
+    G[..., OMEGA, OMEGA] = 1.0
+    G[..., X, V] = c * dt - 0.5 * w * s * dt**2
+    G[..., X, OMEGA] = -0.5 * v * s * dt**2
+    G[..., X, X] = 1.0
+    G[..., X, THETA] = -v * s * dt - 0.5 * v * w * c * dt**2
+    G[..., Y, V] = s * dt + 0.5 * w * c * dt**2
+    G[..., Y, OMEGA] = 0.5 * v * c * dt**2
+    G[..., Y, Y] = 1.0
+    G[..., Y, THETA] = v * c * dt - 0.5 * v * w * s * dt**2
+    G[..., THETA, OMEGA] = dt
+    G[..., THETA, THETA] = 1.0
     return G
 
 
@@ -124,24 +127,25 @@ def process_jacobian(x: ArrayLike, dt: float) -> NDArray[np.float64]:
 def noise_map_into(th: float, dt: float, W: NDArray) -> None:
     """``W`` (5, 2) of :func:`noise_map` at heading ``th`` into W."""
     W[:, :] = 0.0
-    W[0, 0] = dt
-    W[1, 1] = dt
-    W[2, 0] = 0.5 * math.cos(th) * dt**2
-    W[3, 0] = 0.5 * math.sin(th) * dt**2
-    W[4, 1] = 0.5 * dt**2
+    W[X, 0] = 0.5 * math.cos(th) * dt**2
+    W[Y, 0] = 0.5 * math.sin(th) * dt**2
+    W[THETA, 1] = 0.5 * dt**2
+    W[V, 0] = dt
+    W[OMEGA, 1] = dt
 
 
 @nb.guvectorize(
     ["void(float64[:], float64, float64[:], float64[:, :])"], "(n),(),(q)->(n,q)", cache=True
 )
 def _noise_map_gu(x, dt, like, W):  # like: (2,), for the noise dimension
-    noise_map_into(x[4], dt, W)
+    noise_map_into(x[THETA], dt, W)
 
 
 def noise_map(x: ArrayLike, dt: float) -> NDArray[np.float64]:
     """Map ``W`` of the acceleration noise ``p = [p_v, p_ω]`` into the state (Eq. 4.1).
 
-    ``W = [[dt,0],[0,dt],[½cos θ dt²,0],[½sin θ dt²,0],[0,½dt²]]``. Eq. 4.1 prints
+    ``W = [[½cos θ dt²,0],[½sin θ dt²,0],[0,½dt²],[dt,0],[0,dt]]`` (rows x, y, θ, v, ω).
+    Eq. 4.1 prints
     ``p_ω sin θ`` in the y-row; it is read as ``p_v sin θ``, the linear acceleration
     the x-row has as ``p_v cos θ`` (a p_ω there would mix units: rad/s² into m).
 
@@ -150,7 +154,7 @@ def noise_map(x: ArrayLike, dt: float) -> NDArray[np.float64]:
         dt: Sampling period [s].
 
     Returns:
-        ``W``, shape (..., 5, 2), [s, s; s², s²; ...].
+        ``W``, shape (..., 5, 2), [s²; s²; s²; s; s].
     """
     return np.asarray(_noise_map_gu(np.asarray(x, dtype=float), float(dt), _TWO))
 
@@ -184,7 +188,7 @@ def leader_measurement(x: float, y: float, th: float, xf: float, yf: float, thf:
 
 @nb.guvectorize(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(m)", cache=True)
 def _measurement_gu(x, pose, z):
-    z[0], z[1], z[2] = leader_measurement(x[2], x[3], x[4], pose[0], pose[1], pose[2])
+    z[0], z[1], z[2] = leader_measurement(x[X], x[Y], x[THETA], pose[0], pose[1], pose[2])
 
 
 def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.float64]:
@@ -194,7 +198,7 @@ def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.floa
     ``d = ‖p − p_f‖``, ``φ = atan2(y − y_f, x − x_f) − θ_f``, ``Δθ = θ − θ_f``.
 
     Args:
-        x: Leader states, shape (..., 5), [m/s, rad/s, m, m, rad].
+        x: Leader states [x, y, θ, v, ω], shape (..., 5).
         follower_pose: Follower poses [x_f, y_f, θ_f], broadcastable to (..., 3),
             [m, m, rad].
 
@@ -209,7 +213,7 @@ def measurement_model(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.floa
 def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.float64]:
     """Jacobian ``H = ∂h/∂X`` of :func:`measurement_model` (thesis Sec. 4.3).
 
-    Rows ``[0,0,Δx/d,Δy/d,0]``, ``[0,0,−Δy/d²,Δx/d²,0]``, ``[0,0,0,0,1]``.
+    Rows ``[Δx/d,Δy/d,0,0,0]``, ``[−Δy/d²,Δx/d²,0,0,0]``, ``[0,0,1,0,0]``.
 
     Args:
         x: Leader states, shape (..., 5).
@@ -220,17 +224,17 @@ def measurement_jacobian(x: ArrayLike, follower_pose: ArrayLike) -> NDArray[np.f
     """
     x = np.asarray(x, dtype=float)
     fp = np.asarray(follower_pose, dtype=float)
-    dx = x[..., 2] - fp[..., 0]
-    dy = x[..., 3] - fp[..., 1]
+    dx = x[..., X] - fp[..., 0]
+    dy = x[..., Y] - fp[..., 1]
     d2 = dx**2 + dy**2
     d = np.sqrt(d2)
     shape = np.broadcast_shapes(x.shape[:-1], fp.shape[:-1])
     H = np.zeros((*shape, 3, 5))
-    H[..., 0, 2] = dx / d
-    H[..., 0, 3] = dy / d
-    H[..., 1, 2] = -dy / d2
-    H[..., 1, 3] = dx / d2
-    H[..., 2, 4] = 1.0
+    H[..., 0, X] = dx / d
+    H[..., 0, Y] = dy / d
+    H[..., 1, X] = -dy / d2
+    H[..., 1, Y] = dx / d2
+    H[..., 2, THETA] = 1.0
     return H
 
 

@@ -36,11 +36,10 @@ from numpy.typing import NDArray
 from estimators.factory import initial_leader_belief, make_filter
 from estimators.models import LeaderNoise, leader_noise
 from formation_env.kinematics import wrap_angle
+from formation_env.leader_state import N_ESTIMATED, THETA
 
 __all__ = ["LeaderStateEstimator", "VectorLeaderStateEstimator"]
 
-#: filter state [v, ω, x, y, θ] -> published [x, y, θ, v, ω]
-_OUT = np.array([2, 3, 4, 0, 1])
 _BIG = 1.0e6
 #: Bounds of the published estimate [x, y, θ, v, ω] and of its variances (SI²).
 _EST_LOW = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG])
@@ -126,14 +125,13 @@ class _Tracker:
         return out
 
     def estimate(self, belief: Any) -> tuple[NDArray, NDArray]:
-        """(x, y, θ, v, ω) and their variances, shapes (..., 5)."""
-        return belief.mean[..., _OUT], belief.var[..., _OUT]
+        """(x, y, θ, v, ω) and their variances, shapes (..., 5) (the filter's own order)."""
+        return belief.mean, belief.var
 
     def report(self, belief: Any, nis: NDArray, truth: NDArray) -> dict[str, NDArray]:
-        est, _ = self.estimate(belief)
-        cov = belief.cov[..., _OUT[:, None], _OUT[None, :]]
+        est, cov = belief.mean, belief.cov
         err = est - truth
-        err[..., 2] = wrap_angle(err[..., 2])
+        err[..., THETA] = wrap_angle(err[..., THETA])
         return {"estimate": est, "cov": cov, "nis": nis, "error": err}
 
     def space(self, base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
@@ -203,7 +201,10 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
     ) -> dict[str, NDArray]:
         out = self._tracker.augment(rows, self._belief)
         truth = np.stack(
-            [np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents]
+            [
+                np.asarray(infos[a]["leader_state"], float)[:N_ESTIMATED]
+                for a in self.possible_agents
+            ]
         )
         rep = self._tracker.report(self._belief, nis, truth)
         for i, a in enumerate(self.possible_agents):
@@ -261,7 +262,9 @@ class VectorLeaderStateEstimator:
         obs, infos = self.env.reset(seed=seed)
         self._belief = self._tracker.initial(obs)
         nis = np.full(obs.shape[:2], np.nan)
-        infos["estimator"] = self._tracker.report(self._belief, nis, infos["leader_state"][..., :5])
+        infos["estimator"] = self._tracker.report(
+            self._belief, nis, infos["leader_state"][..., :N_ESTIMATED]
+        )
         return self._tracker.augment(obs, self._belief), infos
 
     def step(self, actions: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray, dict[str, Any]]:
@@ -273,7 +276,7 @@ class VectorLeaderStateEstimator:
         # the infos (truth, computed before the auto-reset) describe too
         last = infos["final_obs"] if done.any() else obs
         b, nis = self._tracker.step(self._belief, last)
-        infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :5])
+        infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :N_ESTIMATED])
         if done.any():
             infos["final_obs"] = self._tracker.augment(last, b)
             b = _select(done, self._tracker.initial(obs), b)  # new episodes start afresh

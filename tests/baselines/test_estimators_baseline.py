@@ -12,6 +12,7 @@ import pytest
 from baselines.estimator_tables import MEAS_ROW, SIGMA_METRICS, SIGMA_POINT, TRUTH_ROW
 from baselines.estimators import FILTER_ROWS, NOISES, PROFILES, Recording, estimation_errors, main
 from baselines.thesis import TABLES4
+from formation_env.leader_state import THETA, V, X
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +102,7 @@ def test_vc_wc_predicted_sigma_is_consistent(quick) -> None:
 def test_estimation_errors_definition() -> None:
     T, W, N = 3, 1, 1
     leader = np.zeros((T, W, N, 5))
-    leader[..., 0], leader[..., 2], leader[..., 4] = 0.3, 2.0, 0.0  # v, x, θ; follower at origin
+    leader[..., V], leader[..., X], leader[..., THETA] = 0.3, 2.0, 0.0  # follower at origin
     pose = np.zeros((T, W, N, 3))
     rec = Recording(
         time=np.arange(T) * 0.5,
@@ -114,8 +115,8 @@ def test_estimation_errors_definition() -> None:
     )
     assert all(np.allclose(e, 0.0) for e in estimation_errors(leader, rec).values())
     est = leader.copy()
-    est[..., 2] = 2.5  # 0.5 m farther along the line of sight: d only
-    est[..., 4] = np.pi - 0.1  # a large heading error, still inside (−π, π]
+    est[..., X] = 2.5  # 0.5 m farther along the line of sight: d only
+    est[..., THETA] = np.pi - 0.1  # a large heading error, still inside (−π, π]
     e = estimation_errors(est, rec)
     assert np.allclose(e["d"], 0.5) and np.allclose(e["pos"], 0.5)
     assert np.allclose(e["theta"], np.pi - 0.1)

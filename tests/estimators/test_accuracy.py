@@ -10,6 +10,7 @@ from scipy import stats
 import estimators
 from estimators.models import leader_model, noise_map
 from formation_env.kinematics import unicycle_step
+from formation_env.leader_state import OMEGA, THETA, V, X, Y
 
 ALL = list(estimators.FILTERS)
 # RMS bounds on vc_wc at the thesis's noise (after 20 s of convergence); the thesis's
@@ -25,10 +26,10 @@ def _rms(name, truth, fp, z, noise="thesis"):
     means, _ = run(f, truth, fp, z)
     err = leader_model().x_residual(means, truth)[:, 40:]
     return {
-        "v": np.sqrt(np.mean(err[..., 0] ** 2)),
-        "w": np.sqrt(np.mean(err[..., 1] ** 2)),
-        "pos": np.sqrt(np.mean(err[..., 2] ** 2 + err[..., 3] ** 2)),
-        "theta": np.sqrt(np.mean(err[..., 4] ** 2)),
+        "v": np.sqrt(np.mean(err[..., V] ** 2)),
+        "w": np.sqrt(np.mean(err[..., OMEGA] ** 2)),
+        "pos": np.sqrt(np.mean(err[..., X] ** 2 + err[..., Y] ** 2)),
+        "theta": np.sqrt(np.mean(err[..., THETA] ** 2)),
     }
 
 
@@ -41,7 +42,7 @@ def test_rms_under_bounds_on_vc_wc(vc_wc, name):
     truth, fp, z = vc_wc
     th = fp[..., 2] + z[..., 1]
     raw = fp[..., :2] + z[..., :1] * np.stack([np.cos(th), np.sin(th)], -1)
-    raw_rms = np.sqrt(np.mean(np.sum((raw - truth[..., 2:4]) ** 2, -1)))
+    raw_rms = np.sqrt(np.mean(np.sum((raw - truth[..., X : Y + 1]) ** 2, -1)))
     assert rms["pos"] < 0.8 * raw_rms
 
 
@@ -51,8 +52,8 @@ def test_nees_inside_chi_square_interval(name):
     B, K, n = 100, 60, 5
     rng = np.random.default_rng(123)
     mdl = leader_model("tuned")
-    sd0 = np.array([0.05, 0.02, 0.2, 0.2, 0.1])
-    x = np.tile([0.3, 0.05, 0.0, 0.0, 0.5], (B, 1))
+    sd0 = np.array([0.2, 0.2, 0.1, 0.05, 0.02])
+    x = np.tile([0.0, 0.0, 0.5, 0.3, 0.05], (B, 1))
     fp = np.array([-2.0, 1.0, 0.0])
     f = estimators.make_filter(name, dt=DT, noise="tuned")
     b = f.initial_belief(x + rng.standard_normal((B, n)) * sd0, np.diag(sd0**2))
@@ -60,8 +61,8 @@ def test_nees_inside_chi_square_interval(name):
     for k in range(K):
         if k:
             p = rng.standard_normal((B, 2)) * [
-                mdl.Q_sqrt(x, DT)[0, 0, 0] / DT,
-                mdl.Q_sqrt(x, DT)[0, 1, 1] / DT,
+                mdl.Q_sqrt(x, DT)[0, V, 0] / DT,
+                mdl.Q_sqrt(x, DT)[0, OMEGA, 1] / DT,
             ]
             x = mdl.fx(x, DT) + np.einsum("bij,bj->bi", noise_map(x, DT), p)
             b = f.predict(b)
@@ -80,13 +81,13 @@ def test_nees_inside_chi_square_interval(name):
 def test_theta_crossing_pi(name):
     # start at θ = π − 0.5 and turn 4 rad: θ crosses +π → −π
     truth, fp, z = simulate_vc_wc(steps=160, batch=4, seed=8, theta0=np.pi - 0.5)
-    assert truth[..., 4].min() < -2.5 and truth[..., 4].max() > 2.5
+    assert truth[..., THETA].min() < -2.5 and truth[..., THETA].max() > 2.5
     means, beliefs = run(estimators.make_filter(name, dt=DT, noise="thesis"), truth, fp, z)
     err = leader_model().x_residual(means, truth)
-    assert np.all(np.abs(err[:, 20:, 4]) < 0.15)
-    assert np.all(np.abs(err[:, 20:, 2:4]) < 0.5)
-    assert np.all((means[..., 4] > -np.pi) & (means[..., 4] <= np.pi))
-    assert np.all(beliefs[-1].var[..., 4] < 0.05)
+    assert np.all(np.abs(err[:, 20:, THETA]) < 0.15)
+    assert np.all(np.abs(err[:, 20:, X : Y + 1]) < 0.5)
+    assert np.all((means[..., THETA] > -np.pi) & (means[..., THETA] <= np.pi))
+    assert np.all(beliefs[-1].var[..., THETA] < 0.05)
 
 
 @pytest.mark.parametrize("name", ["ekf", "ukf", "cdkf", "srukf", "srcdkf", "ckf"])
@@ -98,14 +99,14 @@ def test_covariance_stays_symmetric_pd_over_1e5_filter_steps(name):
     f = estimators.make_filter(name, dt=DT)
     x = np.column_stack(
         [
-            rng.uniform(0.1, 0.5, B),
-            rng.uniform(-0.15, 0.15, B),
             rng.uniform(-3, 3, (B, 2)),
             rng.uniform(-np.pi, np.pi, B),
+            rng.uniform(0.1, 0.5, B),
+            rng.uniform(-0.15, 0.15, B),
         ]
     )
     fp = np.column_stack([rng.uniform(-3, 3, (B, 2)) + 4.0, rng.uniform(-np.pi, np.pi, B)])
-    b = f.initial_belief(x, np.diag([0.1, 0.05, 0.3, 0.3, 0.2]) ** 2)
+    b = f.initial_belief(x, np.diag([0.3, 0.3, 0.2, 0.1, 0.05]) ** 2)
     for k in range(K):
         x = mdl.fx(x, DT)
         b = f.predict(b)
@@ -134,13 +135,13 @@ def test_missing_measurements_are_predict_only(vc_wc, name):
     g = prior
     for _ in range(40):
         g = f.predict(g)
-    assert np.all(g.var[..., 2] > prior.var[..., 2])
+    assert np.all(g.var[..., X] > prior.var[..., X])
 
 
 @pytest.mark.parametrize("name", ALL)
 def test_nan_measurement_raises(name):
     f = estimators.make_filter(name)
-    b = f.predict(f.initial_belief(np.array([0.3, 0.0, 2.0, 0.0, 0.0]), np.eye(5) * 0.01))
+    b = f.predict(f.initial_belief(np.array([2.0, 0.0, 0.0, 0.3, 0.0]), np.eye(5) * 0.01))
     with pytest.raises(ValueError, match="z contains NaN"):
         f.update(b, np.array([1.0, np.nan, 0.0]), np.zeros(3))
     with pytest.raises(ValueError, match="follower_pose contains NaN"):
@@ -178,20 +179,20 @@ def test_imm_favours_the_manoeuvre_model_when_the_leader_manoeuvres():
     fp = np.array([-2.0, -1.0, 0.0])
     f = estimators.make_filter("imm", noise="thesis")
     b = f.initial_belief(
-        np.tile([0.3, 0.05, 0.0, 0.0, 0.0], (B, 1)), np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2
+        np.tile([0.0, 0.0, 0.0, 0.3, 0.05], (B, 1)), np.diag([0.2, 0.2, 0.1, 0.05, 0.02]) ** 2
     )
     mu = []
     for k in range(K):
         v, w = (0.3, 0.05) if k < 30 else (0.5, 0.3)
         pose = unicycle_step(pose, v, w, DT)
-        truth = np.column_stack([np.full(B, v), np.full(B, w), pose])
+        truth = np.column_stack([pose, np.full(B, v), np.full(B, w)])
         z = mdl.hx(truth, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
         b = f.update(f.predict(b) if k else b, z, fp)
         mu.append(b.mu[:, 1])
     mu = np.array(mu)
     assert mu[25:30].mean() < 0.4  # quiet leader: mostly the constant-turn-rate mode
     assert mu[32:45].mean() > 0.7  # manoeuvre: the high-noise mode takes over
-    assert np.abs(mdl.x_residual(b.mean, truth)[:, 1]).max() < 0.1  # and tracks the new ω
+    assert np.abs(mdl.x_residual(b.mean, truth)[:, OMEGA]).max() < 0.1  # and tracks the new ω
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -199,7 +200,7 @@ def test_filters_and_beliefs_pickle(name):
     import pickle
 
     f = estimators.make_filter(name)
-    b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
+    b = f.initial_belief(np.array([2.0, 1.0, 0.2, 0.3, 0.05]), np.eye(5) * 0.01)
     f2, b2 = pickle.loads(pickle.dumps((f, b)))
     z, fp = np.array([2.2, 0.4, 0.2]), np.zeros(3)
     if name == "sppf":  # same generator state on both sides
@@ -218,7 +219,7 @@ def test_filterpy_backend_pickles(name):
 
     f = estimators.make_filter(name, backend="filterpy")
     f2 = pickle.loads(pickle.dumps(f))
-    b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
+    b = f.initial_belief(np.array([2.0, 1.0, 0.2, 0.3, 0.05]), np.eye(5) * 0.01)
     z, fp = np.array([2.2, 0.4, 0.2]), np.zeros(3)
     np.testing.assert_allclose(
         f.update(f.predict(b), z, fp).mean, f2.update(f2.predict(b), z, fp).mean

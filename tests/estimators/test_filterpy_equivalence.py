@@ -12,6 +12,7 @@ from leader_scenario import initial_guess, simulate_vc_wc
 import estimators
 from estimators.models import leader_model
 from estimators.sigma_points import weighted_mean
+from formation_env.leader_state import THETA
 
 
 @pytest.fixture(scope="module")
@@ -152,8 +153,8 @@ def test_filterpy_backend_rejects_batches():
 def _atan2_mean(sigmas, w):
     """filterpy's documented angle mean: plain sums, θ by atan2 of weighted sin/cos."""
     m = np.einsum("k,...kn->...n", w, sigmas)
-    th = sigmas[..., 4]
-    m[..., 4] = np.arctan2(
+    th = sigmas[..., THETA]
+    m[..., THETA] = np.arctan2(
         np.einsum("k,...k->...", w, np.sin(th)), np.einsum("k,...k->...", w, np.cos(th))
     )
     return m

@@ -52,7 +52,7 @@ def test_compiled_equals_numpy_path(params):
 @pytest.mark.parametrize("shape", [(), (2, 3)])
 def test_compiled_path_keeps_the_batch_shape(shape):
     ours, compiled = _pair(noise="tuned", posterior="qr")
-    mean = np.broadcast_to([0.3, 0.05, 2.0, 1.0, 0.4], (*shape, 5))
+    mean = np.broadcast_to([2.0, 1.0, 0.4, 0.3, 0.05], (*shape, 5))
     z = leader_model("tuned").hx(mean, np.zeros(3)) + 0.03
     a, b = (
         ours.initial_belief(mean, np.eye(5) * 0.02),

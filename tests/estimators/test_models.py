@@ -16,15 +16,16 @@ from estimators.models import (
     process_model,
 )
 from formation_env.kinematics import unicycle_step
+from formation_env.leader_state import OMEGA, POSE, THETA, V, X, Y
 
 RNG = np.random.default_rng(42)
 STATES = np.column_stack(
     [
-        RNG.uniform(0.1, 0.5, 20),
-        RNG.uniform(-0.2, 0.2, 20),
         RNG.uniform(-5, 5, 20),
         RNG.uniform(-5, 5, 20),
         RNG.uniform(-3.0, 3.0, 20),
+        RNG.uniform(0.1, 0.5, 20),
+        RNG.uniform(-0.2, 0.2, 20),
     ]
 )
 POSES = np.column_stack(
@@ -45,7 +46,7 @@ def _fd_jacobian(fun, x, angles, eps=1e-6):
 
 def test_process_jacobian_matches_finite_differences():
     G = process_jacobian(STATES, 0.5)
-    G_fd = _fd_jacobian(lambda x: process_model(x, 0.5), STATES, [4])
+    G_fd = _fd_jacobian(lambda x: process_model(x, 0.5), STATES, [THETA])
     np.testing.assert_allclose(G, G_fd, atol=1e-8)
 
 
@@ -57,9 +58,9 @@ def test_measurement_jacobian_matches_finite_differences():
 
 def test_process_model_is_second_order_unicycle():
     # Eq. 4.1 is the 2nd-order Taylor series of the exact arc: error O(dt³).
-    pose = STATES[:, 2:]
-    exact = unicycle_step(pose, STATES[:, 0], STATES[:, 1], 0.5)
-    approx = process_model(STATES, 0.5)[:, 2:]
+    pose = STATES[:, POSE]
+    exact = unicycle_step(pose, STATES[:, V], STATES[:, OMEGA], 0.5)
+    approx = process_model(STATES, 0.5)[:, POSE]
     err = np.abs(exact - approx)
     assert err.max() < 0.5**3 * 0.5 * 0.2**2  # v ω² dt³ / 6-ish bound, generous
     assert err.max() > 0.0
@@ -69,8 +70,8 @@ def test_process_covariance_is_w_sigma_wT():
     W = noise_map(STATES, 0.5)
     Q = process_covariance(STATES, 0.5, 0.02, 0.03)
     np.testing.assert_allclose(Q, W @ np.diag([0.02**2, 0.03**2]) @ W.swapaxes(-1, -2))
-    assert W[0, 2, 0] == pytest.approx(0.5 * np.cos(STATES[0, 4]) * 0.25)
-    assert W[0, 3, 0] == pytest.approx(0.5 * np.sin(STATES[0, 4]) * 0.25)  # p_v, not p_ω
+    assert W[0, X, 0] == pytest.approx(0.5 * np.cos(STATES[0, THETA]) * 0.25)
+    assert W[0, Y, 0] == pytest.approx(0.5 * np.sin(STATES[0, THETA]) * 0.25)  # p_v, not p_ω
     mdl = leader_model("thesis")
     np.testing.assert_allclose(
         mdl.Q(STATES, 0.5), process_covariance(STATES, 0.5, 0.003, np.deg2rad(0.1))
@@ -78,7 +79,7 @@ def test_process_covariance_is_w_sigma_wT():
 
 
 def test_measurement_is_in_follower_frame_and_wrapped():
-    x = np.array([0.3, 0.0, 1.0, 1.0, -3.0])
+    x = np.array([1.0, 1.0, -3.0, 0.3, 0.0])
     z = measurement_model(x, np.array([0.0, 0.0, np.pi / 2]))
     assert z[0] == pytest.approx(np.sqrt(2))
     assert z[1] == pytest.approx(np.pi / 4 - np.pi / 2)

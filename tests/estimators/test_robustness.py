@@ -9,10 +9,11 @@ import pytest
 import estimators
 from estimators.models import leader_model
 from formation_env.kinematics import unicycle_step
+from formation_env.leader_state import THETA, X, Y
 
 ALL = list(estimators.FILTERS)
-M0 = np.array([0.3, 0.05, 2.0, 1.0, 0.2])
-P0 = np.diag([0.3, 0.2, 0.3, 0.3, 0.2]) ** 2
+M0 = np.array([2.0, 1.0, 0.2, 0.3, 0.05])
+P0 = np.diag([0.3, 0.3, 0.2, 0.3, 0.2]) ** 2
 
 
 def _filters():
@@ -77,7 +78,7 @@ def _leader_run(dt, steps=80, batch=32, seed=0):
         th = pose[:, 2]
         off = np.stack([-1.5 * np.cos(th) + np.sin(th), -1.5 * np.sin(th) - np.cos(th)], -1)
         fps.append(np.column_stack([pose[:, :2] + off, th - 0.1]))
-        truth.append(np.column_stack([v, w, pose]))
+        truth.append(np.column_stack([pose, v, w]))
     truth_a, fp = np.stack(truth, 1), np.stack(fps, 1)
     z = mdl.hx(truth_a, fp) + rng.standard_normal((*truth_a.shape[:-1], 3)) * np.diag(mdl.R_sqrt)
     return truth_a, fp, z
@@ -92,7 +93,7 @@ def test_long_steps_keep_every_covariance_positive_definite(name, dt):
     the NEES within reason where a bare eigenvalue floor reached 1e13."""
     truth, fp, z = _leader_run(dt)
     f = estimators.make_filter(name, dt=dt, **({"n_particles": 10} if name == "sppf" else {}))
-    b = f.initial_belief(truth[:, 0] + np.array([0.05, 0.02, 0.2, 0.2, 0.1]), P0)
+    b = f.initial_belief(truth[:, 0] + np.array([0.2, 0.2, 0.1, 0.05, 0.02]), P0)
     mask = np.random.default_rng(1).random(z.shape[:2]) > 0.1
     worst = 0.0
     for k in range(1, z.shape[1]):
@@ -102,7 +103,7 @@ def test_long_steps_keep_every_covariance_positive_definite(name, dt):
         _assert_pd(b.cov)
         assert np.isfinite(b.mean).all()
         e = b.mean - truth[:, k]
-        e[:, 4] = (e[:, 4] + np.pi) % (2 * np.pi) - np.pi
+        e[:, THETA] = (e[:, THETA] + np.pi) % (2 * np.pi) - np.pi
         worst = max(worst, float(np.einsum("bi,bi->b", e, np.linalg.solve(b.cov, e[..., None])[..., 0]).max()))
     if name in ("ukf", "ckf"):
         assert worst < 1e6
@@ -114,7 +115,7 @@ def test_random_measurements_at_dt_10_stay_definite():
     for name in ("ukf", "ckf", "cdkf", "ekf"):
         f = estimators.make_filter(name, dt=10.0)
         mean = np.tile(M0, (64, 1))
-        mean[:, 2:4] += rng.normal(size=(64, 2))
+        mean[:, X : Y + 1] += rng.normal(size=(64, 2))
         b = f.initial_belief(mean, P0)
         for _ in range(100):
             z = np.column_stack([rng.uniform(1, 5, 64), rng.uniform(-3, 3, 64), rng.uniform(-3, 3, 64)])
@@ -174,13 +175,13 @@ def test_sppf_raises_value_errors_not_linalg_errors():
 
 
 def test_negative_centre_weight_never_returns_an_indefinite_belief():
-    """alpha = 0.3 (W^c_0 ≈ −7) at dt = 10: the predicted and updated P go indefinite
-    (eigenvalues near −55 without the repair); every belief returned is PD, until the
-    innovation covariance itself turns indefinite, which raises a clear error."""
+    """alpha = 0.25 (W^c_0 ≈ −12) at dt = 10: the predicted and updated P go indefinite
+    without the repair; every belief returned is PD, until the innovation covariance
+    itself turns indefinite (after 35 steps here), which raises a clear error."""
     rng = np.random.default_rng(0)
-    f = estimators.make_filter("ukf", dt=10.0, alpha=0.3)
+    f = estimators.make_filter("ukf", dt=10.0, alpha=0.25)
     mean = np.tile(M0, (64, 1))
-    mean[:, 2:4] += rng.normal(size=(64, 2))
+    mean[:, X : Y + 1] += rng.normal(size=(64, 2))
     b = f.initial_belief(mean, P0)
     steps = 0
     with pytest.raises(ValueError, match=r"the innovation covariance of z\[\d+\] is not positive definite"):
@@ -205,10 +206,10 @@ def test_ekf_joseph_form_keeps_a_posterior_below_rounding_of_p():
     for k in range(3):
         if k:
             b = f.predict(b)
-        prior_var = b.cov[..., 4, 4]
+        prior_var = b.cov[..., THETA, THETA]
         b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
         exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
-        np.testing.assert_allclose(b.cov[..., 4, 4], exact, rtol=1e-6)
+        np.testing.assert_allclose(b.cov[..., THETA, THETA], exact, rtol=1e-6)
         _assert_pd(b.cov)
 
 

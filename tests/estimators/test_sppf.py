@@ -7,6 +7,7 @@ import pytest
 
 import estimators
 from estimators.sppf import systematic_resample
+from formation_env.leader_state import X, Y
 
 
 def test_systematic_resample_counts_and_shapes():
@@ -35,7 +36,7 @@ def test_systematic_resample_uses_the_given_generator():
 def test_regularized_mixture_keeps_the_cloud_moments():
     f = estimators.make_filter("sppf", n_particles=400, rng=3, regularization="liu_west")
     rng = np.random.default_rng(2)
-    x = rng.normal([0.3, 0.05, 1.0, 2.0, 0.4], [0.05, 0.02, 0.3, 0.2, 0.1], size=(2, 400, 5))
+    x = rng.normal([1.0, 2.0, 0.4, 0.3, 0.05], [0.05, 0.02, 0.3, 0.2, 0.1], size=(2, 400, 5))
     lw = np.log(rng.dirichlet(np.ones(400) * 5, size=2))
     w = np.exp(lw)
     m = np.einsum("bk,bkn->bn", w, x)
@@ -94,14 +95,14 @@ def test_default_sppf_survives_the_thesis_noise_on_a_manoeuvring_leader():
         th = pose[:, 2]
         off = np.stack([-1.5 * np.cos(th) + np.sin(th), -1.5 * np.sin(th) - np.cos(th)], -1)
         fps.append(np.column_stack([pose[:, :2] + off, th - 0.1]))
-        truth.append(np.column_stack([np.full(B, v), np.full(B, w), pose]))
+        truth.append(np.column_stack([pose, np.full(B, v), np.full(B, w)]))
     truth, fp = np.stack(truth, 1), np.stack(fps, 1)
     z = mdl.hx(truth, fp) + rng.standard_normal((B, K, 3)) * np.diag(mdl.R_sqrt)
     f = estimators.make_filter("sppf", noise="thesis")
-    b = f.initial_belief(truth[:, 0], np.diag([0.05, 0.02, 0.2, 0.2, 0.1]) ** 2)
+    b = f.initial_belief(truth[:, 0], np.diag([0.2, 0.2, 0.1, 0.05, 0.02]) ** 2)
     errs = []
     for k in range(K):
         b = f.update(f.predict(b) if k else b, z[:, k], fp[:, k])
         errs.append(mdl.x_residual(b.mean, truth[:, k]))
     e = np.array(errs)[40:]
-    assert np.sqrt(np.mean(e[..., 2] ** 2 + e[..., 3] ** 2)) < 0.25
+    assert np.sqrt(np.mean(e[..., X] ** 2 + e[..., Y] ** 2)) < 0.25

@@ -10,6 +10,7 @@ from leader_scenario import run, simulate_vc_wc
 import estimators
 from estimators.linalg import cholupdate, tria
 from estimators.models import LeaderNoise
+from formation_env.leader_state import THETA
 
 
 @pytest.mark.parametrize(
@@ -51,7 +52,7 @@ def test_square_root_filter_never_refactorizes(monkeypatch, name, params):
     """After initial_belief, the SR filters never call np.linalg.cholesky (the numpy
     paths; the compiled kernel has no numpy call to intercept, the next test covers it)."""
     f = estimators.make_filter(name, **params)
-    b = f.initial_belief(np.array([0.3, 0.05, 2.0, 1.0, 0.2]), np.eye(5) * 0.01)
+    b = f.initial_belief(np.array([2.0, 1.0, 0.2, 0.3, 0.05]), np.eye(5) * 0.01)
 
     def boom(*a, **k):
         raise AssertionError("np.linalg.cholesky called")
@@ -74,16 +75,16 @@ def test_square_root_update_keeps_a_posterior_below_rounding_of_p(name, params):
     sigma = 1e-9
     sharp = LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
     f = estimators.make_filter(name, noise=sharp, **params)
-    P0 = np.diag([0.3, 0.2, 0.3, 0.3, 0.2]) ** 2
-    b = f.initial_belief(np.array([[0.3, 0.05, 2.0, 1.0, 0.2]] * 2), P0)
+    P0 = np.diag([0.3, 0.3, 0.2, 0.3, 0.2]) ** 2
+    b = f.initial_belief(np.array([[2.0, 1.0, 0.2, 0.3, 0.05]] * 2), P0)
     for k in range(3):
         if k:
             b = f.predict(b)
-        prior_var = b.cov[..., 4, 4]
+        prior_var = b.cov[..., THETA, THETA]
         b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
         exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
-        np.testing.assert_allclose(b.cov[..., 4, 4], exact, rtol=1e-6)
-        np.testing.assert_allclose(b.chol[..., 4, 4] ** 2, exact, rtol=1e-6)
+        np.testing.assert_allclose(b.cov[..., THETA, THETA], exact, rtol=1e-6)
+        np.testing.assert_allclose(b.chol[..., THETA, THETA] ** 2, exact, rtol=1e-6)
         assert np.all(np.diagonal(b.chol, axis1=-2, axis2=-1) > 0)
         assert np.allclose(np.triu(b.chol, 1), 0.0)
 
