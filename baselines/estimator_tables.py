@@ -1,6 +1,7 @@
 """The tables of :mod:`baselines.estimators` (Tables 4.1–4.4): Markdown and CSV.
 
-Per noise preset:
+Per noise preset, the tuned one first (the filters are judged there: it is the
+estimator wrappers' default), then the thesis's:
 
 * **Estimation RMS** per profile and the average, every filter and the raw measurement,
   beside the thesis's (:data:`baselines.thesis.TABLES4`), with NEES and cost.
@@ -9,11 +10,13 @@ Per noise preset:
   CDKF in that cell, and the cells won; the IMM on ``vd_wd``.
 * **Ranking**: the thesis's order of EKF, UKF, CDKF, SPPF by average RMS beside ours
   (ties within :data:`RANK_TIE`).
-* **Predicted σ** (one filter, :data:`SIGMA_TABLE_FILTER`): the RMS over the profile
+* **Predicted σ** (:data:`SIGMA_TABLE_FILTERS`): the RMS over the profile
   phase of the filter's √P_ii for v, ω, θ and √(P_xx + P_yy) for the position, beside its
   RMS error. A consistent filter has RMS ≈ σ (NEES ≈ 5), so where it is consistent σ is
   the accuracy the stated noise allows that filter: the yardstick for the thesis's
   smallest numbers (e.g. ``vc_wc`` θ 5.7e-3 rad from 5° measurements).
+* **Thesis evidence** (thesis noise only, :func:`thesis_evidence`): the thesis's
+  ``vc_wc`` values over the σ its own noise allows a consistent filter.
 * **Formation RMS** of the expert fed by each filter (with ``formation``).
 """
 
@@ -45,6 +48,7 @@ __all__ = [
     "markdown",
     "ranking",
     "sigma_table",
+    "thesis_evidence",
     "write_csv",
 ]
 
@@ -67,6 +71,7 @@ SIGMA_METRICS: tuple[tuple[str, str], ...] = (
     ("sd_w", "w"),
     ("sd_theta", "theta"),
     ("sd_pos", "pos"),
+    ("sd_d", "d"),
 )
 FORM_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("e_d", "e_d [m]", 4),
@@ -82,8 +87,11 @@ THESIS_KALMAN: tuple[str, ...] = ("ekf", "ukf", "cdkf")
 RANKED: tuple[str, ...] = ("ekf", "ukf", "cdkf", "sppf")
 #: Relative difference under which two average RMS count as a tie in the ranking.
 RANK_TIE = 0.01
-#: Filter of the σ table (one is enough: the Gaussian filters nearly coincide).
-SIGMA_TABLE_FILTER = "ukf"
+#: Filters of the σ table: the UKF (the Gaussian single-model filters nearly coincide)
+#: and the IMM (the best at the tuned noise).
+SIGMA_TABLE_FILTERS: tuple[str, ...] = ("ukf", "imm")
+#: Filter whose σ the thesis-noise evidence compares the thesis's ``vc_wc`` values with.
+EVIDENCE_FILTER = "ukf"
 #: The thesis's metrics (Tables 4.1–4.4 rows), key and header.
 GOAL_COLS: tuple[str, ...] = ("v", "w", "d", "beta", "theta")
 _GOAL_HEAD: tuple[str, ...] = ("v", "ω", "d", "β", "θ")
@@ -212,32 +220,77 @@ def ranking(est: Results, noise: str) -> list[str]:
 def sigma_table(est: Results, noise: str) -> list[str]:
     """Markdown lines: a filter's own σ beside its RMS error, per profile, and the thesis's UKF.
 
-    σ is the RMS over the profile phase of √P_ii (position: √(P_xx + P_yy)); a
-    consistent filter has RMS ≈ σ. Where the filter is consistent, σ is what it can
-    reach under this noise, to set beside the thesis's numbers.
+    σ is the RMS over the profile phase of √P_ii (position: √(P_xx + P_yy); d: of the
+    range seen from the true follower); a consistent filter has RMS ≈ σ. Where the
+    filter is consistent, σ is what it can reach under this noise, to set beside the
+    thesis's numbers, and d's σ is the e_d floor of a follower fed by it.
     """
-    cfg, name = est.config, SIGMA_TABLE_FILTER
-    if name not in est.summary:
+    cfg = est.config
+    out: list[str] = []
+    for name in (f for f in SIGMA_TABLE_FILTERS if f in est.summary):
+        head = ["profile", "NEES"]
+        for label in ("v", "ω", "θ", "pos", "d"):
+            head += [f"{label} RMS", f"{label} σ"]
+        head += ["thesis UKF v", "thesis UKF ω", "thesis UKF θ"]
+        out += [
+            f"#### Predicted σ vs RMS error, `{noise}`, {name} (consistent: RMS ≈ σ, NEES ≈ 5; "
+            "v [m/s], ω [rad/s], θ [rad], pos [m]; d σ: of the range from the true follower, "
+            "the e_d of a follower holding the estimated slot exactly)",
+            "",
+            *report.table_head(head),
+        ]
+        for key, tkey, _ in _sections(cfg)[1:] + _sections(cfg)[:1]:
+            s = est.summary[name][key]
+            cells = [tkey, f"{s['nees'][0]:.1f}"]
+            for sd, err in SIGMA_METRICS:
+                fmt = ".2e" if err == "w" else ".4f"
+                cells += [f"{s[err][0]:{fmt}}", f"{s[sd][0]:{fmt}}"]
+            th = _thesis(tkey, "ukf", cfg)
+            cells += [th[0], th[1], th[4]]
+            out.append(report.row(cells))
+        out.append("")
+    return out
+
+
+def thesis_evidence(est: Results, noise: str) -> list[str]:
+    """Markdown lines: the thesis's ``vc_wc`` values over the σ its own noise allows.
+
+    At the thesis's process noise our filters are consistent on ``vc_wc`` (NEES ≈ 5),
+    so their σ there (:data:`EVIDENCE_FILTER`) is the RMS error a filter of that noise
+    and the thesis's measurement σ (0.1 m, 5°, 5°) has on that leader. A thesis value
+    below it (ratio < 1) cannot be such a filter's error: the thesis's sensor must have
+    been finer than it states (``--sensor-scale 0.25`` comes near its EKF row).
+    """
+    cfg, s = est.config, est.summary
+    if noise != "thesis" or EVIDENCE_FILTER not in s or "vc_wc" not in cfg.profiles:
         return []
-    head = ["profile", "NEES"]
-    for label in ("v", "ω", "θ", "pos"):
-        head += [f"{label} RMS", f"{label} σ"]
-    head += ["thesis UKF v", "thesis UKF ω", "thesis UKF θ"]
+    mine = s[EVIDENCE_FILTER][str(cfg.profiles.index("vc_wc"))]
+    cols = (
+        ("v", "sd_v", "v [m/s]", 0),
+        ("w", "sd_w", "ω [rad/s]", 1),
+        ("theta", "sd_theta", "θ [rad]", 4),
+    )
     out = [
-        f"#### Predicted σ vs RMS error, `{noise}`, {name} (consistent: RMS ≈ σ, NEES ≈ 5; "
-        "v [m/s], ω [rad/s], θ [rad], pos [m])",
+        f"#### The thesis's `vc_wc` against the σ its noise allows ({EVIDENCE_FILTER} at "
+        f"`thesis`, NEES {mine['nees'][0]:.1f}): thesis / σ < 1 is below what a consistent "
+        "filter with the stated noise reaches",
         "",
-        *report.table_head(head),
-    ]
-    for key, tkey, _ in _sections(cfg)[1:] + _sections(cfg)[:1]:
-        s = est.summary[name][key]
-        cells = [tkey, f"{s['nees'][0]:.1f}"]
-        for sd, err in SIGMA_METRICS:
-            fmt = ".2e" if err == "w" else ".4f"
-            cells += [f"{s[err][0]:{fmt}}", f"{s[sd][0]:{fmt}}"]
-        th = _thesis(tkey, "ukf", cfg)
-        cells += [th[0], th[1], th[4]]
-        out.append(report.row(cells))
+        *report.table_head(
+            ("metric", "our RMS", "our σ", *(f"thesis {f.upper()}" for f in THESIS_KALMAN),
+             *(f"{f.upper()} / σ" for f in THESIS_KALMAN))
+        ),
+    ]  # fmt: skip
+    for err, sd, head, j in cols:
+        fmt = ".2e" if err == "w" else ".4f"
+        theirs = [TABLES4["vc_wc"][f][j] for f in THESIS_KALMAN]
+        ratio = [f"{t / mine[sd][0]:.2f}" for t in theirs]
+        cells = [
+            head,
+            f"{mine[err][0]:{fmt}}",
+            f"{mine[sd][0]:{fmt}}",
+            *(f"{t:.3g}" for t in theirs),
+        ]
+        out.append(report.row([*cells, *ratio]))
     out.append("")
     return out
 
@@ -253,7 +306,11 @@ def _estimation(est: Results, noise: str) -> list[str]:
         "NEES in 95 %",
         "µs/filter-step",
     ]
-    lines = [f"### Estimation RMS, process noise `{noise}`", ""]
+    role = {
+        "tuned": " (judged: the estimator wrappers' default)",
+        "thesis": " (the thesis's Sec. 4.3 noise, beside its tables)",
+    }.get(noise, "")
+    lines = [f"### Estimation RMS, process noise `{noise}`{role}", ""]
     for key, tkey, title in _sections(cfg):
         lines += [f"#### {title}", "", *report.table_head(head)]
         for row, by_key in est.summary.items():
@@ -299,6 +356,7 @@ def markdown(bench: FilterBench) -> str:
         lines += goal_check(est, noise)
         lines += ranking(est, noise)
         lines += sigma_table(est, noise)
+        lines += thesis_evidence(est, noise)
         if cfg.formation:
             lines += _formation(bench.formation[noise], noise, cfg.expert)
     return "\n".join(lines)

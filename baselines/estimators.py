@@ -1,8 +1,9 @@
 """Tables 4.1–4.4 of the thesis: the leader-state filters compared (§4.3–4.5).
 
 ``python -m baselines.estimators`` runs every filter of :data:`estimators.FILTERS` on
-the leader profiles at dt = 0.5 s, once with the thesis's process noise and once with
-the tuned defaults, and writes Markdown tables beside the thesis's numbers
+the leader profiles at dt = 0.5 s, once with the tuned process noise (the estimator
+wrappers' default, the one the filters are judged at) and once with the thesis's, and
+writes Markdown tables beside the thesis's numbers
 (:data:`baselines.thesis.TABLES4`, laid out by :mod:`baselines.estimator_tables`), CSVs
 and PNG plots like Figs. 4.1–4.4.
 
@@ -38,11 +39,25 @@ The experiment (choices the thesis leaves open are marked *ours*):
 * **Formation** (the hybrid expert fed by each filter): a vector env with
   ``leader_info="measured"`` wrapped in :class:`estimators.VectorLeaderStateEstimator`
   (the same filter and noise), driven by ``controllers.expert_policy("hybrid")`` on the
-  ``leader_estimate`` field; RMS of e_d [m], e_β [°], e_θ [°]. The ``communicated
-  truth`` row is the recording run itself (true leader state, no filter).
-* The goal check, the ranking and the predicted-σ table are described in
-  :mod:`baselines.estimator_tables`. Our profiles are the project's (the thesis's are
-  lost), so a cell compares like-named profiles, not the same trajectories.
+  ``leader_estimate`` field (its ω fed forward softer where ``leader_estimate_var``
+  says it is uncertain, :data:`controllers.expert.FEEDFORWARD_SHRINKAGE`); RMS of e_d
+  [m], e_β [°], e_θ [°]. The ``communicated truth`` row is the recording run itself
+  (true leader state, no filter).
+* The goal check, the ranking, the predicted-σ table and the thesis evidence are
+  described in :mod:`baselines.estimator_tables`. Our profiles are the project's (the
+  thesis's are lost), so a cell compares like-named profiles, not the same trajectories.
+
+Measured (defaults, 5 seeds; ``python -m baselines.estimators``): at the tuned noise the
+IMM is the best filter, ω RMS 0.0129 rad/s (single model 0.0206), NEES 4.4 (0.89 of the
+follower-steps inside χ²₅'s interval), and the hybrid fed by it holds e_d 0.069 m (single
+model 0.086; communicated truth 0.012). Its floor: the IMM's own σ of the range seen
+from the follower is 0.040 m (RMS error 0.043 m), the e_d of a follower that held the
+estimated slot exactly. At the thesis's noise the UKF on ``vc_wc`` is consistent (NEES
+2.8) with σ_ω 3.7e-3 rad/s and σ_θ 0.024 rad: the thesis's 2.1–5.1e-4 and 5.7–6.3e-3 lie
+at 0.06–0.27 of them. ``--sensor-scale 0.25 --noises thesis`` (a sensor 4× finer than
+stated, the filters keeping the stated R) gives the EKF on ``vc_wc`` ω 5.8e-4 rad/s and
+θ 6.4e-3 rad, the thesis's 5.1e-4 and 6.3e-3, while v (1.2e-3 vs 9.1e-3 m/s), d and β
+fall below its values and the manoeuvring profiles stay inconsistent (NEES 185–590).
 """
 
 from __future__ import annotations
@@ -98,8 +113,8 @@ __all__ = [
 
 #: Filters in the thesis's order (Tables 4.1–4.4), then the project's extra ones.
 FILTER_ROWS: tuple[str, ...] = ("ekf", "ukf", "cdkf", "sppf", "srukf", "srcdkf", "ckf", "imm")
-#: Process-noise presets of :data:`estimators.NOISE_PRESETS`: thesis, then tuned.
-NOISES: tuple[str, ...] = ("thesis", "tuned")
+#: Process-noise presets of :data:`estimators.NOISE_PRESETS`: tuned (judged), then thesis.
+NOISES: tuple[str, ...] = ("tuned", "thesis")
 #: χ²₅ 95 % interval of the NEES of a consistent filter (n = 5).
 NEES_INTERVAL: tuple[float, float] = (0.8312116, 12.832502)
 #: Sizes of ``--quick``.
@@ -115,7 +130,7 @@ class EstimationConfig(ExperimentConfig):
     80 warm-up and 480 profile steps):
         controllers: The one expert that drives the recording and the closed loops.
         filters: Filter names (see :data:`estimators.FILTERS`).
-        noises: Process-noise presets (``"thesis"``, ``"tuned"``).
+        noises: Process-noise presets (``"tuned"``, ``"thesis"``).
         particles: Particles per SPPF.
         formation: Also run the closed loops (the expert fed by each filter).
         sensor_scale: As in the base; below 1 it asks what the thesis's sensor must have
@@ -233,12 +248,17 @@ class FilterRun:
         mean: Posterior means [x, y, θ, v, ω], shape (T, W, N, 5).
         var: Posterior variances, shape (T, W, N, 5).
         nees: NEES per record, shape (T, W, N).
+        var_d: Posterior variance of the range d = ‖p̂_l − p_f‖ seen from the true
+            follower position, ``uᵀ P_xy u`` with u the unit line of sight, shape
+            (T, W, N) [m²]: the e_d a follower that held the estimated slot exactly
+            would have, as the filter predicts it.
         us_per_step: Wall time of predict + update per filter-step [µs].
     """
 
     mean: NDArray
     var: NDArray
     nees: NDArray
+    var_d: NDArray
     us_per_step: float
 
 
@@ -249,7 +269,8 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
     f = make_filter(name, dt=cfg.dt, noise=noise, **cfg.filter_params(name, cfg.base_seed))
     T = rec.z.shape[0]
     mean = np.empty((*rec.z.shape[:-1], 5))
-    var, nees = np.empty_like(mean), np.empty(rec.z.shape[:-1])
+    var, nees, var_d = np.empty_like(mean), np.empty(rec.z.shape[:-1]), np.empty(rec.z.shape[:-1])
+    xy = slice(X, Y + 1)
     b = initial_leader_belief(f, rec.z[0], rec.seen[0], rec.pose_meas[0])
     spent = 0.0
     for i in range(T):
@@ -264,7 +285,11 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
         e[..., THETA] = wrap_angle(e[..., THETA])
         mean[i], var[i] = m, np.diagonal(P, axis1=-2, axis2=-1)
         nees[i] = np.einsum("...i,...i->...", e, np.linalg.solve(P, e[..., None])[..., 0])
-    return FilterRun(mean, var, nees, spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6)
+        los = m[..., xy] - rec.pose[i][..., :2]
+        u = los / np.maximum(np.linalg.norm(los, axis=-1, keepdims=True), 1e-9)
+        var_d[i] = np.einsum("...i,...ij,...j->...", u, P[..., xy, xy], u)
+    us = spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6
+    return FilterRun(mean, var, nees, var_d, us)
 
 
 def estimation_errors(
@@ -357,6 +382,7 @@ def _estimation_metrics(
     var = run.var
     sd = {"sd_v": var[..., V], "sd_w": var[..., OMEGA], "sd_theta": var[..., THETA]}
     sd["sd_pos"] = var[..., X] + var[..., Y]
+    sd["sd_d"] = run.var_d
     m.update({k: _rms(np.sqrt(v), cfg) for k, v in sd.items()})
     return m
 
@@ -428,7 +454,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "python -m baselines.estimators",
         "Reproduce the thesis's Tables 4.1-4.4: the leader-state filters (EKF, UKF, CDKF, "
         "SPPF, SRUKF, SRCDKF, CKF, IMM) on five followers in table3_1 at dt = 0.5 s, warm-up "
-        "then the leader profiles, at the thesis's and at the tuned process noise. Prints "
+        "then the leader profiles, at the tuned (judged) and at the thesis's process noise. Prints "
         "Markdown tables (RMS of v, omega, d, beta, theta beside the thesis's, NEES, cost per "
         "filter-step, formation RMS of the hybrid expert fed by each filter) and writes them, "
         "CSVs and PNG plots to --out.",

@@ -7,7 +7,10 @@ obs (B, A, D) → actions (B, A, 2)). Fields are read by name through ``env.obs_
 
 Where the leader's state comes from, in order of preference:
 
-* ``leader_estimate`` (x, y, θ, v, ω), added by the estimator wrappers;
+* ``leader_estimate`` (x, y, θ, v, ω), added by the estimator wrappers; with its
+  ``leader_estimate_var``, the leader's ω is fed forward shrunk by the Wiener-like gain
+  ``k = ω̂² / (ω̂² + c σ_ω²)`` (:data:`FEEDFORWARD_SHRINKAGE` c): softer where the
+  filter is unsure of the turn rate, none for a leader lost for long (σ² saturates);
 * ``leader_state`` (x, y, θ, v, ω, a, α), with ``leader_info="communicated"``;
 * otherwise the measurement (range, bearing, θ_l − θ_f) and the follower's own
   measured pose give the leader's pose, and a unicycle α-β tracker
@@ -47,13 +50,14 @@ from controllers.lyapunov import Lyapunov, LyapunovGains
 from controllers.state import PairState, pair_state
 from controllers.static_fl import StaticFL, StaticFLGains
 from formation_env.kinematics import scale_velocity, unicycle_step, wrap_angle
-from formation_env.leader_state import leader_pose_from_measurement
+from formation_env.leader_state import OMEGA, POSE, VELOCITY, V, leader_pose_from_measurement
 from formation_env.registry import make_expert
 from formation_env.robot import RobotConfig
 
 __all__ = [
     "EXPERTS",
     "EXPERT_NAMES",
+    "FEEDFORWARD_SHRINKAGE",
     "ExpertPolicy",
     "LeaderTracker",
     "LeaderTrackerGains",
@@ -69,6 +73,12 @@ EXPERTS: dict[str, tuple[type, type]] = {
     "hybrid": (ThesisHybrid, ThesisHybridGains),
     "blended_hybrid": (BlendedHybrid, BlendedHybridGains),
 }
+#: c of the ω feed-forward gain ``k = ω̂² / (ω̂² + c σ_ω²)`` for an estimated leader
+#: (``leader_estimate`` with ``leader_estimate_var``). On Tables 4.1–4.4's closed loops
+#: (``python -m baselines.estimators``, the IMM) c = 4 lowers the hybrid's e_d most
+#: (the feedback corrects a turn rate fed forward too small more cheaply than the noise
+#: of one fed forward in full); 0 feeds ω̂ forward unchanged.
+FEEDFORWARD_SHRINKAGE = 4.0
 #: Every name :func:`expert_policy` accepts: the formation controllers and ``"des"``
 #: (the Chapter 5 DES-supervised followers, :mod:`controllers.navigation.follower`).
 EXPERT_NAMES: tuple[str, ...] = (*EXPERTS, "des")
@@ -180,6 +190,11 @@ class ExpertPolicy:
         limits: Robot limits used for scaling and normalization.
         dt: Control period [s].
         tracker_gains: Gains of the measured-leader tracker.
+        feedforward_shrinkage: c of the estimated leader's ω feed-forward gain
+            (:data:`FEEDFORWARD_SHRINKAGE`); 0: ω̂ unchanged.
+
+    Raises:
+        ValueError: If a field is missing or ``feedforward_shrinkage`` is not finite ≥ 0.
     """
 
     def __init__(
@@ -190,7 +205,12 @@ class ExpertPolicy:
         limits: RobotConfig,
         dt: float,
         tracker_gains: LeaderTrackerGains | None = None,
+        feedforward_shrinkage: float = FEEDFORWARD_SHRINKAGE,
     ) -> None:
+        c = feedforward_shrinkage
+        if isinstance(c, bool) or not (isinstance(c, (int, float)) and np.isfinite(c) and c >= 0):
+            raise ValueError(f"feedforward_shrinkage must be a finite float >= 0, got {c!r}")
+        self.feedforward_shrinkage = float(c)
         for name in ("leader_measurement", "leader_visible", "pose", "velocity", "slot"):
             if name not in obs_layout:
                 raise ValueError(
@@ -252,7 +272,13 @@ class ExpertPolicy:
         own = rows[..., L["pose"]]
         if self.leader_source == "leader_estimate":
             est = rows[..., L["leader_estimate"]]
-            lp, lv, la = est[..., :3], est[..., 3:5], np.zeros((*est.shape[:-1], 2))
+            lp, lv, la = est[..., POSE], est[..., VELOCITY].copy(), np.zeros((*est.shape[:-1], 2))
+            c = self.feedforward_shrinkage
+            if c > 0.0 and "leader_estimate_var" in L:
+                w, var = est[..., OMEGA], rows[..., L["leader_estimate_var"]][..., OMEGA]
+                num, den = w * w, w * w + c * var
+                k = np.divide(num, den, out=np.ones_like(num), where=den > 0.0)
+                lv[..., OMEGA - V] = w * k  # softer feed-forward where ω is uncertain
         elif self.leader_source == "leader_state":
             st = rows[..., L["leader_state"]]
             lp, lv, la = st[..., :3], st[..., 3:5], st[..., 5:7]
@@ -338,13 +364,17 @@ class ExpertPolicy:
         return out
 
 
-def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
+def expert_policy(
+    name: str, env: Any, *, feedforward_shrinkage: float = FEEDFORWARD_SHRINKAGE, **gains: Any
+) -> ExpertPolicy:
     """The expert named ``name`` for ``env`` (a FormationEnv or FormationVectorEnv).
 
     Args:
         name: One of :data:`EXPERT_NAMES` (:data:`EXPERTS` and ``"des"``).
         env: The env; its ``obs_layout``, ``config.robot`` (limits) and ``config.dt`` are
             used, and ``possible_agents`` (single env) or ``agents`` (vector env).
+        feedforward_shrinkage: c of the estimated leader's ω feed-forward gain
+            (:data:`FEEDFORWARD_SHRINKAGE`; 0: unchanged). Not used by ``"des"``.
         **gains: Fields of the controller's gains dataclass (e.g. ``offset=0.2`` for
             ``"static_fl"``), or of :class:`controllers.navigation.follower.FollowerConfig`
             for ``"des"``; unknown fields raise ``TypeError``.
@@ -371,4 +401,7 @@ def expert_policy(name: str, env: Any, **gains: Any) -> ExpertPolicy:
         gains["dynamic"] = DynamicFLGains(limits=limits)
     controller = cls(gains_cls(**gains))
     agents = list(getattr(env, "possible_agents", None) or env.agents)
-    return ExpertPolicy(controller, env.obs_layout, agents, limits, cfg.dt)
+    return ExpertPolicy(
+        controller, env.obs_layout, agents, limits, cfg.dt,
+        feedforward_shrinkage=feedforward_shrinkage,
+    )  # fmt: skip

@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -22,7 +24,15 @@ from estimators.srukf import SRCDKF, SRUKF
 from estimators.ukf import CKF, UKF
 from formation_env.leader_state import N_ESTIMATED, POSE, X, Y, leader_pose_from_measurement
 
-__all__ = ["FILTERS", "INITIAL_STD", "LOST_STD", "initial_leader_belief", "make_filter"]
+__all__ = [
+    "FILTERS",
+    "IMM_MODES",
+    "IMM_STAY",
+    "INITIAL_STD",
+    "LOST_STD",
+    "initial_leader_belief",
+    "make_filter",
+]
 
 #: Initial σ of [x, y, θ, v, ω] when the leader is seen at the start; unseen, x and y
 #: get :data:`LOST_STD` and the mean is the follower's own pose.
@@ -94,14 +104,27 @@ def make_filter(
     return _make_imm(nz, dt, model, **params)
 
 
+#: The IMM's modes (:func:`make_filter`): per mode the factors (on σ_a, on σ_α) of the
+#: chosen noise. At the tuned noise (σ_a 0.02 m/s², σ_α 2°/s²): a leader that holds its
+#: speed and turn rate (σ 0.002 m/s², 0.05°/s²), one that changes its speed (0.02 m/s²,
+#: 0.05°/s²), and two that change their turn rate slowly or fast (0.3°/s², 1.5°/s²).
+#: On Tables 4.1–4.4's recordings (``python -m baselines.estimators``) this is ω RMS
+#: ≈ 0.013 rad/s against the single tuned model's 0.021, with the NEES inside χ²₅'s
+#: interval; a mode that only scales both σ up (the classic manoeuvre mode) does worse
+#: than the single model, because at the tuned noise the quiet leader is the common case.
+IMM_MODES: tuple[tuple[float, float], ...] = ((0.1, 0.025), (1.0, 0.025), (1.0, 0.15), (1.0, 0.75))
+#: Probability that the IMM's leader stays in its mode over one step.
+IMM_STAY = 0.99
+
+
 def _make_imm(
     noise: LeaderNoise,
     dt: float,
     model: StateSpaceModel | None,
     *,
     mode_filter: str = "ukf",
-    maneuver_scale: float = 10.0,
-    transition: ArrayLike = ((0.97, 0.03), (0.03, 0.97)),
+    mode_scales: Sequence[tuple[float, float]] = IMM_MODES,
+    transition: ArrayLike | None = None,
     mu0: ArrayLike | None = None,
     **params: Any,
 ) -> IMM:
@@ -109,17 +132,30 @@ def _make_imm(
         raise ValueError("make_filter('imm') builds its modes from noise; model is not supported")
     if mode_filter not in ("ukf", "ekf", "cdkf", "ckf"):
         raise ValueError(f"mode_filter must be 'ukf', 'ekf', 'cdkf' or 'ckf', got {mode_filter!r}")
-    if not (np.isfinite(maneuver_scale) and maneuver_scale > 1.0):
-        raise ValueError(f"maneuver_scale must be > 1, got {maneuver_scale!r}")
-    manoeuvre = LeaderNoise(
-        accel_std=noise.accel_std * maneuver_scale,
-        alpha_std=noise.alpha_std * maneuver_scale,
-        range_std=noise.range_std,
-        bearing_std=noise.bearing_std,
-        orientation_std=noise.orientation_std,
-    )
+    scales = np.asarray(mode_scales, dtype=float)
+    if scales.ndim != 2 or scales.shape[0] < 2 or scales.shape[1] != 2:
+        raise ValueError(
+            f"mode_scales must be two or more (accel, alpha) factor pairs, got {mode_scales!r}"
+        )
+    if not (np.isfinite(scales).all() and (scales > 0).all()):
+        raise ValueError(f"mode_scales must be finite factors > 0, got {mode_scales!r}")
+    M = scales.shape[0]
+    if transition is None:
+        transition = np.full((M, M), (1.0 - IMM_STAY) / (M - 1))
+        np.fill_diagonal(transition, IMM_STAY)
     cls = _KALMAN[mode_filter]
-    modes = [cls(leader_model(noise), dt, **params), cls(leader_model(manoeuvre), dt, **params)]
+    modes = [
+        cls(
+            leader_model(
+                dataclasses.replace(
+                    noise, accel_std=noise.accel_std * ka, alpha_std=noise.alpha_std * kw
+                )
+            ),
+            dt,
+            **params,
+        )
+        for ka, kw in scales
+    ]
     return IMM(modes, transition, mu0)
 
 

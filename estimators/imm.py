@@ -3,9 +3,10 @@
 filterpy's ``IMMEstimator`` mixes a list of single filters in Python loops; this is the
 same recursion (Bar-Shalom's IMM: mixing, mode-matched filtering, mode-probability
 update) over leading batch axes, with any of our Gaussian filters as mode filters. The
-default modes are Eq. 4.1's constant-turn-rate model at the chosen process noise and a
-manoeuvring model whose accelerations are ``maneuver_scale`` times noisier, for a
-leader whose v and ω both change (thesis Table 4.x, ``vd_wd``).
+modes :func:`estimators.make_filter` builds are Eq. 4.1's constant-turn-rate model at
+three angular-acceleration noises (:data:`estimators.factory.IMM_MODES`): a leader that
+holds its turn rate, and two that change it slowly or fast (thesis Table 4.x,
+``vc_wd``, ``vd_wd``).
 
 Unlike filterpy, the belief keeps the *predicted* mode probabilities ``c̄ = μ M``
 after a predict, so a missing measurement (predict-only step) mixes correctly next

@@ -9,7 +9,13 @@ import io
 import numpy as np
 import pytest
 
-from baselines.estimator_tables import MEAS_ROW, SIGMA_METRICS, SIGMA_POINT, TRUTH_ROW
+from baselines.estimator_tables import (
+    MEAS_ROW,
+    SIGMA_METRICS,
+    SIGMA_POINT,
+    SIGMA_TABLE_FILTERS,
+    TRUTH_ROW,
+)
 from baselines.estimators import FILTER_ROWS, NOISES, PROFILES, Recording, estimation_errors, main
 from baselines.thesis import TABLES4
 from formation_env.leader_state import THETA, V, X
@@ -37,8 +43,13 @@ def test_quick_cli_writes_every_row_and_file(quick) -> None:
     for f in ("ekf", "sppf"):  # the thesis's averages beside ours
         assert f"| {TABLES4['avg'][f][0]:.4g} |" in printed, f
     assert "elapsed" in printed and "load average" in printed
-    for heading in ("#### Goal check", "#### Ranking", "#### Predicted σ vs RMS error"):
+    for heading in ("#### Goal check", "#### Ranking"):
         assert printed.count(heading) == len(NOISES), heading
+    sigma_heads = printed.count("#### Predicted σ vs RMS error")
+    assert sigma_heads == len(NOISES) * len(SIGMA_TABLE_FILTERS)
+    # judged at the tuned noise: its tables come first, the thesis's follow with the evidence
+    assert printed.index("process noise `tuned` (judged") < printed.index("process noise `thesis`")
+    assert printed.count("#### The thesis's `vc_wc` against the σ its noise allows") == 1
     assert "| vd_wd: IMM / best sigma-point |" in printed
     assert "| vd_wd: IMM / best thesis |" in printed
     assert printed.count("| **all cells** |") == len(NOISES)
@@ -166,3 +177,29 @@ def test_estimation_config_is_chapter_4s_and_is_validated() -> None:
         EstimationConfig(particles=1)
     with pytest.raises(ValueError, match=r"EstimationConfig\.profiles must be deterministic"):
         EstimationConfig(profiles=("random",))
+
+
+def test_thesis_vc_wc_omega_and_theta_lie_below_the_sigma_its_noise_allows(quick) -> None:
+    """The evidence printed beside the thesis-noise tables: our UKF is consistent on
+    vc_wc at the thesis's noise, and the thesis's ω and θ there lie below its σ."""
+    _, printed, rows, _ = quick
+    r = rows[("thesis", "ukf", "vc_wc")]
+    assert 0.83 < float(r["nees_mean"]) < 12.8
+    section = printed.split("#### The thesis's `vc_wc` against the σ", 1)[1].split("###", 1)[0]
+    for metric, j, key in (("ω [rad/s]", 1, "sd_w"), ("θ [rad]", 4, "sd_theta")):
+        line = next(x for x in section.splitlines() if x.startswith(f"| {metric} |"))
+        ratios = [float(c) for c in line.strip("|").split("|")[-3:]]
+        assert all(x < 1.0 for x in ratios), (metric, ratios)
+        assert TABLES4["vc_wc"]["ekf"][j] < float(r[f"{key}_mean"])
+
+
+def test_imm_is_the_best_filter_at_the_tuned_noise(quick) -> None:
+    """The IMM's quiet and turning modes: ω and the closed loop's e_d well below the
+    single tuned model's (measured, --quick: ω 0.0106 vs 0.0206 rad/s, e_d 0.056 vs
+    0.080 m), its NEES inside χ²₅'s interval."""
+    _, _, rows, form = quick
+    imm, ukf = rows[("tuned", "imm", "avg")], rows[("tuned", "ukf", "avg")]
+    assert float(imm["w_mean"]) < 0.7 * float(ukf["w_mean"])
+    assert 0.83 < float(imm["nees_mean"]) < 12.8
+    e_imm, e_ukf = (float(form[("tuned", f, "avg")]["e_d_mean"]) for f in ("imm", "ukf"))
+    assert e_imm < 0.8 * e_ukf

@@ -84,6 +84,33 @@ def test_leader_estimate_field_is_preferred() -> None:
     np.testing.assert_allclose(st.leader_vel[0], [0.3, 0.05])
 
 
+def test_uncertain_turn_rate_is_fed_forward_softer() -> None:
+    """k = ω̂² / (ω̂² + c σ_ω²): unchanged when σ_ω = 0, halved at c σ_ω² = ω̂², none for
+    a lost leader; v and the pose untouched; c = 0 switches it off."""
+    layout = {"leader_measurement": slice(0, 3), "leader_visible": slice(3, 4),
+              "pose": slice(4, 7), "velocity": slice(7, 9), "slot": slice(9, 12),
+              "leader_estimate": slice(12, 17), "leader_estimate_var": slice(17, 22)}
+    env = SimpleNamespace(obs_layout=layout, possible_agents=["follower_0"],
+                          config=formation_env.parallel_env().config)
+    rows = np.zeros((4, 22))
+    rows[:, 9:12] = [1.0, np.pi / 2, 0.0]
+    rows[:, 12:17] = [2.0, 3.0, 0.5, 0.3, 0.05]
+    var_w = np.array([0.0, 0.05**2 / 4.0, 1e6, 0.05**2])  # c = 4: k = 1, 1/2, ~0, 1/5
+    rows[:, 21] = var_w
+    rows[:, 20] = 1e6  # a very uncertain v is not shrunk
+    st = expert_policy("hybrid", env).pair_state(rows)
+    np.testing.assert_allclose(st.leader_vel[:, 1], [0.05, 0.025, 0.0, 0.01], atol=1e-9)
+    np.testing.assert_allclose(st.leader_vel[:, 0], 0.3)
+    np.testing.assert_allclose(st.leader_pose, np.tile([2.0, 3.0, 0.5], (4, 1)))
+    off = expert_policy("hybrid", env, feedforward_shrinkage=0.0).pair_state(rows)
+    np.testing.assert_allclose(off.leader_vel[:, 1], 0.05)
+    zero = rows.copy()
+    zero[:, 16] = 0.0  # ω̂ = 0, σ_ω = 0: 0/0 is k = 1, ω stays 0
+    assert np.all(expert_policy("hybrid", env).pair_state(zero[:1]).leader_vel[:, 1] == 0.0)
+    with pytest.raises(ValueError, match=r"feedforward_shrinkage must be a finite float >= 0, got -1"):
+        expert_policy("hybrid", env, feedforward_shrinkage=-1.0)
+
+
 def test_bad_names_and_layouts_raise() -> None:
     env = _env()
     with pytest.raises(ValueError, match="expert name must be one of"):

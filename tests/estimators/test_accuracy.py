@@ -170,29 +170,78 @@ def test_sppf_is_reproducible_with_a_seed(vc_wc):
     assert not np.array_equal(a, c)
 
 
-def test_imm_favours_the_manoeuvre_model_when_the_leader_manoeuvres():
-    """A `vc_wc` leader that at t = 15 s speeds up and turns hard (v 0.3→0.5, ω 0.05→0.3)."""
-    B, K = 8, 50
-    rng = np.random.default_rng(2)
-    mdl = leader_model("thesis")
+def _turning_leader(B: int, K: int, seed: int):
+    """A leader that holds ω = 0.05 rad/s for 60 s, then turns at ω = 0.08 sin(2πt/60)
+    (``vc_wc`` then ``vc_wd``, as in ``mix``), v = 0.3 m/s; a follower 1.5 m behind and
+    1 m beside it; the env's measurement noise (σ 0.1 m, 5°, 5°)."""
+    rng = np.random.default_rng(seed)
+    mdl = leader_model("tuned")
     pose = np.zeros((B, 3))
-    fp = np.array([-2.0, -1.0, 0.0])
-    f = estimators.make_filter("imm", noise="thesis")
-    b = f.initial_belief(
-        np.tile([0.0, 0.0, 0.0, 0.3, 0.05], (B, 1)), np.diag([0.2, 0.2, 0.1, 0.05, 0.02]) ** 2
-    )
-    mu = []
+    pose[:, 2] = rng.uniform(-np.pi, np.pi, B)
+    truth, fps = [], []
     for k in range(K):
-        v, w = (0.3, 0.05) if k < 30 else (0.5, 0.3)
-        pose = unicycle_step(pose, v, w, DT)
-        truth = np.column_stack([pose, np.full(B, v), np.full(B, w)])
-        z = mdl.hx(truth, fp) + rng.standard_normal((B, 3)) * np.diag(mdl.R_sqrt)
-        b = f.update(f.predict(b) if k else b, z, fp)
-        mu.append(b.mu[:, 1])
-    mu = np.array(mu)
-    assert mu[25:30].mean() < 0.4  # quiet leader: mostly the constant-turn-rate mode
-    assert mu[32:45].mean() > 0.7  # manoeuvre: the high-noise mode takes over
-    assert np.abs(mdl.x_residual(b.mean, truth)[:, OMEGA]).max() < 0.1  # and tracks the new ω
+        t = k * DT
+        w = 0.05 if t < 60.0 else 0.08 * np.sin(2 * np.pi * (t - 60.0) / 60.0)
+        th = pose[:, 2]
+        off = np.stack([-1.5 * np.cos(th) + np.sin(th), -1.5 * np.sin(th) - np.cos(th)], -1)
+        fps.append(np.column_stack([pose[:, :2] + off, th - 0.1]))
+        truth.append(np.column_stack([pose, np.full(B, 0.3), np.full(B, w)]))
+        pose = unicycle_step(pose, 0.3, w, DT)
+    truth_a, fp = np.stack(truth, 1), np.stack(fps, 1)
+    z = mdl.hx(truth_a, fp) + rng.standard_normal((*truth_a.shape[:-1], 3)) * np.diag(mdl.R_sqrt)
+    return truth_a, fp, z
+
+
+def test_imm_tracks_a_turn_rate_that_holds_then_changes_consistently():
+    """The IMM of quiet and turning modes (estimators.factory.IMM_MODES) against the
+    single model at the tuned noise, ω error against the truth: while ω holds (20-60 s)
+    under 0.3 of the single model's (measured 0.0023 vs 0.018 rad/s), while it swings
+    (60-120 s) no worse than it (0.0225 both); the NEES stays inside χ²₅'s 95 %
+    interval on average, with ≥ 80 % of the steps inside."""
+    truth, fp, z = _turning_leader(B=24, K=240, seed=3)
+    mdl = leader_model("tuned")
+    hold, swing, nees = {}, {}, {}
+    for name in ("ukf", "imm"):
+        means, beliefs = run(estimators.make_filter(name, dt=DT), truth, fp, z)
+        err = mdl.x_residual(means, truth)
+        hold[name] = float(np.sqrt(np.mean(err[:, 40:120, OMEGA] ** 2)))
+        swing[name] = float(np.sqrt(np.mean(err[:, 120:, OMEGA] ** 2)))
+        e = err[:, 40:].transpose(1, 0, 2)
+        P = np.stack([b.cov for b in beliefs[40:]])
+        nees[name] = np.einsum("kbi,kbi->kb", e, np.linalg.solve(P, e[..., None])[..., 0])
+    assert hold["imm"] < 0.3 * hold["ukf"] and hold["imm"] < 0.006, hold
+    assert swing["imm"] < 1.1 * swing["ukf"], swing
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 5)
+    assert lo < nees["imm"].mean() < hi, nees["imm"].mean()
+    assert np.mean((nees["imm"] > lo) & (nees["imm"] < hi)) >= 0.8
+
+
+def test_imm_moves_to_a_turning_mode_when_the_turn_rate_changes():
+    """The mode probabilities: the quiet modes (0, 1) while ω holds, the turning modes
+    (2, 3) once it changes."""
+    truth, fp, z = _turning_leader(B=8, K=200, seed=2)
+    f = estimators.make_filter("imm")
+    mean0, cov0 = initial_guess(truth[:, 0], 0)
+    b = f.initial_belief(mean0, cov0)
+    mu = []
+    for k in range(truth.shape[1]):
+        b = f.update(f.predict(b) if k else b, z[:, k], fp[:, k])
+        mu.append(b.mu)
+    mu = np.array(mu)  # (K, B, M)
+    assert mu.shape[-1] == len(estimators.factory.IMM_MODES)
+    quiet = mu[60:120, :, :2].sum(-1).mean()  # 30-60 s: ω holds
+    turning = mu[150:200, :, 2:].sum(-1).mean()  # 75-100 s: ω swings
+    assert quiet > 0.6 and turning > 0.5, (quiet, turning)
+
+
+def test_imm_mode_options_are_checked():
+    with pytest.raises(ValueError, match=r"mode_scales must be two or more \(accel, alpha\)"):
+        estimators.make_filter("imm", mode_scales=((1.0, 1.0),))
+    with pytest.raises(ValueError, match="mode_scales must be finite factors > 0"):
+        estimators.make_filter("imm", mode_scales=((1.0, 1.0), (0.0, 2.0)))
+    two = estimators.make_filter("imm", mode_scales=((1.0, 1.0), (10.0, 10.0)))
+    assert len(two.filters) == 2 and np.allclose(two.transition.sum(1), 1.0)
+    assert two.filters[1].model.noise.alpha_std == pytest.approx(10 * np.deg2rad(2.0))
 
 
 @pytest.mark.parametrize("name", ALL)

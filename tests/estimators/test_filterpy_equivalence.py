@@ -123,7 +123,7 @@ def test_imm_equals_filterpy_immestimator():
     mdl = leader_model("tuned")
     z = mdl.hx(truth[0], fp0) + rng.standard_normal((60, 3)) * np.diag(mdl.R_sqrt)
     T = np.array([[0.9, 0.1], [0.2, 0.8]])
-    ours = estimators.make_filter("imm", transition=T, mu0=[0.6, 0.4], maneuver_scale=8.0)
+    ours = estimators.make_filter("imm", transition=T, mu0=[0.6, 0.4], mode_scales=((1.0, 1.0), (8.0, 8.0)))
     slow = mdl
     fast = leader_model(estimators.LeaderNoise(accel_std=0.16, alpha_std=float(np.deg2rad(16.0))))
     mean0, cov0 = initial_guess(truth[:, 0], 0)

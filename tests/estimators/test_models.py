@@ -93,3 +93,32 @@ def test_noise_presets_and_validation():
         leader_model("loud")
     with pytest.raises(ValueError, match=r"LeaderNoise.range_std must be a finite float > 0"):
         LeaderNoise(range_std=-1.0)
+
+
+def test_unscented_transform_is_one_function_for_hooks_compiled_and_square_root():
+    """The compiled default, the hook path (filterpy's mean/residual hooks) and the
+    square-root form give the same moments; P = Σ W^c ΔY ΔYᵀ + N by hand; a negative
+    centre weight downdates."""
+    from estimators.sigma_points import merwe_set, points, unscented_transform
+
+    mdl = leader_model("tuned")
+    S = np.linalg.cholesky(np.diag([0.3, 0.3, 0.4, 0.1, 0.05]) ** 2)
+    for alpha in (1.0, 0.5):  # W^c_0 > 0, < 0
+        sp = merwe_set(5, alpha, 2.0, 0.0)
+        Y = mdl.fx(points(STATES[:4], np.broadcast_to(S, (4, 5, 5)), sp), 0.5)
+        Q = mdl.Q(STATES[:4], 0.5)
+        x, P, D = unscented_transform(Y, sp.Wm, sp.Wc, Q, angles=mdl.x_angles)
+        xh, Ph, Dh = unscented_transform(
+            Y, sp.Wm, sp.Wc, Q, mean_fn=mdl.x_mean, residual_fn=mdl.x_residual
+        )
+        np.testing.assert_allclose(xh, x, atol=1e-12)
+        np.testing.assert_allclose(Ph, P, atol=1e-12)
+        ref = np.einsum("k,bki,bkj->bij", sp.Wc, D, D) + Q
+        np.testing.assert_allclose(P, ref, atol=1e-12)
+        assert np.all(np.abs(D[..., THETA]) <= np.pi)
+        xs, Ss, _ = unscented_transform(
+            Y, sp.Wm, sp.Wc, mdl.Q_sqrt(STATES[:4], 0.5), angles=mdl.x_angles, square_root=True
+        )
+        np.testing.assert_allclose(xs, x, atol=1e-12)
+        np.testing.assert_allclose(Ss @ Ss.swapaxes(-1, -2), P, atol=1e-12)
+        assert np.allclose(np.triu(Ss, 1), 0.0)
