@@ -27,7 +27,7 @@ from formation_env.leader_state import N_ESTIMATED, POSE, X, Y, leader_pose_from
 __all__ = [
     "FILTERS",
     "IMM_MODES",
-    "IMM_STAY",
+    "IMM_SOJOURN",
     "INITIAL_STD",
     "LOST_STD",
     "initial_leader_belief",
@@ -113,8 +113,10 @@ def make_filter(
 #: interval; a mode that only scales both σ up (the classic manoeuvre mode) does worse
 #: than the single model, because at the tuned noise the quiet leader is the common case.
 IMM_MODES: tuple[tuple[float, float], ...] = ((0.1, 0.025), (1.0, 0.025), (1.0, 0.15), (1.0, 0.75))
-#: Probability that the IMM's leader stays in its mode over one step.
-IMM_STAY = 0.99
+#: Mean time the IMM's leader stays in one mode [s]: the default transition matrix
+#: keeps the mode over a step dt with p = exp(−dt / IMM_SOJOURN) (0.990 at dt = 0.5 s,
+#: 0.998 at 0.1 s), the rest spread evenly over the other modes.
+IMM_SOJOURN = 50.0  # [s]
 
 
 def _make_imm(
@@ -141,8 +143,9 @@ def _make_imm(
         raise ValueError(f"mode_scales must be finite factors > 0, got {mode_scales!r}")
     M = scales.shape[0]
     if transition is None:
-        transition = np.full((M, M), (1.0 - IMM_STAY) / (M - 1))
-        np.fill_diagonal(transition, IMM_STAY)
+        stay = float(np.exp(-dt / IMM_SOJOURN))
+        transition = np.full((M, M), (1.0 - stay) / (M - 1))
+        np.fill_diagonal(transition, stay)
     cls = _KALMAN[mode_filter]
     modes = [
         cls(

@@ -239,6 +239,11 @@ def test_imm_mode_options_are_checked():
         estimators.make_filter("imm", mode_scales=((1.0, 1.0),))
     with pytest.raises(ValueError, match="mode_scales must be finite factors > 0"):
         estimators.make_filter("imm", mode_scales=((1.0, 1.0), (0.0, 2.0)))
+    for dt in (0.1, 0.5):  # the leader stays in a mode for ~IMM_SOJOURN seconds, whatever dt
+        T = estimators.make_filter("imm", dt=dt).transition
+        stay = np.exp(-dt / estimators.factory.IMM_SOJOURN)
+        np.testing.assert_allclose(np.diag(T), stay)
+        np.testing.assert_allclose(T.sum(1), 1.0)
     two = estimators.make_filter("imm", mode_scales=((1.0, 1.0), (10.0, 10.0)))
     assert len(two.filters) == 2 and np.allclose(two.transition.sum(1), 1.0)
     assert two.filters[1].model.noise.alpha_std == pytest.approx(10 * np.deg2rad(2.0))
