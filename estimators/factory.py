@@ -74,8 +74,9 @@ def make_filter(
             ``posterior`` (srukf: ``"downdate"`` or ``"qr"``), ``kernel`` (srukf:
             ``"auto"``, ``"numpy"``, ``"numba"``; see :class:`SRUKF`), ``h`` (cdkf, srcdkf),
             ``n_particles, rng, regularization, bandwidth`` (sppf); ``mode_filter``
-            (``"ukf"``, ``"ekf"``, ``"cdkf"``, ``"ckf"``), ``maneuver_scale``,
-            ``transition``, ``mu0`` (imm).
+            (``"ukf"``, ``"ekf"``, ``"cdkf"``, ``"ckf"``), ``mode_scales`` (per mode
+            the factors on σ_a and σ_α, default :data:`IMM_MODES`), ``transition``
+            (default: stay with p = exp(−dt / :data:`IMM_SOJOURN`)), ``mu0`` (imm).
 
     Returns:
         A filter with ``initial_belief``, ``predict``, ``update``.
