@@ -45,13 +45,7 @@ DEPRECATED_ALIASES = frozenset(
 )
 #: Cycles that another change removes, each with the reason it is still here. Only these
 #: may stand; any other cycle fails.
-KNOWN_CYCLES: dict[frozenset[str], str] = {
-    frozenset({"estimators", "estimators.wrappers"}): (
-        "estimators/__init__.__getattr__ loads the wrappers lazily and the wrappers call "
-        "estimators.make_filter; the estimator refactor moves make_filter into a factory "
-        "module"
-    ),
-}
+KNOWN_CYCLES: dict[frozenset[str], str] = {}
 
 
 @dataclass(frozen=True)
@@ -248,6 +242,7 @@ def test_no_import_cycle():
         ("formation_env.kinematics", "torch", True, "upward"),  # an RL library in the core
         ("controllers.posture", "controllers.expert", True, "cycle"),  # expert imports posture?
         ("formation_env.kinematics", "formation_env.sim", True, "cycle"),
+        ("estimators.wrappers", "estimators", True, "cycle"),  # make_filter from the package
         ("formation_env.kinematics", "formation_env.sim", False, None),  # TYPE_CHECKING only
         ("formation_env.integrations.sb3", "controllers.expert", True, None),  # allowed
     ],
