@@ -148,7 +148,10 @@ CALLS: dict[str, Callable[[], Any]] = {
     "controllers.navigation.follower.des_expert": lambda: importlib.import_module(
         "controllers.navigation.follower"
     ).des_expert(_env(), **{BAD: 1}),
-    "estimators.make_filter": lambda: estimators.make_filter("ukf", **{BAD: 1}),
+    "estimators.factory.make_filter": lambda: estimators.make_filter("ukf", **{BAD: 1}),
+    "estimators.models.StateSpaceModel.with_changes": lambda: (
+        estimators.leader_model("tuned").with_changes(**{BAD: 1})
+    ),
     "estimators.wrappers.LeaderStateEstimator.__init__": lambda: estimators.LeaderStateEstimator(
         _env(), "ekf", **{BAD: 1}
     ),
