@@ -1,8 +1,9 @@
 """Tables 4.1–4.4 of the thesis: the leader-state filters compared (§4.3–4.5).
 
 ``python -m baselines.estimators`` runs every filter of :data:`estimators.FILTERS` on
-the leader profiles at dt = 0.5 s, once with the thesis's process noise and once with
-the tuned defaults, and writes Markdown tables beside the thesis's numbers
+the leader profiles at dt = 0.5 s, once with the tuned process noise (the estimator
+wrappers' default, the one the filters are judged at) and once with the thesis's, and
+writes Markdown tables beside the thesis's numbers
 (:data:`baselines.thesis.TABLES4`, laid out by :mod:`baselines.estimator_tables`), CSVs
 and PNG plots like Figs. 4.1–4.4.
 
@@ -38,11 +39,25 @@ The experiment (choices the thesis leaves open are marked *ours*):
 * **Formation** (the hybrid expert fed by each filter): a vector env with
   ``leader_info="measured"`` wrapped in :class:`estimators.VectorLeaderStateEstimator`
   (the same filter and noise), driven by ``controllers.expert_policy("hybrid")`` on the
-  ``leader_estimate`` field; RMS of e_d [m], e_β [°], e_θ [°]. The ``communicated
-  truth`` row is the recording run itself (true leader state, no filter).
-* The goal check, the ranking and the predicted-σ table are described in
-  :mod:`baselines.estimator_tables`. Our profiles are the project's (the thesis's are
-  lost), so a cell compares like-named profiles, not the same trajectories.
+  ``leader_estimate`` field (its ω fed forward softer where ``leader_estimate_var``
+  says it is uncertain, :data:`controllers.expert.FEEDFORWARD_SHRINKAGE`); RMS of e_d
+  [m], e_β [°], e_θ [°]. The ``communicated truth`` row is the recording run itself
+  (true leader state, no filter).
+* The goal check, the ranking, the predicted-σ table and the thesis evidence are
+  described in :mod:`baselines.estimator_tables`. Our profiles are the project's (the
+  thesis's are lost), so a cell compares like-named profiles, not the same trajectories.
+
+Measured (defaults, 5 seeds; ``python -m baselines.estimators``): at the tuned noise the
+IMM is the best filter, ω RMS 0.0129 rad/s (single model 0.0206), NEES 4.4 (0.89 of the
+follower-steps inside χ²₅'s interval), and the hybrid fed by it holds e_d 0.069 m (single
+model 0.086; communicated truth 0.012). Its floor: the IMM's own σ of the range seen
+from the follower is 0.040 m (RMS error 0.043 m), the e_d of a follower that held the
+estimated slot exactly. At the thesis's noise the UKF on ``vc_wc`` is consistent (NEES
+2.8) with σ_ω 3.7e-3 rad/s and σ_θ 0.024 rad: the thesis's 2.1–5.1e-4 and 5.7–6.3e-3 lie
+at 0.06–0.27 of them. ``--sensor-scale 0.25 --noises thesis`` (a sensor 4× finer than
+stated, the filters keeping the stated R) gives the EKF on ``vc_wc`` ω 5.8e-4 rad/s and
+θ 6.4e-3 rad, the thesis's 5.1e-4 and 6.3e-3, while v (1.2e-3 vs 9.1e-3 m/s), d and β
+fall below its values and the manoeuvring profiles stay inconsistent (NEES 185–590).
 """
 
 from __future__ import annotations
@@ -68,6 +83,16 @@ from baselines.experiment import (
 )
 from baselines.thesis import TABLES4_PROFILES as PROFILES
 from formation_env.kinematics import wrap_angle
+from formation_env.leader_state import (
+    N_ESTIMATED,
+    OMEGA,
+    POSE,
+    THETA,
+    V,
+    X,
+    Y,
+    leader_pose_from_measurement,
+)
 
 __all__ = [
     "FILTER_ROWS",
@@ -88,13 +113,10 @@ __all__ = [
 
 #: Filters in the thesis's order (Tables 4.1–4.4), then the project's extra ones.
 FILTER_ROWS: tuple[str, ...] = ("ekf", "ukf", "cdkf", "sppf", "srukf", "srcdkf", "ckf", "imm")
-#: Process-noise presets of :data:`estimators.NOISE_PRESETS`: thesis, then tuned.
-NOISES: tuple[str, ...] = ("thesis", "tuned")
+#: Process-noise presets of :data:`estimators.NOISE_PRESETS`: tuned (judged), then thesis.
+NOISES: tuple[str, ...] = ("tuned", "thesis")
 #: χ²₅ 95 % interval of the NEES of a consistent filter (n = 5).
 NEES_INTERVAL: tuple[float, float] = (0.8312116, 12.832502)
-#: Initial σ of [v, ω, x, y, θ] (as the estimator wrappers start).
-_INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
-_LOST_STD = 10.0  # [m], initial σ of x, y when the leader is not seen at reset
 #: Sizes of ``--quick``.
 QUICK = {"seeds": 1, "steps": 120, "warmup_steps": 40, "particles": 10}
 
@@ -108,7 +130,7 @@ class EstimationConfig(ExperimentConfig):
     80 warm-up and 480 profile steps):
         controllers: The one expert that drives the recording and the closed loops.
         filters: Filter names (see :data:`estimators.FILTERS`).
-        noises: Process-noise presets (``"thesis"``, ``"tuned"``).
+        noises: Process-noise presets (``"tuned"``, ``"thesis"``).
         particles: Particles per SPPF.
         formation: Also run the closed loops (the expert fed by each filter).
         sensor_scale: As in the base; below 1 it asks what the thesis's sensor must have
@@ -170,7 +192,7 @@ class Recording:
         seen: Leader visible, shape (T, W, N).
         pose_meas: Measured own poses, shape (T, W, N, 3) [m, m, rad].
         pose: True follower poses, shape (T, W, N, 3).
-        leader: True leader state [v, ω, x, y, θ] (filter order), shape (T, W, N, 5).
+        leader: True leader state [x, y, θ, v, ω] (the filters' order), shape (T, W, N, 5).
         err: Formation errors (e_d, e_β, e_θ) of the expert on the true leader state,
             shape (T, W, N, 3) [m, rad, rad].
         seconds: Wall time [s].
@@ -210,7 +232,7 @@ def record(cfg: EstimationConfig, progress: Any = None) -> Recording:
             "seen": rows[..., L["leader_visible"]][..., 0] > 0.5,
             "pose_meas": rows[..., L["pose"]],
             "pose": info["pose"][:, fol],
-            "leader": info["leader_state"][:, fol][..., [3, 4, 0, 1, 2]],  # → v, ω, x, y, θ
+            "leader": info["leader_state"][:, fol][..., :N_ESTIMATED],
             "err": info["formation_error"][:, fol],
         }
 
@@ -218,59 +240,38 @@ def record(cfg: EstimationConfig, progress: Any = None) -> Recording:
     return Recording(time=cfg.times, seconds=time.perf_counter() - t0, **rec)
 
 
-def _measured_pose(z: NDArray, pose_meas: NDArray) -> NDArray:
-    """Leader [x, y, θ] from a measurement and the measured own pose, shape (..., 3)."""
-    from formation_env.kinematics import wrap_angle
-
-    ang = pose_meas[..., 2] + z[..., 1]
-    return np.stack(
-        [
-            pose_meas[..., 0] + z[..., 0] * np.cos(ang),
-            pose_meas[..., 1] + z[..., 0] * np.sin(ang),
-            wrap_angle(pose_meas[..., 2] + z[..., 2]),
-        ],
-        -1,
-    )
-
-
-def initial_belief(f: Any, z: NDArray, seen: NDArray, pose_meas: NDArray) -> Any:
-    """Start beliefs (..., 5) from a first measurement, as the estimator wrappers do."""
-    p = _measured_pose(z, pose_meas)
-    mean = np.zeros((*z.shape[:-1], 5))
-    mean[..., 2:] = np.where(seen[..., None], p, pose_meas)
-    sd = np.broadcast_to(_INIT_STD, mean.shape).copy()
-    sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], _LOST_STD)
-    return f.initial_belief(mean, sd[..., :, None] * np.eye(5) * sd[..., None, :])
-
-
 @dataclass
 class FilterRun:
     """One filter over a recording.
 
     Attributes:
-        mean: Posterior means [v, ω, x, y, θ], shape (T, W, N, 5).
+        mean: Posterior means [x, y, θ, v, ω], shape (T, W, N, 5).
         var: Posterior variances, shape (T, W, N, 5).
         nees: NEES per record, shape (T, W, N).
+        var_d: Posterior variance of the range d = ‖p̂_l − p_f‖ seen from the true
+            follower position, ``uᵀ P_xy u`` with u the unit line of sight, shape
+            (T, W, N) [m²]: the e_d a follower that held the estimated slot exactly
+            would have, as the filter predicts it.
         us_per_step: Wall time of predict + update per filter-step [µs].
     """
 
     mean: NDArray
     var: NDArray
     nees: NDArray
+    var_d: NDArray
     us_per_step: float
 
 
 def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> FilterRun:
     """Run filter ``name`` at process noise ``noise`` batched over every follower of ``rec``."""
-    from estimators import NOISE_PRESETS, make_filter
+    from estimators import initial_leader_belief, make_filter
 
-    f = make_filter(
-        name, dt=cfg.dt, noise=NOISE_PRESETS[noise], **cfg.filter_params(name, cfg.base_seed)
-    )
+    f = make_filter(name, dt=cfg.dt, noise=noise, **cfg.filter_params(name, cfg.base_seed))
     T = rec.z.shape[0]
     mean = np.empty((*rec.z.shape[:-1], 5))
-    var, nees = np.empty_like(mean), np.empty(rec.z.shape[:-1])
-    b = initial_belief(f, rec.z[0], rec.seen[0], rec.pose_meas[0])
+    var, nees, var_d = np.empty_like(mean), np.empty(rec.z.shape[:-1]), np.empty(rec.z.shape[:-1])
+    xy = slice(X, Y + 1)
+    b = initial_leader_belief(f, rec.z[0], rec.seen[0], rec.pose_meas[0])
     spent = 0.0
     for i in range(T):
         if i:
@@ -281,16 +282,20 @@ def run_filter(name: str, noise: str, rec: Recording, cfg: EstimationConfig) -> 
             spent += time.perf_counter() - t0
         m, P = b.mean, b.cov
         e = m - rec.leader[i]
-        e[..., 4] = wrap_angle(e[..., 4])
+        e[..., THETA] = wrap_angle(e[..., THETA])
         mean[i], var[i] = m, np.diagonal(P, axis1=-2, axis2=-1)
         nees[i] = np.einsum("...i,...i->...", e, np.linalg.solve(P, e[..., None])[..., 0])
-    return FilterRun(mean, var, nees, spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6)
+        los = m[..., xy] - rec.pose[i][..., :2]
+        u = los / np.maximum(np.linalg.norm(los, axis=-1, keepdims=True), 1e-9)
+        var_d[i] = np.einsum("...i,...ij,...j->...", u, P[..., xy, xy], u)
+    us = spent / max(T - 1, 1) / mean[0, ..., 0].size * 1e6
+    return FilterRun(mean, var, nees, var_d, us)
 
 
 def estimation_errors(
     est: NDArray, rec: Recording, *, has_velocity: bool = True
 ) -> dict[str, NDArray]:
-    """Errors of an estimate [v, ω, x, y, θ] (..., 5) against the truth of ``rec``.
+    """Errors of an estimate [x, y, θ, v, ω] (..., 5) against the truth of ``rec``.
 
     Args:
         est: Estimates, shape (T, W, N, 5); v and ω ignored without ``has_velocity``.
@@ -303,26 +308,27 @@ def estimation_errors(
     tru, pf = rec.leader, rec.pose
 
     def range_bearing(x: NDArray) -> tuple[NDArray, NDArray]:
-        dx, dy = x[..., 2] - pf[..., 0], x[..., 3] - pf[..., 1]
-        return np.hypot(dx, dy), wrap_angle(-x[..., 4] + np.pi + np.arctan2(dy, dx))  # β_ls
+        dx, dy = x[..., X] - pf[..., 0], x[..., Y] - pf[..., 1]
+        return np.hypot(dx, dy), wrap_angle(-x[..., THETA] + np.pi + np.arctan2(dy, dx))  # β_ls
 
     d_hat, b_hat = range_bearing(est)
     d, b = range_bearing(tru)
     nan = np.full(d.shape, np.nan)
     return {
-        "v": est[..., 0] - tru[..., 0] if has_velocity else nan,
-        "w": est[..., 1] - tru[..., 1] if has_velocity else nan,
+        "v": est[..., V] - tru[..., V] if has_velocity else nan,
+        "w": est[..., OMEGA] - tru[..., OMEGA] if has_velocity else nan,
         "d": d_hat - d,
         "beta": wrap_angle(b_hat - b),
-        "theta": wrap_angle(est[..., 4] - tru[..., 4]),
-        "pos": np.hypot(est[..., 2] - tru[..., 2], est[..., 3] - tru[..., 3]),
+        "theta": wrap_angle(est[..., THETA] - tru[..., THETA]),
+        "pos": np.hypot(est[..., X] - tru[..., X], est[..., Y] - tru[..., Y]),
     }
 
 
 def measurement_errors(rec: Recording) -> dict[str, NDArray]:
     """:func:`estimation_errors` of the raw measurement turned into a leader pose."""
-    meas = _measured_pose(rec.z, rec.pose_meas)
-    state = np.concatenate([np.zeros((*meas.shape[:-1], 2)), meas], -1)
+    meas = leader_pose_from_measurement(rec.z, rec.pose_meas)
+    state = np.zeros((*meas.shape[:-1], N_ESTIMATED))
+    state[..., POSE] = meas
     return estimation_errors(state, rec, has_velocity=False)
 
 
@@ -339,13 +345,13 @@ def closed_loop(name: str, noise: str, cfg: EstimationConfig, progress: Any = No
         (e_d, e_β, e_θ), shape (T, W, N, 3) [m, rad, rad].
     """
     from controllers import expert_policy
-    from estimators import NOISE_PRESETS
+    from estimators import leader_noise
 
     env = make_policy_env(
         cfg,
         name,
         leader_info="measured",
-        noise=NOISE_PRESETS[noise],  # the thesis's R even when --sensor-scale changes the sensor
+        noise=leader_noise(noise),  # the thesis's R even when --sensor-scale changes the sensor
         **cfg.filter_params(name, cfg.base_seed),
     )
     fol = _followers(env)
@@ -374,8 +380,9 @@ def _estimation_metrics(
     for key, x in (("nees", run.nees), ("nees_in", (run.nees >= lo) & (run.nees <= hi))):
         m[key] = cfg.per_world(cfg.profile_phase(x).mean(axis=0))
     var = run.var
-    sd = {"sd_v": var[..., 0], "sd_w": var[..., 1], "sd_theta": var[..., 4]}
-    sd["sd_pos"] = var[..., 2] + var[..., 3]
+    sd = {"sd_v": var[..., V], "sd_w": var[..., OMEGA], "sd_theta": var[..., THETA]}
+    sd["sd_pos"] = var[..., X] + var[..., Y]
+    sd["sd_d"] = run.var_d
     m.update({k: _rms(np.sqrt(v), cfg) for k, v in sd.items()})
     return m
 
@@ -447,7 +454,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "python -m baselines.estimators",
         "Reproduce the thesis's Tables 4.1-4.4: the leader-state filters (EKF, UKF, CDKF, "
         "SPPF, SRUKF, SRCDKF, CKF, IMM) on five followers in table3_1 at dt = 0.5 s, warm-up "
-        "then the leader profiles, at the thesis's and at the tuned process noise. Prints "
+        "then the leader profiles, at the tuned (judged) and at the thesis's process noise. Prints "
         "Markdown tables (RMS of v, omega, d, beta, theta beside the thesis's, NEES, cost per "
         "filter-step, formation RMS of the hybrid expert fed by each filter) and writes them, "
         "CSVs and PNG plots to --out.",

@@ -8,11 +8,11 @@ import functools
 import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.gaussian import Gaussian
-from estimators.kernels import innovations_ok
 from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
 
@@ -193,6 +193,18 @@ def check_covariance(
 #: its spread that rounding leaves the covariance, or its factor, singular (from about
 #: 1e14 σ), and from 1e154 σ the NIS and the log-likelihood overflow.
 MAX_INNOVATION_SIGMAS = 1e8
+
+
+@nb.njit(cache=True)
+def innovations_ok(nu: NDArray, S: NDArray, limit: float) -> bool:
+    """Whether every innovation ``nu`` (B, m) is below ``limit`` standard deviations of
+    its covariance ``S`` (B, m, m), every variance > 0 (NaN fails)."""
+    for b in range(nu.shape[0]):
+        for i in range(nu.shape[1]):
+            var = S[b, i, i]
+            if not (var > 0.0 and abs(nu[b, i]) < limit * math.sqrt(var)):
+                return False
+    return True
 
 
 def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None:

@@ -1,4 +1,4 @@
-"""Observation wrappers that add a filtered leader state (issue 4, thesis Ch. 4).
+"""Observation wrappers that add a filtered leader state (thesis Ch. 4).
 
 :class:`LeaderStateEstimator` wraps the PettingZoo parallel ``FormationEnv`` and
 :class:`VectorLeaderStateEstimator` the batched ``FormationVectorEnv``. Both run one
@@ -33,31 +33,25 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.models import NOISE_PRESETS, LeaderNoise
+from estimators.factory import initial_leader_belief, make_filter
+from estimators.models import LeaderNoise, leader_noise
 from formation_env.kinematics import wrap_angle
+from formation_env.leader_state import N_ESTIMATED, THETA
 
 __all__ = ["LeaderStateEstimator", "VectorLeaderStateEstimator"]
 
-#: filter state [v, ω, x, y, θ] -> published [x, y, θ, v, ω]
-_OUT = np.array([2, 3, 4, 0, 1])
 _BIG = 1.0e6
 #: Bounds of the published estimate [x, y, θ, v, ω] and of its variances (SI²).
 _EST_LOW = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG])
 _EST_HIGH = np.array([_BIG, _BIG, np.pi, _BIG, _BIG])
 _VAR_MAX = _BIG
-#: Initial σ of [v, ω, x, y, θ] when the leader is seen at reset; unseen: x, y get _LOST_STD.
-_INIT_STD = np.array([0.3, 0.2, 0.3, 0.3, 0.2])
-_LOST_STD = 10.0  # [m]
 
 
 def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
+    """``noise`` itself, or the preset it names with the env's sensor σ as R."""
     if isinstance(noise, LeaderNoise):
         return noise
-    if noise not in NOISE_PRESETS:
-        raise ValueError(
-            f"noise must be a LeaderNoise or one of {sorted(NOISE_PRESETS)}, got {noise!r}"
-        )
-    base = NOISE_PRESETS[noise]
+    base = leader_noise(noise)
     sn = getattr(env.config, "sensor_noise", True)
     if sn is True or sn is False or sn is None:
         return base
@@ -76,8 +70,6 @@ class _Tracker:
     def __init__(
         self, env: Any, agents: list[str], filter: str, noise: Any, params: Mapping[str, Any]
     ) -> None:
-        from estimators import make_filter
-
         self.layout = dict(env.obs_layout)
         for key in ("leader_measurement", "leader_visible", "pose"):
             if key not in self.layout:
@@ -105,15 +97,7 @@ class _Tracker:
     def initial(self, rows: NDArray) -> Any:
         """A belief per row from the first measurement (own pose if the leader is unseen)."""
         z, seen, pose = self._fields(rows)
-        ang = pose[..., 2] + z[..., 1]
-        mean = np.zeros((*rows.shape[:-1], 5))
-        mean[..., 2] = np.where(seen, pose[..., 0] + z[..., 0] * np.cos(ang), pose[..., 0])
-        mean[..., 3] = np.where(seen, pose[..., 1] + z[..., 0] * np.sin(ang), pose[..., 1])
-        mean[..., 4] = wrap_angle(np.where(seen, pose[..., 2] + z[..., 2], pose[..., 2]))
-        sd = np.broadcast_to(_INIT_STD, mean.shape).copy()
-        sd[..., 2:4] = np.where(seen[..., None], sd[..., 2:4], _LOST_STD)
-        cov = sd[..., :, None] * np.eye(5) * sd[..., None, :]
-        return self.filter.initial_belief(mean, cov)
+        return initial_leader_belief(self.filter, z, seen, pose)
 
     def step(self, belief: Any, rows: NDArray) -> tuple[Any, NDArray]:
         """Predict, update the seen rows; returns the belief and NIS (NaN where unseen)."""
@@ -141,14 +125,13 @@ class _Tracker:
         return out
 
     def estimate(self, belief: Any) -> tuple[NDArray, NDArray]:
-        """(x, y, θ, v, ω) and their variances, shapes (..., 5)."""
-        return belief.mean[..., _OUT], belief.var[..., _OUT]
+        """(x, y, θ, v, ω) and their variances, shapes (..., 5) (the filter's own order)."""
+        return belief.mean, belief.var
 
     def report(self, belief: Any, nis: NDArray, truth: NDArray) -> dict[str, NDArray]:
-        est, _ = self.estimate(belief)
-        cov = belief.cov[..., _OUT[:, None], _OUT[None, :]]
+        est, cov = belief.mean, belief.cov
         err = est - truth
-        err[..., 2] = wrap_angle(err[..., 2])
+        err[..., THETA] = wrap_angle(err[..., THETA])
         return {"estimate": est, "cov": cov, "nis": nis, "error": err}
 
     def space(self, base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
@@ -218,7 +201,10 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
     ) -> dict[str, NDArray]:
         out = self._tracker.augment(rows, self._belief)
         truth = np.stack(
-            [np.asarray(infos[a]["leader_state"], float)[:5] for a in self.possible_agents]
+            [
+                np.asarray(infos[a]["leader_state"], float)[:N_ESTIMATED]
+                for a in self.possible_agents
+            ]
         )
         rep = self._tracker.report(self._belief, nis, truth)
         for i, a in enumerate(self.possible_agents):
@@ -276,7 +262,9 @@ class VectorLeaderStateEstimator:
         obs, infos = self.env.reset(seed=seed)
         self._belief = self._tracker.initial(obs)
         nis = np.full(obs.shape[:2], np.nan)
-        infos["estimator"] = self._tracker.report(self._belief, nis, infos["leader_state"][..., :5])
+        infos["estimator"] = self._tracker.report(
+            self._belief, nis, infos["leader_state"][..., :N_ESTIMATED]
+        )
         return self._tracker.augment(obs, self._belief), infos
 
     def step(self, actions: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray, dict[str, Any]]:
@@ -288,7 +276,7 @@ class VectorLeaderStateEstimator:
         # the infos (truth, computed before the auto-reset) describe too
         last = infos["final_obs"] if done.any() else obs
         b, nis = self._tracker.step(self._belief, last)
-        infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :5])
+        infos["estimator"] = self._tracker.report(b, nis, infos["leader_state"][..., :N_ESTIMATED])
         if done.any():
             infos["final_obs"] = self._tracker.augment(last, b)
             b = _select(done, self._tracker.initial(obs), b)  # new episodes start afresh

@@ -12,6 +12,7 @@ from leader_scenario import initial_guess, simulate_vc_wc
 import estimators
 from estimators.models import leader_model
 from estimators.sigma_points import weighted_mean
+from formation_env.leader_state import THETA
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +123,7 @@ def test_imm_equals_filterpy_immestimator():
     mdl = leader_model("tuned")
     z = mdl.hx(truth[0], fp0) + rng.standard_normal((60, 3)) * np.diag(mdl.R_sqrt)
     T = np.array([[0.9, 0.1], [0.2, 0.8]])
-    ours = estimators.make_filter("imm", transition=T, mu0=[0.6, 0.4], maneuver_scale=8.0)
+    ours = estimators.make_filter("imm", transition=T, mu0=[0.6, 0.4], mode_scales=((1.0, 1.0), (8.0, 8.0)))
     slow = mdl
     fast = leader_model(estimators.LeaderNoise(accel_std=0.16, alpha_std=float(np.deg2rad(16.0))))
     mean0, cov0 = initial_guess(truth[:, 0], 0)
@@ -152,8 +153,8 @@ def test_filterpy_backend_rejects_batches():
 def _atan2_mean(sigmas, w):
     """filterpy's documented angle mean: plain sums, θ by atan2 of weighted sin/cos."""
     m = np.einsum("k,...kn->...n", w, sigmas)
-    th = sigmas[..., 4]
-    m[..., 4] = np.arctan2(
+    th = sigmas[..., THETA]
+    m[..., THETA] = np.arctan2(
         np.einsum("k,...k->...", w, np.sin(th)), np.einsum("k,...k->...", w, np.cos(th))
     )
     return m
@@ -161,10 +162,9 @@ def _atan2_mean(sigmas, w):
 
 def test_filterpy_style_hooks_are_used(data):
     """A custom x_mean_fn hook in the model reaches our UKF and filterpy's alike."""
-    import dataclasses
 
     truth, fp, z = data
-    mdl = dataclasses.replace(leader_model("tuned"), x_mean_fn=_atan2_mean)
+    mdl = leader_model("tuned").with_changes(x_mean_fn=_atan2_mean)
     ours = estimators.make_filter("ukf", model=mdl, alpha=0.5)
     theirs = estimators.make_filter("ukf", model=mdl, alpha=0.5, backend="filterpy")
     default = estimators.make_filter("ukf", alpha=0.5)
