@@ -204,6 +204,11 @@ class FormationConfig:
             ``(leader_state (B, 5), t (B,)) -> (v, omega)``, or None for the map's default.
         leader_info: ``"measured"`` (sensors only) or ``"communicated"`` (adds the
             broadcast leader state, see :class:`CommConfig`).
+        ego_obs: Append the egocentric fields ``slot_ego`` (the own slot in the
+            follower's frame) and, with a communicated leader, ``leader_ego`` (the
+            received leader state in the follower's frame) to the observation, after
+            every other field (see ``FormationEnv``'s Observation Space). Off by
+            default: the layout of older models is unchanged.
         dt: Control period [s], at least :data:`MIN_DT` (1 ms). A robot may move at most
             ``MAX_SUBSTEPS × SUBSTEP_FRACTION × robot.radius`` (9.6 m for the P3AT) in one
             period at ``robot.v_max`` plus 4 ``motion_noise.v_std``: the simulator
@@ -239,6 +244,7 @@ class FormationConfig:
     leader_ids: Sequence[int] | None = None
     leader: str | Callable[..., Any] | None = None
     leader_info: str = "measured"
+    ego_obs: bool = False
     dt: float = 0.1  # [s]
     max_cycles: int | None = None
     warmup_steps: int = 0
@@ -295,6 +301,7 @@ class FormationConfig:
             _count(self, "max_cycles", 1)
         _count(self, "spawn_max_tries", 1, MAX_SPAWN_TRIES)
         _flag(self, "terminate_on_arrival")
+        _flag(self, "ego_obs")
         _count(self, "warmup_steps", 0)
         if self.n_followers is not None and (
             not isinstance(self.n_followers, int)

@@ -143,6 +143,21 @@ class FormationEnv(ParallelEnv):
     | 32 | | received θ | rad | −π | π |
     | 33, 34 | | received v, ω | m/s, rad/s | −(limit + 6 σ) | limit + 6 σ |
     | 35, 36 | | received a, α | m/s², rad/s² | −(limit + 6 σ_acc) | limit + 6 σ_acc |
+    | +2 | ``slot_ego`` | own slot in the own frame (``ego_obs``) | m | −reach | reach |
+    | +5 | ``leader_ego`` | received leader x, y, θ in the own frame, v, ω | SI | −reach | reach |
+
+    The egocentric fields (``ego_obs=True``; absent by default, so older layouts are
+    unchanged) re-express what the follower already observes in its own frame
+    (x ahead, y to the left): ``leader_ego`` rotates the received ``leader_state`` by the
+    measured own ``pose``; ``slot_ego`` is the slot relative to that leader pose, or,
+    with a measured leader, relative to the measurement (``(r cos b, r sin b)``,
+    heading θ_l − θ_f), zeros while the leader is not visible. Neither is a
+    controller's error or feed-forward term; they exist so a learner need not learn
+    rotations of world coordinates.
+    They follow every other field (``+n``: n more entries); ``leader_ego`` is there
+    with a communicated leader only. "reach" is the box's diagonal (plus max d^d for
+    ``slot_ego``; with a measured leader, ``max_range`` + 6 σ_range), and the speed
+    bounds of ``leader_state``.
 
     "box" is :func:`position_box`: a bounded map's bounds; on the unbounded ``open`` map
     the start ± the farthest a robot can get in one episode. ``leader_0``'s
@@ -236,7 +251,9 @@ class FormationEnv(ParallelEnv):
       wall or a circle at any accepted ``dt`` (shorter moves, the default ``dt``'s
       included, are one step as before); a reset is all or nothing, and the start moves
       along the map's route when the formation does not fit (v0 raised); out-of-range
-      config values, seeds, leader returns and actions raise naming them.
+      config values, seeds, leader returns and actions raise naming them; the opt-in
+      egocentric fields (``ego_obs``, off by default, appended after every other field;
+      the default layout is unchanged).
     * v0, as last released: besides the first release's dynamics and observations,
       ``office`` and ``corridor`` default to the ``des`` leader (first: ``route``);
       the observation ``Box`` takes its bounds from the map and the sensors (first:
@@ -562,6 +579,16 @@ def _observation_space(sim: Simulator) -> gymnasium.spaces.Box:
         lo = [min(xmin - c, 0.0), min(ymin - c, 0.0), -pi, -v, -w, -a, -alpha]
         hi = [max(xmax + c, 0.0), max(ymax + c, 0.0), pi, v, w, a, alpha]
         put("leader_state", lo, hi)
+    d_max = float(np.max(sim.slots[:, 0]))
+    if "leader_ego" in sim.layout:  # relative position: at most the box's diagonal
+        v = rob.v_max + n_sig * com.v_std
+        w = rob.w_max + n_sig * com.w_std
+        reach = diagonal + 2 * n_sig * com.pos_std
+        put("leader_ego", [-reach, -reach, -pi, -v, -w], [reach, reach, pi, v, w])
+        put("slot_ego", [-reach - d_max] * 2, [reach + d_max] * 2)
+    elif "slot_ego" in sim.layout:  # from the measurement: range up to max_range + 6 σ
+        reach = son.max_range + n_sig * sen.range_std + d_max
+        put("slot_ego", [-reach] * 2, [reach] * 2)
     return gymnasium.spaces.Box(low, high, (D,), np.float32)
 
 

@@ -252,6 +252,10 @@ class Simulator:
         ]
         if self.communicated:
             fields_.append(("leader_state", 7))
+        if self.config.ego_obs:
+            fields_.append(("slot_ego", 2))
+            if self.communicated:
+                fields_.append(("leader_ego", 5))
         layout, start = {}, 0
         for name, width in fields_:
             layout[name] = slice(start, start + width)
@@ -673,6 +677,8 @@ class Simulator:
             cfg.sonar.max_range,
             self._obs,
         )
+        if cfg.ego_obs:
+            self._write_ego(ids)
         self.err = formation_errors(self.pose[:, self.leader_index], self.pose[:, 1:], self.slots)
         self.visible = (self.slots[:, 0] - self.err[..., 0] <= cfg.sonar.max_range) & ~self.occluded
         lead = self.pose[:, self.leader_index, :2]
@@ -690,6 +696,36 @@ class Simulator:
                 "the simulation produced a non-finite observation; this is a bug, please report it "
                 "with the config and seed"
             )
+
+    def _write_ego(self, ids: NDArray) -> None:
+        """The egocentric fields of the followers of worlds ``ids``, from their own rows.
+
+        The leader's pose relative to the follower, in the follower's frame: from the
+        received state and the measured own pose (communicated), or the measurement
+        itself (range r, bearing b, θ_l − θ_f: ``(r cos b, r sin b)``). The slot is then
+        that position plus ``d^d (cos(Δθ + β^d), sin(Δθ + β^d))`` (zeros while a
+        measured leader is not visible).
+        """
+        L = self.layout
+        rows = np.arange(self.A - self.N, self.A)  # the followers' observation rows
+        at = (ids[:, None], rows[None, :])
+        obs = self._obs[at].astype(np.float64)  # (k, N, D)
+        if self.communicated:
+            own, lead = obs[..., L["pose"]], obs[..., L["leader_state"]]
+            dx, dy = lead[..., 0] - own[..., 0], lead[..., 1] - own[..., 1]
+            c, s = np.cos(own[..., 2]), np.sin(own[..., 2])
+            rx, ry = c * dx + s * dy, -s * dx + c * dy
+            rth = wrap_angle(lead[..., 2] - own[..., 2])
+            seen = np.ones(rx.shape, dtype=bool)
+            ego = np.stack([rx, ry, rth, lead[..., 3], lead[..., 4]], -1)
+            self._obs[(*at, L["leader_ego"])] = ego
+        else:
+            m = obs[..., L["leader_measurement"]]
+            rx, ry, rth = m[..., 0] * np.cos(m[..., 1]), m[..., 0] * np.sin(m[..., 1]), m[..., 2]
+            seen = obs[..., L["leader_visible"]][..., 0] > 0.5
+        d, beta = self.slots[:, 0], self.slots[:, 1]
+        slot = np.stack([rx + d * np.cos(rth + beta), ry + d * np.sin(rth + beta)], -1)
+        self._obs[(*at, L["slot_ego"])] = np.where(seen[..., None], slot, 0.0)
 
     # ------------------------------------------------------------------ truth
     def formation_error(self) -> NDArray:
