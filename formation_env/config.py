@@ -31,7 +31,7 @@ from formation_env.kinematics import wrap_angle
 from formation_env.profiles import PROFILES
 from formation_env.registry import LEADERS, expert_names, leader_names, unknown_expert_message
 from formation_env.robot import RobotConfig
-from formation_env.world import MAPS, WorldMap, load_map
+from formation_env.world import WorldMap, check_map_name, load_map
 
 __all__ = [
     "MAX_COUNT",
@@ -187,7 +187,8 @@ class FormationConfig:
     """Everything that defines a formation scenario.
 
     Attributes:
-        scenario: Map name, one of ``open``, ``obstacles``, ``corridor``, ``office``.
+        scenario: Map name, one of ``open``, ``obstacles``, ``corridor``, ``office``, or
+            a procedural office ``office_random:<seed>`` (:mod:`formation_env.layouts`).
         formation: A shape name (``table3_1``, ``line``, ``column``, ``wedge``,
             ``diamond``, ``triangle``), a sequence of ``(d, beta)`` or
             ``(d, beta, theta)`` slots [m, rad], or None for the map's default.
@@ -197,7 +198,7 @@ class FormationConfig:
         leader_ids: Leader of each follower for hierarchies (Sec. 2.2.4): 0 is the
             leader robot, k is ``follower_{k-1}``; None: everyone follows the leader.
         leader: A profile name (``vc_wc``, ``vd_wc``, ``vc_wd``, ``vd_wd``, ``mix``,
-            ``random``, ``route``, ``stop``), a registered leader name (``des``: the
+            ``random``, ``route``, ``stop``, ``table3_2``), a registered leader name (``des``: the
             Chapter 5 planner and DES supervisor; see
             :func:`formation_env.registry.register_leader`), ``"agent"`` (the leader
             learns as ``leader_0``), a batched callable
@@ -263,10 +264,7 @@ class FormationConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.scenario, str) or self.scenario not in MAPS:
-            raise ValueError(
-                f"FormationConfig.scenario must be one of {MAPS}, got {self.scenario!r}"
-            )
+        check_map_name(self.scenario)
         if not isinstance(self.leader_info, str) or self.leader_info not in LEADER_INFO:
             raise ValueError(
                 f"FormationConfig.leader_info must be one of {LEADER_INFO}, "

@@ -15,6 +15,7 @@ and acceleration limits like any other.
 | ``vd_wd`` | 0.3 + 0.1 sin(2πt/45) | 0.08 sin(2πt/60) + 0.03 sin(2πt/23) |
 | ``mix`` | 60 s each of the four above, in that order, repeating | |
 | ``random`` | seeded sum of three sines, 0.1 ≤ v ≤ 0.45 | \\|ω\\| ≤ 0.15 |
+| ``table3_2`` | one of ``vc_wc``, ``vc_wd``, ``vd_wd`` (Table 3.2's three), drawn per episode from its seed | |
 | ``route`` | static-FL point control through the map's waypoints | |
 | ``stop`` | 0 | 0 |
 """
@@ -29,13 +30,26 @@ from numpy.typing import NDArray
 
 __all__ = [
     "PROFILES",
+    "TABLE3_2_PROFILES",
     "LeaderDriver",
     "callable_command",
     "profile_command",
 ]
 
 #: Names accepted by ``FormationConfig.leader`` besides ``"agent"`` and callables.
-PROFILES: tuple[str, ...] = ("vc_wc", "vd_wc", "vc_wd", "vd_wd", "mix", "random", "route", "stop")
+PROFILES: tuple[str, ...] = (
+    "vc_wc",
+    "vd_wc",
+    "vc_wd",
+    "vd_wd",
+    "mix",
+    "random",
+    "route",
+    "stop",
+    "table3_2",
+)
+#: The profiles ``table3_2`` draws from, one per episode (Table 3.2's profiles 1–3).
+TABLE3_2_PROFILES: tuple[str, ...] = ("vc_wc", "vc_wd", "vd_wd")
 #: Constant warm-up command (the thesis's t_p phase) [m/s, rad/s].
 WARMUP_COMMAND = (0.3, 0.05)
 _TAU = 2.0 * np.pi
@@ -172,6 +186,8 @@ class LeaderDriver:
         self.waypoint = np.zeros(num_worlds, dtype=np.int64)
         # random profile: 3 sines each for v and ω: amplitude, period [s], phase
         self.coef = np.zeros((num_worlds, 2, 3, 3))
+        # table3_2: index into TABLE3_2_PROFILES of each world's episode
+        self.choice = np.zeros(num_worlds, dtype=np.int64)
 
     def reset(self, ids: NDArray, rngs: list[np.random.Generator]) -> None:
         """Reset the worlds ``ids`` (one generator each, from their episode seed)."""
@@ -182,6 +198,9 @@ class LeaderDriver:
                 period = rng.uniform(20.0, 90.0, size=(2, 3))
                 phase = rng.uniform(0.0, _TAU, size=(2, 3))
                 self.coef[b] = np.stack([amp, period, phase], axis=-1)
+        if self.policy == "table3_2":
+            for b, rng in zip(ids, rngs):  # at reset only, one draw per world
+                self.choice[b] = rng.integers(len(TABLE3_2_PROFILES))
         reset = getattr(self.policy, "reset", None)
         if callable(reset):
             reset(ids)
@@ -197,6 +216,12 @@ class LeaderDriver:
             return 0.275 + s[:, 0], s[:, 1]
         if self.policy == "route":
             return self._route(state)
+        if self.policy == "table3_2":
+            v, w = np.empty(len(t)), np.empty(len(t))
+            for k, name in enumerate(TABLE3_2_PROFILES):  # three profiles, not worlds
+                m = self.choice == k
+                v[m], w[m] = profile_command(name, t[m])
+            return v, w
         return profile_command(self.policy, t)
 
     def _route(self, state: NDArray) -> tuple[NDArray, NDArray]:

@@ -29,6 +29,8 @@ The shipped maps:
   below, joined by 1.6 m doors; start in the hallway's west end, goal in the
   upper-right room. Rooms ``upper_left``, ``upper_middle``, ``upper_right``,
   ``lower_left``, ``lower_middle``, ``lower_right``, ``hallway``; six doors.
+- ``office_random:<seed>``: a procedural office of a seeded family (rooms, doors,
+  furniture; :mod:`formation_env.layouts`), connected by construction.
 - ``obstacles``: a walled 24 m × 24 m arena; the leader starts at the origin heading
   east (so a ``vc_wc`` circle, radius 6 m about (0, 6), stays inside), the goal (4, 13)
   lies behind 16 random circles drawn in x ∈ [-5, 9], y ∈ [2, 10], outside discs of
@@ -46,7 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAPS", "WorldMap", "load_map"]
+__all__ = ["MAPS", "MAP_FAMILIES", "WorldMap", "check_map_name", "load_map"]
 
 #: Map files shipped with the package.
 MAPS: tuple[str, ...] = ("open", "obstacles", "corridor", "office")
@@ -138,17 +140,50 @@ class WorldMap:
         return np.array(placed, dtype=float).reshape(-1, 3)
 
 
+#: Procedural map families: ``"<family>:<seed>"`` names map ``seed`` of the family,
+#: family → ``"module:function"`` of a function ``seed (int >= 0) -> WorldMap``.
+MAP_FAMILIES: dict[str, str] = {"office_random": "formation_env.layouts:office_layout"}
+
+
+def _family_seed(name: object) -> tuple[str, int] | None:
+    """``(family, seed)`` of a ``"<family>:<seed>"`` name, else None."""
+    if not isinstance(name, str) or name.count(":") != 1:
+        return None
+    family, _, seed = name.partition(":")
+    if family not in MAP_FAMILIES or not seed.isdecimal() or not seed.isascii():
+        return None
+    return family, int(seed)
+
+
+def check_map_name(name: object, field: str = "FormationConfig.scenario") -> None:
+    """Raise ``ValueError`` unless ``name`` is a shipped map or ``"<family>:<seed>"``."""
+    if (isinstance(name, str) and name in MAPS) or _family_seed(name) is not None:
+        return
+    families = ", ".join(f"'{f}:<seed>'" for f in MAP_FAMILIES)
+    raise ValueError(
+        f"{field} must be one of {MAPS} or a procedural map {families} (seed an int >= 0), "
+        f"got {name!r}"
+    )
+
+
 def load_map(name: str) -> WorldMap:
-    """Load a shipped map by name.
+    """Load a shipped map, or draw a procedural one, by name.
 
     Args:
-        name: One of :data:`MAPS`.
+        name: One of :data:`MAPS`, or ``"<family>:<seed>"`` with a family of
+            :data:`MAP_FAMILIES` (``"office_random:7"``: :func:`formation_env.layouts.office_layout`).
 
     Raises:
         ValueError: unknown map name.
     """
-    if name not in MAPS:
-        raise ValueError(f"FormationConfig.scenario must be one of {MAPS}, got {name!r}")
+    check_map_name(name)
+    fam = _family_seed(name)
+    if fam is not None:
+        import importlib
+
+        module, attr = MAP_FAMILIES[fam[0]].split(":")
+        world: WorldMap = getattr(importlib.import_module(module), attr)(fam[1])
+        return world
     raw = json.loads(resources.files("formation_env").joinpath(f"maps/{name}.json").read_text())
     bounds = tuple(float(b) for b in raw["bounds"]) if raw["bounds"] is not None else None
     if raw.get("random_circles") and bounds is None:
