@@ -25,6 +25,7 @@ stays reachable. ``rooms`` and ``doors`` annotate the map as on the shipped ``of
 
 from __future__ import annotations
 
+import itertools
 from functools import lru_cache
 from typing import Any
 
@@ -102,9 +103,7 @@ def room_graph(rooms: dict[str, tuple[float, float, float, float]], doors: NDArr
         normal = np.array([-(y2 - y1), x2 - x1]) / np.hypot(x2 - x1, y2 - y1)
         sides = []
         for p in (mid + 0.3 * normal, mid - 0.3 * normal):
-            inside = [
-                n for n, (a, b, c, d) in rooms.items() if a < p[0] < b and c < p[1] < d
-            ]
+            inside = [n for n, (a, b, c, d) in rooms.items() if a < p[0] < b and c < p[1] < d]
             if len(inside) != 1:
                 raise ValueError(f"door {k} {doors[k].tolist()} does not join two rooms")
             sides.append(inside[0])
@@ -116,8 +115,9 @@ def room_graph(rooms: dict[str, tuple[float, float, float, float]], doors: NDArr
 def _draw(seed: int) -> dict[str, Any]:
     rng = np.random.default_rng([seed, _SALT])
     W = float(np.round(rng.uniform(18.0, 22.0), 1))
-    dl, hh, du = (float(np.round(rng.uniform(lo, hi), 1)) for lo, hi in
-                  ((3.5, 5.0), (4.5, 6.0), (3.5, 5.0)))
+    dl, hh, du = (
+        float(np.round(rng.uniform(lo, hi), 1)) for lo, hi in ((3.5, 5.0), (4.5, 6.0), (3.5, 5.0))
+    )
     H = dl + hh + du
     y_lo, y_hi = dl, dl + hh  # the hallway's walls
     rooms: dict[str, tuple[float, float, float, float]] = {"hallway": (0.0, W, y_lo, y_hi)}
@@ -157,10 +157,17 @@ def _draw(seed: int) -> dict[str, Any]:
     goal = np.array([rng.uniform(gx0 + 1.8, gx1 - 1.8), rng.uniform(gy0 + 1.5, gy1 - 1.5)])
     goal = np.round(goal, 2)
     return {
-        "W": W, "H": H, "walls": np.array(walls, float), "doors": np.array(doors, float),
-        "rooms": rooms, "start": start, "goal": goal, "goal_room": goal_room,
-        "circles": _furniture(rng, rooms, np.array(walls, float), np.array(doors, float),
-                              start, goal),
+        "W": W,
+        "H": H,
+        "walls": np.array(walls, float),
+        "doors": np.array(doors, float),
+        "rooms": rooms,
+        "start": start,
+        "goal": goal,
+        "goal_room": goal_room,
+        "circles": _furniture(
+            rng, rooms, np.array(walls, float), np.array(doors, float), start, goal
+        ),
     }
 
 
@@ -181,11 +188,15 @@ def _furniture(
         count = int(rng.integers(1, 4)) if name == "hallway" else int(rng.integers(0, 3))
         for _ in range(count):
             for _try in range(50):  # rejection sampling; a room may end with fewer
-                r = float(rng.uniform(0.3, 0.5))
+                r = round(float(rng.uniform(0.3, 0.5)), 2)
                 m = r + FURNITURE_CLEARANCE
-                if x1 - x0 <= 2 * m or y1 - y0 <= 2 * m:
+                if x1 - x0 <= 2 * m + 0.02 or y1 - y0 <= 2 * m + 0.02:
                     break
-                p = np.array([rng.uniform(x0 + m, x1 - m), rng.uniform(y0 + m, y1 - m)])
+                xy = [
+                    rng.uniform(x0 + m + 0.01, x1 - m - 0.01),
+                    rng.uniform(y0 + m + 0.01, y1 - m - 0.01),
+                ]
+                p = np.round(np.array(xy), 2)  # as stored: the checks hold for it
                 if np.min(segment_distance(p, walls)) < m:
                     continue
                 if len(mids) and np.min(np.hypot(*(mids - p).T)) < DOOR_CLEAR + r:
@@ -194,10 +205,11 @@ def _furniture(
                     continue
                 if np.hypot(*(p - goal)) < GOAL_CLEAR + r:
                     continue
-                if any(np.hypot(p[0] - a, p[1] - b) < r + c + FURNITURE_CLEARANCE
-                       for a, b, c in placed):
+                if any(
+                    np.hypot(p[0] - a, p[1] - b) < r + c + FURNITURE_CLEARANCE for a, b, c in placed
+                ):
                     continue
-                placed.append((round(float(p[0]), 2), round(float(p[1]), 2), round(r, 2)))
+                placed.append((float(p[0]), float(p[1]), r))
                 break
     return np.array(placed, dtype=float).reshape(-1, 3)
 
@@ -223,10 +235,12 @@ def office_layout(seed: int) -> WorldMap:
     lay = _draw(int(seed))
     g = room_graph(lay["rooms"], lay["doors"])
     if not nx.is_connected(g):  # by construction never; checked all the same
-        raise RuntimeError(f"office layout {seed} is not connected: {list(nx.connected_components(g))}")
+        raise RuntimeError(
+            f"office layout {seed} is not connected: {list(nx.connected_components(g))}"
+        )
     path = nx.shortest_path(g, "hallway", lay["goal_room"])
     route = []
-    for a, b in zip(path, path[1:]):
+    for a, b in itertools.pairwise(path):
         x1, y1, x2, y2 = lay["doors"][g.edges[a, b]["door"]]
         mid = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
         normal = np.array([-(y2 - y1), x2 - x1]) / np.hypot(x2 - x1, y2 - y1)
