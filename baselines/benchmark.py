@@ -30,7 +30,7 @@ import math
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from baselines import report
 from baselines.experiment import progress_bar
+from baselines.policies import Policy, make_policy, parse_spec
 from formation_env.tasks import TASKS, Task, get_task
 
 __all__ = ["ROW_KEYS", "evaluate", "main", "markdown", "plot", "shorten"]
@@ -85,19 +86,18 @@ class _Tally:
 
 def _run_chunk(
     task: Task,
-    spec: str,
+    make: Callable[[Any, int], tuple[Any, Policy]],
     seeds: range,
     overrides: dict[str, Any],
     bar: Any,
 ) -> _Tally:
     """Run episodes ``seeds`` (consecutive) of one env config; one world each."""
-    from baselines.policies import make_policy
     from formation_env.vector import FormationVectorEnv
 
     cfg = {**task.env_config(seeds.start if task.procedural else None), **overrides}
     B = len(seeds)
     base = FormationVectorEnv(B, **cfg)
-    env, policy = make_policy(spec, base, seed=seeds.start)
+    env, policy = make(base, seeds.start)
     dt, limit = base.config.dt, base.config.episode_cycles
     N = base.sim.N
     t = _Tally(B, N)
@@ -154,31 +154,43 @@ def _default_cycles(task: Task) -> int:
 
 def evaluate(
     task: Task,
-    spec: str,
+    policy: str | Callable[[Any, int], tuple[Any, Policy]],
     episodes: int,
     seed_base: int | None = None,
     *,
     overrides: dict[str, Any] | None = None,
     progress: bool = False,
+    split: str = "eval",
+    label: str | None = None,
 ) -> dict[str, Any]:
-    """One results row: ``spec`` on ``episodes`` evaluation episodes of ``task``.
+    """One results row: a policy on ``episodes`` evaluation episodes of ``task``.
 
     Args:
         task: The task.
-        spec: A policy spec (:mod:`baselines.policies`).
+        policy: A policy spec (:mod:`baselines.policies`), or a factory
+            ``(vector env, seed) -> (env to step, Policy)`` (a policy in memory, e.g.
+            one being trained).
         episodes: Episodes, seeded ``seed_base + i``.
-        seed_base: First seed (default: the task's first evaluation seed); every seed
-            must be one of the task's evaluation seeds.
+        seed_base: First seed (default: the split's first); every seed must be one of
+            the split's.
         overrides: FormationConfig fields on top of the task's (smoke tests).
         progress: Show a tqdm bar.
+        split: ``"eval"`` (the benchmark) or ``"train"``.
+        label: The row's ``policy`` (default: the spec).
 
     Raises:
-        ValueError: seeds outside the evaluation seeds, or an unknown policy.
+        ValueError: seeds outside the split, or an unknown policy.
     """
-    from baselines.policies import parse_spec
+    if isinstance(policy, str):
+        spec = policy
+        parse_spec(spec)  # fail before any env is built
 
-    parse_spec(spec)  # fail before any env is built
-    seeds = task.seeds("eval", episodes, seed_base)
+        def make(env: Any, seed: int) -> tuple[Any, Policy]:
+            return make_policy(spec, env, seed=seed)
+    else:
+        spec, make = label or getattr(policy, "__name__", "policy"), policy
+    spec = label or spec
+    seeds = task.seeds(split, episodes, seed_base)
     over = dict(overrides or {})
     t0 = time.perf_counter()
     tallies: list[_Tally] = []
@@ -194,7 +206,7 @@ def evaluate(
     total = probe.episode_cycles * len(chunks)
     with progress_bar(total, f"{task.name} {spec}", progress) as bar:
         for chunk in chunks:
-            tallies.append(_run_chunk(task, spec, chunk, over, bar))
+            tallies.append(_run_chunk(task, make, chunk, over, bar))
     seconds = time.perf_counter() - t0
     return _row(task, spec, seeds, tallies, probe.dt, seconds)
 
@@ -316,8 +328,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
-    from baselines.policies import parse_spec
-
     p = _parser()
     args = p.parse_args(argv)
     try:

@@ -10,7 +10,7 @@ spec                        policy
 ``expert:NAME@FILTER``      the same, the env wrapped in an estimator of the leader
                             (``estimators.VectorLeaderStateEstimator(filter=FILTER)``)
 ``sb3:PATH``                a Stable-Baselines3 model and its ``.json``
-                            (:class:`formation_env.sb3.SB3Policy`; the estimator named in
+                            (:class:`formation_env.integrations.sb3.SB3Policy`; the estimator named in
                             the ``.json``, if any, wraps the env)
 ``torchrl:PATH``            a TorchRL actor checkpoint (:mod:`baselines.torchrl_policy`)
 ``shielded:SPEC``           policy SPEC behind the DES shield
@@ -162,7 +162,7 @@ def _estimated(env: Any, filt: str, spec: str) -> Any:
 
 
 def _sb3(spec: str, arg: str, env: Any) -> tuple[Any, Policy]:
-    from formation_env.sb3 import SB3Policy, load_metadata
+    from formation_env.integrations.sb3 import SB3Policy, load_metadata
 
     path = _existing(arg, spec)
     meta = load_metadata(path)

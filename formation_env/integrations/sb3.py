@@ -55,8 +55,10 @@ from formation_env.integrations.features import ObsTransform
 
 __all__ = [
     "FormationSB3VecEnv",
+    "NormalizedTransform",
     "SB3Policy",
     "load_metadata",
+    "policy_transform",
     "save_metadata",
     "sb3_vec_env",
 ]
@@ -291,16 +293,68 @@ def load_metadata(model_path: str | Path) -> dict[str, Any]:
     return dict(json.loads(path.read_text()))
 
 
+class NormalizedTransform:
+    """An observation transform followed by fixed normalisation, SB3 ``VecNormalize``'s:
+    ``clip((x − mean) / sqrt(var + epsilon), −clip, clip)``.
+
+    Args:
+        base: The transform the statistics were taken after.
+        mean, var: Per-input mean and variance, shape (F,).
+        clip: Bound of the normalised inputs.
+        epsilon: Added to the variance.
+
+    Raises:
+        ValueError: ``mean``/``var`` do not have the transform's size F.
+    """
+
+    def __init__(
+        self, base: ObsTransform, mean: Any, var: Any, clip: float = 10.0, epsilon: float = 1e-8
+    ) -> None:
+        F = base.space.shape[0]
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.std = np.sqrt(np.asarray(var, dtype=np.float64) + float(epsilon))
+        if self.mean.shape != (F,) or self.std.shape != (F,):
+            raise ValueError(
+                f"obs_norm mean and var must have shape ({F},) (the policy's input, features "
+                f"{base.name!r} of this env's layout {list(base.layout)}), got "
+                f"{self.mean.shape} and {self.std.shape}: was the model trained on another "
+                "observation layout (ego_obs, leader_info, an estimator)?"
+            )
+        self.base, self.clip = base, float(clip)
+        self.space = gymnasium.spaces.Box(-self.clip, self.clip, (F,), np.float32)
+
+    def __call__(self, obs: NDArray) -> NDArray[np.float32]:
+        x = (self.base(obs) - self.mean) / self.std
+        return np.clip(x, -self.clip, self.clip).astype(np.float32)
+
+
+def policy_transform(
+    features: str, env: Any, obs_norm: dict[str, Any] | None = None
+) -> ObsTransform | NormalizedTransform:
+    """The input transform of a policy: ``features``, then ``obs_norm`` if given (the
+    ``{"mean", "var", "clip", "epsilon"}`` a model's ``.json`` holds)."""
+    base = ObsTransform.for_env(features, env)
+    return base if not obs_norm else NormalizedTransform(base, **obs_norm)
+
+
 class SB3Policy:
     """A trained SB3 model acting on a vector env like an expert (``act_batch``).
 
     Args:
         model: A loaded SB3 algorithm (``PPO.load(...)``) or its ``policy``.
-        transform: The observation transform it was trained with.
+        transform: The observation transform it was trained with (an
+            :class:`~formation_env.integrations.features.ObsTransform`, or a
+            :class:`NormalizedTransform` when it trained behind ``VecNormalize``).
         deterministic: Use the mean action (True) or sample.
     """
 
-    def __init__(self, model: Any, transform: ObsTransform, *, deterministic: bool = True) -> None:
+    def __init__(
+        self,
+        model: Any,
+        transform: ObsTransform | NormalizedTransform,
+        *,
+        deterministic: bool = True,
+    ) -> None:
         self.model = model
         self.transform = transform
         self.deterministic = deterministic
@@ -308,6 +362,9 @@ class SB3Policy:
     @classmethod
     def load(cls, path: str | Path, env: Any, *, deterministic: bool = True) -> SB3Policy:
         """Load ``path`` (a PPO ``.zip`` with its ``.json``) for ``env``'s observation layout.
+
+        The ``.json``'s ``features`` and, when present, ``obs_norm`` (the ``VecNormalize``
+        statistics of training) make the input transform (:func:`policy_transform`).
 
         Raises:
             FileNotFoundError: The model or its metadata is missing.
@@ -320,7 +377,8 @@ class SB3Policy:
         if algo not in ("PPO", "SAC", "TD3", "A2C"):
             raise ValueError(f"metadata algo must be PPO, SAC, TD3 or A2C, got {algo!r}")
         model = getattr(sb3, algo).load(str(path), device="cpu")
-        return cls(model, ObsTransform.for_env(meta["features"], env), deterministic=deterministic)
+        transform = policy_transform(meta["features"], env, meta.get("obs_norm"))
+        return cls(model, transform, deterministic=deterministic)
 
     def reset(self) -> None:
         """Stateless (an MLP); present for the expert interface."""

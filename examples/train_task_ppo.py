@@ -1,0 +1,213 @@
+"""Train a shared-policy PPO follower on a benchmark task, on the raw observation.
+
+The env is the task's (:mod:`formation_env.tasks`: ``keep``, ``keep_measured`` …) on its
+training seeds, every follower of every world one SB3 sub-env with one shared policy
+(:mod:`formation_env.integrations.sb3`), features ``"raw"`` (the env's own fields, the task's
+``ego_obs`` included), observations normalised by SB3's ``VecNormalize`` (its running
+mean and variance are saved in the model's ``.json`` as ``obs_norm`` and applied by
+:class:`formation_env.integrations.sb3.SB3Policy`). ``--estimator ekf`` wraps the env in
+``estimators.VectorLeaderStateEstimator`` (``keep_measured``). The formation reward is
+reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``) as in
+``examples/train_sb3_ppo.py``, whose PPO settings this script shares.
+
+::
+
+    python examples/train_task_ppo.py --task keep --seed 0 --total-timesteps 4000000 \\
+        --max-minutes 12 --output runs/bench/ppo_keep_s0.zip
+
+Writes ``--output`` (SB3 zip), its ``.json`` (task, features, estimator, obs_norm,
+reward, timesteps, wall and CPU seconds, the command) and ``<output>.curve.csv``: every
+``--curve-every`` env-steps (world steps; an SB3 timestep is one follower's step) the
+deterministic policy is scored by :func:`baselines.benchmark.evaluate` on
+``--curve-episodes`` episodes of the task's *training* seeds from
+:data:`CURVE_SEED` (never the benchmark's evaluation seeds): success rate and RMS e_d.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+#: First training seed of the learning-curve episodes (clear of the training worlds,
+#: which are seeded 0, 1, … by ``--seed`` × 1000).
+CURVE_SEED = 900_000
+
+
+def _normalizer(venv: Any, gamma: float) -> tuple[Any, dict[str, Any]]:
+    """``VecNormalize`` of observations and rewards (returns scaled to unit variance)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
+    return norm, {"clip": 10.0, "epsilon": float(norm.epsilon)}
+
+
+def obs_norm(norm: Any, settings: dict[str, Any]) -> dict[str, Any]:
+    """The JSON form of a VecNormalize's observation statistics."""
+    rms = norm.obs_rms
+    return {
+        "mean": [float(x) for x in rms.mean],
+        "var": [float(x) for x in rms.var],
+        **settings,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    p = argparse.ArgumentParser(description="PPO (SB3) on a benchmark task, raw observation.")
+    p.add_argument("--task", required=True, help="a task of formation_env.tasks")
+    p.add_argument("--total-timesteps", type=int, required=True, help="SB3 timesteps")
+    p.add_argument("--output", type=Path, required=True, help="model .zip path")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--estimator", default=None, help="filter name for the estimator wrapper")
+    p.add_argument("--num-worlds", type=int, default=32)
+    p.add_argument("--max-cycles", type=int, default=None,
+                   help="training episode length (default: the task's)")
+    p.add_argument("--w-d", type=float, default=20.0)
+    p.add_argument("--w-beta", type=float, default=20.0)
+    p.add_argument("--w-theta", type=float, default=0.0)
+    p.add_argument("--w-rate", type=float, default=0.01)
+    p.add_argument("--n-steps", type=int, default=128)
+    p.add_argument("--batch-size", type=int, default=4096)
+    p.add_argument("--n-epochs", type=int, default=5)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--log-std-init", type=float, default=-1.0)
+    p.add_argument("--curve-every", type=int, default=100_000, help="env-steps; 0: no curve")
+    p.add_argument("--curve-episodes", type=int, default=6)
+    p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    from formation_env.tasks import get_task
+
+    try:
+        task = get_task(args.task)
+    except ValueError as exc:
+        p.error(str(exc))
+    if task.procedural:
+        p.error(f"task {task.name!r} draws a map per episode; train on a fixed-map task")
+    if args.estimator and not task.estimators:
+        p.error(f"task {task.name!r} does not allow estimator wrappers")
+    if args.total_timesteps < 1:
+        p.error(f"--total-timesteps must be >= 1, got {args.total_timesteps}")
+
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+    from train_sb3_ppo import make_model
+
+    from baselines.benchmark import evaluate
+    from baselines.policies import Policy
+    from formation_env import RewardConfig
+    from formation_env.integrations.sb3 import SB3Policy, policy_transform, save_metadata
+
+    torch.set_num_threads(1)
+    t0, c0 = time.perf_counter(), time.process_time()
+    env_cfg = task.env_config()
+    if args.max_cycles is not None:
+        env_cfg["max_cycles"] = args.max_cycles
+    reward = RewardConfig(w_d=args.w_d, w_beta=args.w_beta, w_theta=args.w_theta,
+                          w_rate=args.w_rate)
+    model = make_model(
+        {**env_cfg, "reward": reward}, seed=args.seed, features="raw",
+        estimator=args.estimator, num_worlds=args.num_worlds, n_steps=args.n_steps,
+        batch_size=args.batch_size, n_epochs=args.n_epochs, learning_rate=args.lr,
+        log_std_init=args.log_std_init,
+    )
+    raw_env = model.get_env()
+    norm, norm_settings = _normalizer(raw_env, model.gamma)
+    model.set_env(norm)
+    model.env.seed(args.seed * 1000)  # training worlds: seeds seed·1000 + b
+    A = raw_env.A
+    curve_path = Path(str(args.output) + ".curve.csv")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    header = ["env_steps", "timesteps", "minutes", "cpu_minutes", "success_rate", "rms_e_d"]
+    with curve_path.open("w", newline="") as fh:
+        csv.writer(fh).writerow(header)
+
+    def score() -> dict[str, Any]:
+        frozen = obs_norm(norm, norm_settings)
+
+        def make(env: Any, seed: int) -> tuple[Any, Policy]:
+            if args.estimator:
+                from estimators.wrappers import VectorLeaderStateEstimator
+
+                env = VectorLeaderStateEstimator(env, filter=args.estimator)
+            pol = SB3Policy(model, policy_transform("raw", env, frozen))
+            return env, Policy("ppo", pol.act_batch)
+
+        return evaluate(task, make, args.curve_episodes, CURVE_SEED, split="train",
+                        label="ppo")
+
+    class Curve(BaseCallback):
+        """tqdm bar, wall-time limit, learning curve."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = 0
+            self.bar: Any = None
+
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=args.total_timesteps, unit="step", mininterval=5.0,
+                            file=sys.stderr, disable=args.no_progress)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            env_steps = self.num_timesteps // A
+            minutes = (time.perf_counter() - t0) / 60
+            if args.curve_every > 0 and env_steps >= self.next:
+                self.next += args.curve_every
+                row = score()
+                vals = [env_steps, self.num_timesteps, round(minutes, 2),
+                        round((time.process_time() - c0) / 60, 2),
+                        row["success_rate"], row["rms_e_d"]]
+                with curve_path.open("a", newline="") as fh:
+                    csv.writer(fh).writerow(vals)
+                self.bar.set_postfix_str(
+                    f"success {row['success_rate']:.2f}, e_d {row['rms_e_d']:.4f} m"
+                )
+            return minutes < args.max_minutes
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    curve = Curve()
+    model.learn(args.total_timesteps, callback=curve)
+    model.save(str(args.output))
+    final = score()
+    minutes = (time.perf_counter() - t0) / 60
+    cpu = (time.process_time() - c0) / 60
+    with curve_path.open("a", newline="") as fh:
+        csv.writer(fh).writerow([model.num_timesteps // A, model.num_timesteps,
+                                 round(minutes, 2), round(cpu, 2),
+                                 final["success_rate"], final["rms_e_d"]])
+    command = "python examples/train_task_ppo.py " + " ".join(
+        sys.argv[1:] if argv is None else argv
+    )
+    save_metadata(args.output, {
+        "algo": "PPO",
+        "task": task.id,
+        "features": "raw",
+        "estimator": args.estimator,
+        "obs_norm": obs_norm(norm, norm_settings),
+        "env": {k: v for k, v in env_cfg.items()},
+        "reward": reward.__dict__,
+        "timesteps": int(model.num_timesteps),
+        "env_steps": int(model.num_timesteps // A),
+        "seconds": round(minutes * 60, 1),
+        "cpu_seconds": round(cpu * 60, 1),
+        "command": command,
+        "torch_threads": 1,
+    })
+    print(json.dumps({"saved": str(args.output), "timesteps": int(model.num_timesteps),
+                      "minutes": round(minutes, 1), "cpu_minutes": round(cpu, 1),
+                      "success_rate": final["success_rate"], "rms_e_d": final["rms_e_d"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    raise SystemExit(main())
