@@ -251,9 +251,9 @@ def get_task(name: str) -> Task:
     Raises:
         ValueError: an unknown task or version, listing the known ones.
     """
-    base, _, ver = name.partition("-v") if isinstance(name, str) else (name, "", "")
+    base, sep, ver = name.partition("-v") if isinstance(name, str) else (name, "", "")
     task = TASKS.get(base) if isinstance(base, str) else None
-    if task is None or (ver and ver != str(task.version)):
+    if task is None or (sep and ver != str(task.version)):
         known = ", ".join(t.id for t in TASKS.values())
         raise ValueError(f"unknown task {name!r}; known tasks: {known}")
     return task
