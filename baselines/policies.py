@@ -10,9 +10,8 @@ spec                        policy
 ``expert:NAME@FILTER``      the same, the env wrapped in an estimator of the leader
                             (``estimators.VectorLeaderStateEstimator(filter=FILTER)``)
 ``sb3:PATH``                a Stable-Baselines3 model and its ``.json``
-                            (:class:`formation_env.integrations.sb3.SB3Policy`; the estimator named in
-                            the ``.json``, if any, wraps the env)
-``torchrl:PATH``            a TorchRL actor checkpoint (:mod:`baselines.torchrl_policy`)
+                            (:class:`formation_env.integrations.sb3.SB3Policy`; the
+                            estimator named in the ``.json``, if any, wraps the env)
 ``shielded:SPEC``           policy SPEC behind the DES shield
                             (``controllers.navigation.follower.ShieldedPolicy``)
 ``MODULE:CALLABLE``         ``CALLABLE(env)`` from an importable module, returning an
@@ -43,7 +42,6 @@ KINDS: dict[str, str] = {
     "random": "uniform random actions (no argument)",
     "expert": "NAME or NAME@FILTER (controllers.expert_policy; estimators.make_filter names)",
     "sb3": "PATH of an SB3 .zip with its .json",
-    "torchrl": "PATH of a TorchRL actor checkpoint (.pt)",
     "shielded": "SPEC of another policy, run behind the DES shield",
 }
 
@@ -79,7 +77,7 @@ def _unknown(spec: object) -> str:
     kinds = "; ".join(f"{k}: {v}" for k, v in KINDS.items())
     return (
         f"unknown policy {spec!r}; known policies: 'random', 'expert:NAME', "
-        f"'expert:NAME@FILTER', 'sb3:PATH', 'torchrl:PATH', 'shielded:SPEC' and "
+        f"'expert:NAME@FILTER', 'sb3:PATH', 'shielded:SPEC' and "
         f"'MODULE:CALLABLE' ({kinds})"
     )
 
@@ -111,11 +109,6 @@ def make_policy(spec: str, env: Any, *, seed: int = 0) -> tuple[Any, Policy]:
         return _expert(spec, arg, env)
     if kind == "sb3":
         return _sb3(spec, arg, env)
-    if kind == "torchrl":
-        from baselines.torchrl_policy import TorchRLPolicy
-
-        path = _existing(arg, spec)
-        return env, _wrap(spec, TorchRLPolicy.load(path, env))
     if kind == "shielded":
         from controllers.navigation.follower import ShieldedPolicy, des_expert
 
@@ -157,7 +150,9 @@ def _estimated(env: Any, filt: str, spec: str) -> Any:
     from estimators.wrappers import VectorLeaderStateEstimator
 
     if filt not in FILTERS:
-        raise ValueError(f"unknown policy {spec!r}: filter must be one of {list(FILTERS)}, got {filt!r}")
+        raise ValueError(
+            f"unknown policy {spec!r}: filter must be one of {list(FILTERS)}, got {filt!r}"
+        )
     return VectorLeaderStateEstimator(env, filter=filt)
 
 
@@ -176,7 +171,9 @@ def _callable(spec: str, env: Any) -> Policy:
     try:
         factory = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError) as exc:
-        raise ValueError(f"policy {spec!r}: cannot import {attr!r} from {module!r}: {exc}") from None
+        raise ValueError(
+            f"policy {spec!r}: cannot import {attr!r} from {module!r}: {exc}"
+        ) from None
     return _wrap(spec, factory(env))
 
 
