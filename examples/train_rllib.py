@@ -3,9 +3,15 @@
 The env and the config come from :mod:`formation_env.integrations.rllib`
 (``pip install "formation-env[distributed]"``, i.e. ``ray[rllib]``).
 
-Local (Ray started in-process)::
+It trains a benchmark task of :mod:`formation_env.tasks` (``--task``, default
+``obstacles``: a wedge of 3 followers behind the DES leader, to a goal behind 16
+seeded circles) with ``--env-runners`` Ray workers sampling in parallel (default 2),
+each running its own copy of the task's env.
 
-    python examples/train_rllib.py --iterations 20 --output runs/rllib
+Local (Ray started in-process, ``--env-runners`` + 1 CPUs)::
+
+    python examples/train_rllib.py --task obstacles --env-runners 2 --iterations 20 \\
+        --output runs/rllib
 
 On a cluster, start Ray on the head node, join the workers, then point the script at it::
 
@@ -13,7 +19,9 @@ On a cluster, start Ray on the head node, join the workers, then point the scrip
     ray start --address=HEAD_IP:6379                  # on every worker node
     python examples/train_rllib.py --address HEAD_IP:6379 --env-runners 8 --iterations 200
 
-(``--address auto`` joins a Ray already running on this machine.)
+(``--address auto`` joins a Ray already running on this machine.) ``history.json`` in
+``--output`` holds one row per iteration: env-steps sampled, mean episode return,
+seconds and the number of healthy env runners.
 """
 
 from __future__ import annotations
@@ -31,14 +39,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--output", type=Path, default=Path("runs/rllib"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
-    p.add_argument("--env-runners", type=int, default=0, help="0: sample in the driver")
+    p.add_argument("--task", default="obstacles", help="a task of formation_env.tasks")
+    p.add_argument("--env-runners", type=int, default=2, help="0: sample in the driver")
     p.add_argument("--batch-size", type=int, default=4000)
     p.add_argument("--epochs", type=int, default=5)
-    p.add_argument("--leader", default="vc_wc")
-    p.add_argument("--max-cycles", type=int, default=500)
+    p.add_argument("--leader", default=None, help="override the task's leader")
+    p.add_argument("--max-cycles", type=int, default=None, help="override the episode length")
     args = p.parse_args(argv)
     if args.iterations < 1:
         p.error(f"--iterations must be >= 1, got {args.iterations}")
+    if args.env_runners < 0:
+        p.error(f"--env-runners must be >= 0, got {args.env_runners}")
+    from formation_env.tasks import get_task
+
+    try:
+        task = get_task(args.task)
+    except ValueError as exc:
+        p.error(str(exc))
+    if task.procedural:
+        p.error(f"task {task.name!r} draws a map per episode; train on a fixed-map task")
 
     import ray
 
@@ -50,12 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     else:
         ray.init(address=args.address)
-    env_config = {
-        "formation": "table3_1",
-        "leader": args.leader,
-        "leader_info": "communicated",
-        "max_cycles": args.max_cycles,
-    }
+    env_config = task.env_config()
+    for key, value in (("leader", args.leader), ("max_cycles", args.max_cycles)):
+        if value is not None:
+            env_config[key] = value
     algo = ppo_config(
         env_config,
         env_runners=args.env_runners,
@@ -74,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                 "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
                 "episode_return_mean": runners.get("episode_return_mean"),
                 "seconds": round(time.perf_counter() - t0, 1),
+                "env_runners": algo.env_runner_group.num_healthy_remote_workers(),
             }
             history.append(row)
             print(json.dumps(row), flush=True)
