@@ -143,8 +143,8 @@ class FormationEnv(ParallelEnv):
     | 32 | | received θ | rad | −π | π |
     | 33, 34 | | received v, ω | m/s, rad/s | −(limit + 6 σ) | limit + 6 σ |
     | 35, 36 | | received a, α | m/s², rad/s² | −(limit + 6 σ_acc) | limit + 6 σ_acc |
-    | +2 | ``slot_ego`` | own slot in the own frame (``ego_obs``) | m | −reach | reach |
-    | +5 | ``leader_ego`` | received leader x, y, θ in the own frame, v, ω | SI | −reach | reach |
+    | 37, 38 | ``slot_ego`` | own slot x, y in the own frame (``ego_obs``) | m | −reach | reach |
+    | 39–43 | ``leader_ego`` | received leader x, y, θ in the own frame, v, ω | SI | see below | |
 
     The egocentric fields (``ego_obs=True``; absent by default, so older layouts are
     unchanged) re-express what the follower already observes in its own frame
@@ -154,10 +154,11 @@ class FormationEnv(ParallelEnv):
     heading θ_l − θ_f), zeros while the leader is not visible. Neither is a
     controller's error or feed-forward term; they exist so a learner need not learn
     rotations of world coordinates.
-    They follow every other field (``+n``: n more entries); ``leader_ego`` is there
-    with a communicated leader only. "reach" is the box's diagonal (plus max d^d for
-    ``slot_ego``; with a measured leader, ``max_range`` + 6 σ_range), and the speed
-    bounds of ``leader_state``.
+    They follow every other field (indices above: communicated; with a measured leader
+    ``slot_ego`` is 30, 31 and ``leader_ego`` absent). Bounds: ``leader_ego`` x, y within
+    ± (box diagonal + 12 σ_pos), θ within ±π, v, ω as ``leader_state``'s; ``slot_ego``
+    within ± (that reach + max d^d), with a measured leader ± (``max_range`` + 6 σ_range
+    + max d^d).
 
     "box" is :func:`position_box`: a bounded map's bounds; on the unbounded ``open`` map
     the start ± the farthest a robot can get in one episode. ``leader_0``'s

@@ -15,7 +15,7 @@ and acceleration limits like any other.
 | ``vd_wd`` | 0.3 + 0.1 sin(2πt/45) | 0.08 sin(2πt/60) + 0.03 sin(2πt/23) |
 | ``mix`` | 60 s each of the four above, in that order, repeating | |
 | ``random`` | seeded sum of three sines, 0.1 ≤ v ≤ 0.45 | \\|ω\\| ≤ 0.15 |
-| ``table3_2`` | one of ``vc_wc``, ``vc_wd``, ``vd_wd`` (Table 3.2's three), drawn per episode from its seed | |
+| ``table3_2`` | one of ``vc_wc``, ``vc_wd``, ``vd_wd`` (Table 3.2's), drawn by episode seed | |
 | ``route`` | static-FL point control through the map's waypoints | |
 | ``stop`` | 0 | 0 |
 """

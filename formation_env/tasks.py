@@ -7,24 +7,23 @@ of a task is ``vector_env(...).reset(seed=seed)`` (world b of a batch: ``seed + 
 :meth:`Task.env_config`; in ``office_random`` the seed also names the layout, so its
 training and evaluation layouts are as disjoint as its seeds.
 
-======================  ===  ===================================================  ===========================================  ===============
-task                    v    env                                                  success                                      experts
-======================  ===  ===================================================  ===========================================  ===============
-``keep``                1    ``open``, ``table3_1`` × 5, leader ``table3_2``      *hold*: after the 400-step warm-up, every    the six
-                             (Table 3.2: 400 warm-up steps at (0.3, 0.05), then   follower's RMS distance from its slot is     formation
-                             600 of ``vc_wc``, ``vc_wd`` or ``vd_wd``, drawn by   ≤ 0.25 m, and no robot touches anything      controllers
-                             seed), leader **communicated**, ``ego_obs``
-``keep_measured``       1    the same, leader **measured** (estimator wrappers    *hold*, as ``keep``                          the six, also
-                             are allowed)                                                                                      fed by a filter
-``navigate``            1    ``office``, ``wedge`` × 3, ``des`` leader,           *team arrival* (``infos["team_arrived"]``;   ``des``
-                             communicated, ``ego_obs``, 1500 steps                the episode terminates on it)
-``corridor``            1    ``corridor``, ``column`` × 3, ``des``, 1000 steps    *team arrival*                               ``des``
-``obstacles``           1    ``obstacles`` (goal (4, 13) behind 16 seeded         *team arrival*                               ``des``
-                             circles), ``wedge`` × 3, ``des``, 1500 steps
-``office_random``       1    ``office_random:<seed>`` (a procedural office per    *team arrival*                               ``des``
-                             seed, :mod:`formation_env.layouts`), ``wedge`` × 3,
-                             ``des``, 1500 steps
-======================  ===  ===================================================  ===========================================  ===============
+Every task is version 1:
+
+* ``keep``: ``open``, ``table3_1`` × 5, leader ``table3_2`` (Table 3.2: 400 warm-up
+  steps at (0.3, 0.05), then 600 of ``vc_wc``, ``vc_wd`` or ``vd_wd``, drawn by seed),
+  leader **communicated**, ``ego_obs``. Success *hold*: after the 400-step warm-up,
+  every follower's RMS distance from its slot is ≤ 0.25 m, and no robot touches
+  anything. Experts: the six formation controllers.
+* ``keep_measured``: the same with the leader **measured** (estimator wrappers are
+  allowed). Success *hold*. Experts: the six, also fed by a filter.
+* ``navigate``: ``office``, ``wedge`` × 3, ``des`` leader, communicated, ``ego_obs``,
+  1500 steps. Success *team arrival* (``infos["team_arrived"]``; the episode
+  terminates on it). Expert: ``des``.
+* ``corridor``: ``corridor``, ``column`` × 3, ``des``, 1000 steps. *Team arrival*.
+* ``obstacles``: ``obstacles`` (goal (4, 13) behind 16 seeded circles), ``wedge`` × 3,
+  ``des``, 1500 steps. *Team arrival*.
+* ``office_random``: ``office_random:<seed>`` (a procedural office per seed,
+  :mod:`formation_env.layouts`), ``wedge`` × 3, ``des``, 1500 steps. *Team arrival*.
 
 Every task has noise on (motion and sensors, the env's defaults). Seeds:
 :data:`TRAIN_SEEDS` = [0, 10⁶) for training, :data:`EVAL_SEEDS` = [10⁶, 10⁶ + 10⁴) for
@@ -124,9 +123,7 @@ class Task:
 
     def __post_init__(self) -> None:
         if self.success not in SUCCESS:
-            raise ValueError(
-                f"Task.success must be one of {list(SUCCESS)}, got {self.success!r}"
-            )
+            raise ValueError(f"Task.success must be one of {list(SUCCESS)}, got {self.success!r}")
         a, b = self.train_seeds, self.eval_seeds
         if a.step != 1 or b.step != 1 or max(a.start, b.start) < min(a.stop, b.stop):
             raise ValueError(

@@ -171,7 +171,8 @@ def load_map(name: str) -> WorldMap:
 
     Args:
         name: One of :data:`MAPS`, or ``"<family>:<seed>"`` with a family of
-            :data:`MAP_FAMILIES` (``"office_random:7"``: :func:`formation_env.layouts.office_layout`).
+            :data:`MAP_FAMILIES` (``"office_random:7"``:
+            :func:`formation_env.layouts.office_layout`).
 
     Raises:
         ValueError: unknown map name.
