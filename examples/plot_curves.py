@@ -1,0 +1,70 @@
+"""Plot learning curves (``<model>.curve.csv`` of ``examples/train_task_ppo.py``):
+success rate and RMS e_d against env-steps, the mean ± std over the seeds of a group.
+
+::
+
+    python examples/plot_curves.py --group keep runs/ppo_keep_s0.zip.curve.csv \\
+        --group keep_measured runs/ppo_keep_measured_s0.zip.curve.csv --out curves.png
+
+Seeds of a group are put on the env-steps of its shortest run (linear interpolation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def read_curve(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a curve CSV as float arrays."""
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"curve {path} has no rows")
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    p = argparse.ArgumentParser(description="Learning curves, mean ± std over seeds.")
+    p.add_argument("--group", nargs="+", action="append", required=True,
+                   metavar=("LABEL", "CSV"), help="a label, then one curve CSV per seed")
+    p.add_argument("--out", type=Path, required=True, help="PNG path")
+    args = p.parse_args(argv)
+    for g in args.group:
+        if len(g) < 2:
+            p.error(f"--group needs a label and at least one CSV, got {g}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, *paths in args.group:
+        curves = [read_curve(Path(x)) for x in paths]
+        grid = min((c["env_steps"] for c in curves), key=lambda s: s[-1])
+        for ax, key in zip(axes, ("success_rate", "rms_e_d")):
+            ys = np.array([np.interp(grid, c["env_steps"], c[key]) for c in curves])
+            mean, std = ys.mean(axis=0), ys.std(axis=0)
+            ax.plot(grid, mean, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+            ax.fill_between(grid, mean - std, mean + std, alpha=0.25)
+    axes[0].set_ylabel("success rate (training seeds)")
+    axes[0].set_ylim(-0.05, 1.05)
+    axes[1].set_ylabel("RMS e_d [m]")
+    axes[1].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("env-steps")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
