@@ -3,7 +3,7 @@
 ::
 
     python -m baselines.benchmark --tasks keep navigate --policies random expert:des \\
-        sb3:examples/models/ppo_keep.zip --episodes 20 --seed-base 1000000 --out results/bench
+        sb3:examples/models/ppo_keep_raw.zip --episodes 20 --seed-base 1000000 --out results/bench
 
 Episode i of a task is seeded ``seed_base + i`` (default: the task's first evaluation
 seed, :data:`formation_env.tasks.EVAL_SEEDS`); every policy sees the same episodes.
