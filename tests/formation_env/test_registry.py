@@ -135,7 +135,7 @@ def test_unknown_leaders_fail_listing_every_known_name(monkeypatch):
     with pytest.raises(
         ValueError,
         match=r"FormationConfig.leader \(map 'office''s default_leader\) must be one of "
-        r"\['vc_wc', .*'stop'\] \(no leader is registered: `import controllers`, or reinstall "
+        r"\['vc_wc', .*'stop', 'table3_2'\] \(no leader is registered: `import controllers`, or reinstall "
         r"formation-env so that its 'formation_env.leaders' entry points are installed\), got 'des'",
     ):
         formation_env.FormationConfig(scenario="office")
