@@ -1,0 +1,57 @@
+"""examples/train_task_ppo.py: PPO on a task's raw observation writes a model whose .json
+carries its normalisation, a learning curve on training seeds, and refuses bad tasks."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+import train_task_ppo
+
+
+def test_a_short_run_writes_model_metadata_and_curve(tmp_path, capsys):
+    from baselines.policies import make_policy
+    from formation_env.integrations.features import ObsTransform
+    from formation_env.integrations.sb3 import NormalizedTransform, SB3Policy
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    out = tmp_path / "m.zip"
+    argv = ["--task", "keep", "--total-timesteps", "1000", "--num-worlds", "2",
+            "--max-cycles", "40", "--n-steps", "50", "--batch-size", "100", "--n-epochs", "1",
+            "--curve-every", "100", "--curve-episodes", "1", "--output", str(out),
+            "--no-progress"]
+    assert train_task_ppo.main(argv) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["task"] == "keep-v1" and meta["features"] == "raw" and meta["estimator"] is None
+    env = FormationVectorEnv(2, **{**get_task("keep").env_config(), "max_cycles": 40})
+    F = ObsTransform.for_env("raw", env).space.shape[0]
+    assert len(meta["obs_norm"]["mean"]) == len(meta["obs_norm"]["var"]) == F
+    assert meta["timesteps"] >= 1000 and meta["command"].endswith("--no-progress")
+    with open(str(out) + ".curve.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 2 and float(rows[-1]["env_steps"]) >= 1000 // 5
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows)
+    assert isinstance(SB3Policy.load(out, env).transform, NormalizedTransform)
+    obs, _ = env.reset(seed=1_000_000)
+    assert make_policy(f"sb3:{out}", env)[1].act(obs, None).shape == (2, 5, 2)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--task", "nope"], "unknown task 'nope'"),
+        (["--task", "office_random"], "draws a map per episode"),
+        (["--task", "keep", "--estimator", "ekf"], "does not allow estimator wrappers"),
+    ],
+)
+def test_bad_tasks_are_refused(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        train_task_ppo.main([*argv, "--total-timesteps", "10", "--output", str(tmp_path / "m")])
+    assert message in capsys.readouterr().err
