@@ -124,13 +124,9 @@ def des_state_codes(
         ``(leader (B,), followers (B, N), leader_names, follower_names)``: code k
         stands for ``names[k]``.
     """
-    leader = env.sim.driver.policy
-    lnames, fnames = tuple(leader.des.plant.states), tuple(policy.des.plant.states)
-    lcode = {s: i for i, s in enumerate(lnames)}
-    fcode = {s: i for i, s in enumerate(fnames)}
-    lead = np.array([lcode[s] for s in leader.des.state], dtype=np.int64)
-    fol = np.array([fcode[s] for s in policy.des.state], dtype=np.int64)
-    return lead, fol.reshape(env.num_envs, -1), lnames, fnames
+    leader = env.scripted_leader
+    lnames, fnames = tuple(leader.des.states), tuple(policy.des.states)
+    return leader.des.state.copy(), policy.des.state.copy(), lnames, fnames
 
 
 # ---------------------------------------------------------------------- traces

@@ -47,11 +47,13 @@ def des(env: Any, **settings: Any) -> Any:
     return des_expert(env, **settings)
 
 
-def des_leader(sim: Any) -> Any:
-    """The DES leader of Chapter 5 (Voronoi/A* plan, supervised behaviours, Sec. 5.2)."""
+def des_leader(context: Any) -> Any:
+    """The DES leader of Chapter 5 (Voronoi/A* plan, supervised behaviours, Sec. 5.2),
+    built from a :class:`formation_env.profiles.LeaderContext`: it acts on its own
+    observation row."""
     from controllers.navigation.leader import make_des_leader
 
-    return make_des_leader(sim)
+    return make_des_leader(context)
 
 
 #: Factory of each name of :data:`controllers.expert.EXPERT_NAMES`.

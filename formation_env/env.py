@@ -453,6 +453,20 @@ class FormationEnv(ParallelEnv):
         assert self._np_random_seed is not None
         return self._np_random_seed
 
+    @property
+    def scripted_leader(self) -> Any:
+        """The scripted leader's policy object (e.g. the DES leader), or None.
+
+        An expert of the followers may join it (the DES team channel); the leader
+        itself acts on its own observation rows, never on the simulator.
+        """
+        return self.sim.scripted_leader
+
+    @property
+    def circles(self) -> NDArray:
+        """This episode's circular obstacles of every world, shape (B, K, 3) [m] (a copy)."""
+        return self.sim.circles.copy()
+
     def state(self) -> NDArray[np.float32]:
         """Global state: x, y, θ, v, ω of every robot (leader first), shape (5 (N+1),)."""
         return self.sim.state()[0]

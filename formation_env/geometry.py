@@ -24,10 +24,12 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.kernels import serial_and_parallel
 from formation_env.kinematics import wrap_angle
 
 __all__ = [
     "SLOT_MARGIN",
+    "SLOT_SPACING_MARGIN",
     "SLOT_SEARCH_RADIUS",
     "SLOT_SEARCH_STEP",
     "feasible_slots",
@@ -43,6 +45,9 @@ __all__ = [
 
 #: Free space kept around a feasible slot beyond the robot radius [m].
 SLOT_MARGIN = 0.1
+#: Feasible slots are at least ``2 radius + SLOT_SPACING_MARGIN`` apart: room for one
+#: follower to settle past another's, as the formations' own 1 m spacing has [m].
+SLOT_SPACING_MARGIN = 0.4
 #: Spacing of the candidate rings around a nominal slot, and of the points on a ring [m].
 SLOT_SEARCH_STEP = 0.1
 #: Radius of the outermost candidate ring [m].
@@ -324,9 +329,13 @@ def _feasible_kernel(
     nominal: NDArray,
     segments: NDArray,
     circles: NDArray,
+    keep_out: NDArray,
+    rooms: NDArray,
     bounds: NDArray,
     clear: float,
     min_leader: float,
+    spread: float,
+    separate: bool,
     offsets: NDArray,
     ring_start: NDArray,
     ring_radius: NDArray,
@@ -344,9 +353,7 @@ def _feasible_kernel(
     circles farther than ρ + clearance.
     """
     B, N = nominal.shape[0], nominal.shape[1]
-    S, K = segments.shape[0], circles.shape[1]
-    all_walls = np.arange(S)
-    all_circles = np.arange(K)
+    S, K = segments.shape[0], circles.shape[1] + keep_out.shape[0]
     boxes = np.empty((S, 4))
     for q in range(S):
         boxes[q, 0] = min(segments[q, 0], segments[q, 2])
@@ -355,85 +362,109 @@ def _feasible_kernel(
         boxes[q, 3] = max(segments[q, 1], segments[q, 3])
     tol = 1e-9
     reach = ring_radius[-1] + clear
-    for flat in nb.prange(B * N):
-        b = flat // N
-        k = flat % N
-        px, py = nominal[b, k, 0], nominal[b, k, 1]
-        lx, ly = leader[b, k, 0], leader[b, k, 1]
-        circ = circles[b]
-        out[b, k, 0], out[b, k, 1] = px, py
-        found[b, k] = True
-        nominal_ok = _best_on_ring(
-            px, py, lx, ly, offsets, ring_start[0], ring_start[1], segments, boxes, all_walls,
-            S, all_walls, S, circ, all_circles, K, bounds, clear, min_leader,
-        )  # fmt: skip
-        if nominal_ok >= 0:
-            continue
-        found[b, k] = False
-        to_wall, to_line, to_circle = np.empty(S), np.empty(S), np.empty(K)
-        walls, cross, near = np.empty(S, np.int64), np.empty(S, np.int64), np.empty(K, np.int64)
-        rho_min = min_leader - math.hypot(px - lx, py - ly)
-        for q in range(S):
-            if (  # the wall's bounding box beyond the search's reach from p and the leader
-                max(px, lx) < boxes[q, 0] - reach
-                or min(px, lx) > boxes[q, 1] + reach
-                or max(py, ly) < boxes[q, 2] - reach
-                or min(py, ly) > boxes[q, 3] + reach
-            ):
-                to_wall[q] = to_line[q] = math.inf
-                continue
-            x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
-            to_wall[q] = _to_segment(px, py, x1, y1, x2, y2)
-            rho_min = max(rho_min, clear - to_wall[q])
-            if _crosses(lx, ly, px, py, x1, y1, x2, y2):
-                to_line[q] = 0.0
-                # p lies in the wall's shadow seen from the leader: a feasible point is
-                # out of it, across the wall with the clearance or past a shadow edge
-                rho_min = max(
-                    rho_min,
-                    min(
-                        to_wall[q] + clear,
-                        min(_to_ray(px, py, x1, y1, lx, ly), _to_ray(px, py, x2, y2, lx, ly)),
-                    ),
-                )
-            else:
-                to_line[q] = min(
-                    min(_to_segment(x1, y1, lx, ly, px, py), _to_segment(x2, y2, lx, ly, px, py)),
-                    min(_to_segment(lx, ly, x1, y1, x2, y2), to_wall[q]),
-                )
-        for c in range(K):
-            to_circle[c] = math.hypot(px - circ[c, 0], py - circ[c, 1]) - circ[c, 2]
-            rho_min = max(rho_min, clear - to_circle[c])
-        for ring in range(1, ring_start.shape[0] - 1):  # nearest ring first
-            rho = ring_radius[ring]
-            if rho + tol < rho_min:
-                continue
-            n_walls = n_cross = n_near = 0
-            for q in range(S):
-                if to_wall[q] < rho + clear + tol:
-                    walls[n_walls] = q
-                    n_walls += 1
-                if to_line[q] <= rho + tol:
-                    cross[n_cross] = q
-                    n_cross += 1
-            for c in range(K):
-                if to_circle[c] < rho + clear + tol:
-                    near[n_near] = c
-                    n_near += 1
-            best = _best_on_ring(
-                px, py, lx, ly, offsets, ring_start[ring], ring_start[ring + 1], segments,
-                boxes, walls, n_walls, cross, n_cross, circ, near, n_near, bounds, clear,
-                min_leader,
+    for b in nb.prange(B):
+        # the followers of a world in order: an assigned slot is a disc (``spread``)
+        # that the later ones keep their clearance from (2 r + spacing margin apart)
+        ext = np.empty((K + N, 3))
+        ext[: circles.shape[1]] = circles[b]
+        ext[circles.shape[1] : K] = keep_out  # the doorways, kept free
+        for k in range(N):
+            lx, ly = leader[b, k, 0], leader[b, k, 1]
+            box = bounds.copy()
+            for q in range(rooms.shape[0]):  # the leader's room, when the map names rooms
+                if rooms[q, 0] < lx < rooms[q, 1] and rooms[q, 2] < ly < rooms[q, 3]:
+                    box[0], box[1] = max(box[0], rooms[q, 0]), min(box[1], rooms[q, 1])
+                    box[2], box[3] = max(box[2], rooms[q, 2]), min(box[3], rooms[q, 3])
+                    break
+            x, y, ok = _feasible_one(
+                nominal[b, k, 0], nominal[b, k, 1], lx, ly, segments, boxes,
+                ext[: K + k] if separate else ext[:K], box, clear, min_leader, offsets,
+                ring_start, ring_radius, reach, tol,
             )  # fmt: skip
-            if best >= 0:
-                out[b, k, 0] = px + offsets[best, 0]
-                out[b, k, 1] = py + offsets[best, 1]
-                found[b, k] = True
-                break
+            out[b, k, 0], out[b, k, 1], found[b, k] = x, y, ok
+            ext[K + k, 0], ext[K + k, 1], ext[K + k, 2] = x, y, spread
 
 
-_feasible_serial = nb.njit(cache=True)(_feasible_kernel)
-_feasible_parallel = nb.njit(cache=True, parallel=True)(_feasible_kernel)
+@nb.njit(cache=True)
+def _feasible_one(
+    px: float, py: float, lx: float, ly: float, segments: NDArray, boxes: NDArray,
+    circ: NDArray, bounds: NDArray, clear: float, min_leader: float, offsets: NDArray,
+    ring_start: NDArray, ring_radius: NDArray, reach: float, tol: float,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """The feasible slot of one follower (the rule of :func:`feasible_slots`).
+
+    Returns ``(x, y, found)``: the nominal slot and False when nothing is feasible.
+    """
+    S, K = segments.shape[0], circ.shape[0]
+    all_walls = np.arange(S)
+    all_circles = np.arange(K)
+    nominal_ok = _best_on_ring(
+        px, py, lx, ly, offsets, ring_start[0], ring_start[1], segments, boxes, all_walls,
+        S, all_walls, S, circ, all_circles, K, bounds, clear, min_leader,
+    )  # fmt: skip
+    if nominal_ok >= 0:
+        return px, py, True
+    to_wall, to_line, to_circle = np.empty(S), np.empty(S), np.empty(K)
+    walls, cross, near = np.empty(S, np.int64), np.empty(S, np.int64), np.empty(K, np.int64)
+    rho_min = min_leader - math.hypot(px - lx, py - ly)
+    for q in range(S):
+        if (  # the wall's bounding box beyond the search's reach from p and the leader
+            max(px, lx) < boxes[q, 0] - reach
+            or min(px, lx) > boxes[q, 1] + reach
+            or max(py, ly) < boxes[q, 2] - reach
+            or min(py, ly) > boxes[q, 3] + reach
+        ):
+            to_wall[q] = to_line[q] = math.inf
+            continue
+        x1, y1, x2, y2 = segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
+        to_wall[q] = _to_segment(px, py, x1, y1, x2, y2)
+        rho_min = max(rho_min, clear - to_wall[q])
+        if _crosses(lx, ly, px, py, x1, y1, x2, y2):
+            to_line[q] = 0.0
+            # p lies in the wall's shadow seen from the leader: a feasible point is
+            # out of it, across the wall with the clearance or past a shadow edge
+            rho_min = max(
+                rho_min,
+                min(
+                    to_wall[q] + clear,
+                    min(_to_ray(px, py, x1, y1, lx, ly), _to_ray(px, py, x2, y2, lx, ly)),
+                ),
+            )
+        else:
+            to_line[q] = min(
+                min(_to_segment(x1, y1, lx, ly, px, py), _to_segment(x2, y2, lx, ly, px, py)),
+                min(_to_segment(lx, ly, x1, y1, x2, y2), to_wall[q]),
+            )
+    for c in range(K):
+        to_circle[c] = math.hypot(px - circ[c, 0], py - circ[c, 1]) - circ[c, 2]
+        rho_min = max(rho_min, clear - to_circle[c])
+    for ring in range(1, ring_start.shape[0] - 1):  # nearest ring first
+        rho = ring_radius[ring]
+        if rho + tol < rho_min:
+            continue
+        n_walls = n_cross = n_near = 0
+        for q in range(S):
+            if to_wall[q] < rho + clear + tol:
+                walls[n_walls] = q
+                n_walls += 1
+            if to_line[q] <= rho + tol:
+                cross[n_cross] = q
+                n_cross += 1
+        for c in range(K):
+            if to_circle[c] < rho + clear + tol:
+                near[n_near] = c
+                n_near += 1
+        best = _best_on_ring(
+            px, py, lx, ly, offsets, ring_start[ring], ring_start[ring + 1], segments,
+            boxes, walls, n_walls, cross, n_cross, circ, near, n_near, bounds, clear,
+            min_leader,
+        )  # fmt: skip
+        if best >= 0:
+            return px + offsets[best, 0], py + offsets[best, 1], True
+    return px, py, False
+
+
+_feasible_serial, _feasible_parallel = serial_and_parallel(_feasible_kernel)
 
 
 def feasible_slots(
@@ -443,6 +474,9 @@ def feasible_slots(
     circles: ArrayLike,
     bounds: tuple[float, float, float, float] | None,
     radius: float,
+    rooms: ArrayLike | None = None,
+    separate: bool = True,
+    doors: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """The feasible slot of every follower of every world.
 
@@ -453,7 +487,14 @@ def feasible_slots(
        circle and the distance from p to every wall segment is ≥ c;
     2. p lies inside the map's bounds by c (unbounded maps: no bound);
     3. ``‖p − p_l‖ ≥ 2 radius + SLOT_MARGIN`` (the follower's body clears the leader's);
-    4. the segment p_l → p meets no wall (the slot is in the leader's room).
+    4. the segment p_l → p meets no wall, and p lies in the room the leader stands in
+       when the map names its rooms (``rooms``): the slot is in the leader's room, not
+       seen through a door into the next one;
+    5. with ``separate``, p is at least ``2 radius + SLOT_SPACING_MARGIN`` from the
+       feasible slots of the followers before it (follower order): the slots can all
+       be held at once, and a follower can settle past another;
+    6. with ``doors`` (the map's doorways), p is at least half a door's width plus c
+       from its middle: a slot never blocks the way through a door.
 
     A feasible nominal slot is returned unchanged. Otherwise the rings of
     :func:`slot_candidates` around it (0.1 m apart, up to 3 m) are searched from the
@@ -461,7 +502,6 @@ def feasible_slots(
     among that ring's feasible points the one nearest the leader (then the lowest
     index). When no candidate is feasible the nominal slot is returned and flagged.
     The rule is deterministic and depends only on the current geometry (no memory).
-    The slots of different followers are moved independently (two may coincide).
 
     Args:
         leader_xy: Position of each follower's leader, shape (B, N, 2) [m].
@@ -470,6 +510,9 @@ def feasible_slots(
         circles: Circles ``[x, y, r]`` of each world, shape (B, K, 3) [m].
         bounds: ``(xmin, xmax, ymin, ymax)`` [m], or None when unbounded.
         radius: Robot collision radius [m].
+        rooms: The map's rooms ``[xmin, xmax, ymin, ymax]``, shape (R, 4) [m], or None.
+        separate: Keep each slot apart from the slots of the followers before it.
+        doors: Segments across the map's doorways, shape (D, 4) [m], or None.
 
     Returns:
         ``(slots, found)``: feasible slot positions, shape (B, N, 2) [m], and
@@ -491,21 +534,27 @@ def feasible_slots(
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be finite and > 0 [m], got {radius!r}")
     box = np.array([-np.inf, np.inf, -np.inf, np.inf] if bounds is None else bounds, float)
+    room = np.zeros((0, 4)) if rooms is None else np.asarray(rooms, float).reshape(-1, 4)
+    door = np.zeros((0, 4)) if doors is None else np.asarray(doors, float).reshape(-1, 4)
+    keep_out = np.concatenate(
+        [(door[:, :2] + door[:, 2:]) / 2, np.hypot(*(door[:, 2:] - door[:, :2]).T)[:, None] / 2],
+        axis=1,
+    )
     out = np.empty_like(nom)
     found = np.empty(nom.shape[:2], dtype=np.bool_)
-    kernel = (
-        _feasible_parallel
-        if nom.shape[0] * nom.shape[1] >= _PARALLEL_MIN_SLOTS
-        else (_feasible_serial)
-    )
+    kernel = _feasible_parallel if nom.shape[0] >= _PARALLEL_MIN_SLOTS // 4 else (_feasible_serial)
     kernel(
         lead,
         nom,
         seg,
         circ,
+        keep_out,
+        room,
         box,
         float(radius) + SLOT_MARGIN,
         2.0 * float(radius) + SLOT_MARGIN,
+        2.0 * float(radius) + SLOT_SPACING_MARGIN - (float(radius) + SLOT_MARGIN),
+        bool(separate),
         _OFFSETS,
         _RING_START,
         _RING_RADIUS,

@@ -11,6 +11,7 @@ them for a single env (B = 1) and for 1024 worlds alike.
 from __future__ import annotations
 
 import math
+import types
 from types import SimpleNamespace
 
 import numba as nb
@@ -28,6 +29,7 @@ __all__ = [
     "leader_occluded",
     "move",
     "resolve_collisions",
+    "serial_and_parallel",
     "sonar_rays",
     "write_observations",
 ]
@@ -702,14 +704,33 @@ def _write_observations(
                     row[layout[7] + j] = received[b, k, j]
 
 
+def serial_and_parallel(py_func):
+    """Compile one kernel twice: serial, and thread-parallel (``prange`` over robots).
+
+    numba's on-disk cache names its entries by the function's qualified name, not by
+    its compile flags: two compilations of one function object with ``cache=True``
+    share an entry, and whichever compiled first is loaded for both. The parallel one
+    is therefore compiled from a copy of the function under its own name.
+
+    Returns:
+        ``(serial, parallel)`` dispatchers.
+    """
+    clone = types.FunctionType(
+        py_func.__code__, py_func.__globals__, py_func.__name__ + "_parallel",
+        py_func.__defaults__, py_func.__closure__,
+    )  # fmt: skip
+    clone.__qualname__ = py_func.__qualname__ + "_parallel"
+    clone.__doc__ = py_func.__doc__
+    return nb.njit(cache=True)(py_func), nb.njit(cache=True, parallel=True)(clone)
+
+
 def _dispatch(py_func):
     """Compile one kernel twice, serial and thread-parallel; pick by batch size.
 
     One source, two compilations: ``prange`` is a plain ``range`` in the serial one.
     The first positional array whose leading axes are (B, R) decides.
     """
-    serial = nb.njit(cache=True)(py_func)
-    parallel = nb.njit(cache=True, parallel=True)(py_func)
+    serial, parallel = serial_and_parallel(py_func)
 
     def kernel(*args):
         pose = next(a for a in args if isinstance(a, np.ndarray) and a.ndim == 3)

@@ -23,6 +23,7 @@ and acceleration limits like any other.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 __all__ = [
     "PROFILES",
     "TABLE3_2_PROFILES",
+    "LeaderContext",
     "LeaderDriver",
     "callable_command",
     "profile_command",
@@ -50,6 +52,23 @@ PROFILES: tuple[str, ...] = (
 )
 #: The profiles ``table3_2`` draws from, one per episode (Table 3.2's profiles 1–3).
 TABLE3_2_PROFILES: tuple[str, ...] = ("vc_wc", "vc_wd", "vd_wd")
+
+
+@dataclass(frozen=True)
+class LeaderContext:
+    """What a leader plugin is built from: no simulator, only the scenario.
+
+    Attributes:
+        config: The scenario (map, robot, sonar, dt, slots).
+        num_worlds: B.
+        layout: Field name → slice of the leader's observation row.
+    """
+
+    config: Any
+    num_worlds: int
+    layout: dict[str, slice]
+
+
 #: Constant warm-up command (the thesis's t_p phase) [m/s, rad/s].
 WARMUP_COMMAND = (0.3, 0.05)
 _TAU = 2.0 * np.pi
@@ -189,8 +208,15 @@ class LeaderDriver:
         # table3_2: index into TABLE3_2_PROFILES of each world's episode
         self.choice = np.zeros(num_worlds, dtype=np.int64)
 
-    def reset(self, ids: NDArray, rngs: list[np.random.Generator]) -> None:
-        """Reset the worlds ``ids`` (one generator each, from their episode seed)."""
+    def reset(
+        self, ids: NDArray, rngs: list[np.random.Generator], circles: NDArray | None = None
+    ) -> None:
+        """Reset the worlds ``ids`` (one generator each, from their episode seed).
+
+        Args:
+            circles: This episode's circles of those worlds (k, K, 3), for a policy
+                that observes (it plans on its map).
+        """
         self.waypoint[ids] = 0
         if self.policy == "random":
             for b, rng in zip(ids, rngs):  # at reset only, one draw per world
@@ -203,7 +229,10 @@ class LeaderDriver:
                 self.choice[b] = rng.integers(len(TABLE3_2_PROFILES))
         reset = getattr(self.policy, "reset", None)
         if callable(reset):
-            reset(ids)
+            if getattr(self.policy, "observes", False):
+                reset(ids, circles)
+            else:
+                reset(ids)
 
     def __call__(self, state: NDArray, t: NDArray) -> tuple[NDArray, NDArray]:
         """Commands of every world's leader, each shape (B,)."""

@@ -19,9 +19,11 @@ An expert factory is called ``factory(env, **settings)`` with a ``FormationEnv``
 ``__call__(obs: dict) -> dict`` (one env) and ``act_batch(obs (B, A, D), done (B,))
 -> (B, A, 2)`` (a vector env).
 
-A leader factory is called ``factory(sim)`` with the
-:class:`~formation_env.sim.Simulator` (map, robots, sonars) and returns a batched policy
-``(state (B, 5), t (B,)) -> (v, ω)``, optionally with ``reset(ids)``. The names of the
+A leader factory is called ``factory(context)`` with a
+:class:`~formation_env.profiles.LeaderContext` (the scenario, B and the observation
+layout; never the simulator) and returns a batched policy ``(state (B, 5), t (B,)) ->
+(v, ω)``, optionally with ``reset(ids)``; a policy with ``observes = True`` is called
+with the leader's own observation rows ``(B, D)`` instead of the true state. The names of the
 built-in profiles (:data:`formation_env.profiles.PROFILES`) and ``"agent"`` are taken.
 
 >>> from formation_env import registry
@@ -157,7 +159,7 @@ class Registry:
 
 #: Expert factories ``factory(env, **settings)``.
 EXPERTS = Registry("expert", EXPERT_GROUP)
-#: Scripted-leader factories ``factory(sim)``.
+#: Scripted-leader factories ``factory(context)``.
 LEADERS = Registry("leader", LEADER_GROUP, reserved=(*PROFILES, "agent"))
 
 
@@ -197,7 +199,7 @@ def unknown_expert_message(field: str, name: object, *, none_ok: bool = False) -
 
 
 def register_leader(name: str, factory: Callable[..., Any]) -> None:
-    """Make ``FormationConfig(leader=name)`` build its leader with ``factory(sim)``.
+    """Make ``FormationConfig(leader=name)`` build its leader with ``factory(context)``.
 
     Raises:
         ValueError: If ``name`` is empty, a built-in profile or ``"agent"``.
@@ -212,10 +214,10 @@ def leader_names() -> tuple[str, ...]:
     return (*PROFILES, *LEADERS.names(), "agent")
 
 
-def make_leader(name: str, sim: Any) -> Any:
-    """Build the registered leader ``name`` for the simulator ``sim``.
+def make_leader(name: str, context: Any) -> Any:
+    """Build the registered leader ``name`` from a :class:`~formation_env.profiles.LeaderContext`.
 
     Raises:
         ValueError: If ``name`` is not a registered leader, listing every known name.
     """
-    return LEADERS.make(name, sim)
+    return LEADERS.make(name, context)

@@ -39,7 +39,7 @@ from formation_env.geometry import (
     slot_position,
 )
 from formation_env.kinematics import wrap_angle
-from formation_env.profiles import WARMUP_COMMAND, LeaderDriver
+from formation_env.profiles import WARMUP_COMMAND, LeaderContext, LeaderDriver
 from formation_env.registry import LEADERS
 from formation_env.robot import P3AT_SONARS
 
@@ -153,6 +153,7 @@ class Simulator:
         self.agent_robots = np.arange(R) if self.leader_learns else np.arange(1, R)
         self.A = len(self.agent_robots)
         self.segments = np.ascontiguousarray(world.segments, dtype=np.float64)
+        self._rooms = np.array(list(world.rooms.values()), dtype=np.float64).reshape(-1, 4)
         self.circles = np.zeros((B, world.n_circles, 3))
         self.circles[:] = world.circles if not world.random_circles else 0.0
         self.ray_xy, self.ray_angle = kernels.sonar_rays(
@@ -169,7 +170,13 @@ class Simulator:
         self.obs_dim = max(s.stop for s in self.layout.values())
         policy = cfg.leader_policy
         if isinstance(policy, str) and policy in LEADERS:
-            policy = LEADERS.make(policy, self)
+            context = LeaderContext(config=cfg, num_worlds=B, layout=dict(self.layout))
+            policy = LEADERS.make(policy, context)
+        #: The scripted leader's policy object (None for a profile name or a learner).
+        self.scripted_leader = None if isinstance(policy, str) else policy
+        #: The scripted leader acts on its own observation row (noisy sensors), not the
+        #: true state: the rows of robots 0..R-1 are written, and agents see 1..R-1.
+        self.leader_observes = bool(getattr(policy, "observes", False)) and not self.leader_learns
         self.driver = None if self.leader_learns else LeaderDriver(policy, B, route=world.route)
         # noise channels of one step: (name, width); all standard normal
         chans = [("motion", 2 * R), ("sonar", self.n_sonars * R), ("meas", 3 * N), ("pose", 3 * R)]
@@ -209,7 +216,9 @@ class Simulator:
         self._hist_pos = 0
         self.received = np.zeros((B, N, 7))
         self._meta: list[np.random.SeedSequence | None] = [None] * B
-        self._obs = np.zeros((B, self.A, self.obs_dim), dtype=np.float32)
+        self._first_row = 0 if (self.leader_learns or self.leader_observes) else 1
+        self._rows = np.zeros((B, R - self._first_row, self.obs_dim), dtype=np.float32)
+        self._obs = self._rows[:, 1:] if self.leader_observes else self._rows
         self.err = np.zeros((B, N, 3))
         self.visible = np.zeros((B, N), dtype=bool)
         sn, L, ns = self.sensor, self.layout, self._noise_slices
@@ -329,7 +338,7 @@ class Simulator:
         self._bonus_paid[ids] = False
         if self.driver is not None:
             try:
-                self.driver.reset(ids, profile_rngs)
+                self.driver.reset(ids, profile_rngs, circles=self.circles[ids])
             except (ValueError, TypeError) as err:  # a leader plugin that cannot start here
                 policy = self.config.leader_policy
                 name = policy if isinstance(policy, str) else getattr(policy, "__name__", policy)
@@ -533,7 +542,10 @@ class Simulator:
         cmd[:, self.agent_robots] = actions * scale
         if self.driver is not None:
             t = (self.step_count - cfg.warmup_steps) * dt
-            v_l, w_l = self.driver(np.concatenate([self.pose[:, 0], self.vel[:, 0]], axis=-1), t)
+            if self.leader_observes:  # its own sensors (the row written last step)
+                v_l, w_l = self.driver(self._rows[:, 0].astype(np.float64), t)
+            else:
+                v_l, w_l = self.driver(np.concatenate([self.pose[:, 0], self.vel[:, 0]], -1), t)
             warm = self.step_count < cfg.warmup_steps
             cmd[:, 0, 0] = np.where(warm, WARMUP_COMMAND[0], v_l)
             cmd[:, 0, 1] = np.where(warm, WARMUP_COMMAND[1], w_l)
@@ -672,10 +684,10 @@ class Simulator:
             self._noise_at,
             self._sensor_std,
             self._layout_at,
-            0 if self.leader_learns else 1,
+            self._first_row,
             cfg.sonar.min_range,
             cfg.sonar.max_range,
-            self._obs,
+            self._rows,
         )
         if cfg.ego_obs:
             self._write_ego(ids)
@@ -689,9 +701,11 @@ class Simulator:
             self.circles,
             self.world.bounds,
             cfg.robot.radius,
+            rooms=self._rooms,
+            doors=self.world.doors,
         )
         self.slot_error = np.hypot(*(self.pose[:, 1:, :2] - self.slot_xy).transpose(2, 0, 1))
-        if not np.all(np.isfinite(self._obs[ids])):
+        if not np.all(np.isfinite(self._rows[ids])):
             raise FloatingPointError(
                 "the simulation produced a non-finite observation; this is a bug, please report it "
                 "with the config and seed"

@@ -218,6 +218,20 @@ class FormationVectorEnv:
         infos["step"] = self.sim.step_count.copy()
         return infos
 
+    @property
+    def scripted_leader(self) -> Any:
+        """The scripted leader's policy object (e.g. the DES leader), or None.
+
+        An expert of the followers may join it (the DES team channel); the leader
+        itself acts on its own observation rows, never on the simulator.
+        """
+        return self.sim.scripted_leader
+
+    @property
+    def circles(self) -> NDArray:
+        """This episode's circular obstacles of every world, shape (B, K, 3) [m] (a copy)."""
+        return self.sim.circles.copy()
+
     def state(self) -> NDArray[np.float32]:
         """Global state of every world, shape (B, 5 R)."""
         return self.sim.state()

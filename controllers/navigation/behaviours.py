@@ -1,4 +1,8 @@
-"""Single-robot behaviours of the leader (thesis Sec. 5.2), as pure batched laws.
+"""Single-robot behaviours of the DES experts (thesis Sec. 5.2), as compiled scalar laws.
+
+Each law is a scalar numba function (called directly by the compiled leader step) and,
+for numpy callers, a generalized ufunc over arbitrary leading batch axes: the
+:mod:`formation_env.kinematics` pattern, one implementation of each.
 
 * :func:`point_control`: static feedback linearization of the offset point
   ``p + o (cos θ, sin θ)`` toward a (moving) target (Eq. 2.8–2.9)::
@@ -19,18 +23,94 @@
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kinematics import wrap_angle
+from formation_env.kinematics import wrap_angle, wrap_scalar
 
 __all__ = [
+    "bearing_from",
     "cluster_target",
     "orbit_command",
     "point_control",
     "single_obstacle_target",
     "wall_target",
 ]
+
+
+@nb.njit(cache=True)
+def point_step(
+    x: float, y: float, th: float, tx: float, ty: float, vx: float, vy: float,
+    k: float, o: float, v_cap: float,
+) -> tuple[float, float]:  # fmt: skip
+    """Scalar :func:`point_control`: ``(v, ω)`` of one robot."""
+    c, s = math.cos(th), math.sin(th)
+    ux = vx + k * (tx - (x + o * c))  # Eq. (2.8)
+    uy = vy + k * (ty - (y + o * s))
+    speed = math.sqrt(ux * ux + uy * uy)
+    if speed > v_cap:
+        ux, uy = ux * v_cap / speed, uy * v_cap / speed
+    return ux * c + uy * s, (-ux * s + uy * c) / o  # Eq. (2.9)
+
+
+@nb.njit(cache=True)
+def bearing_step(cx: float, cy: float, heading: float, px: float, py: float) -> float:
+    """Scalar :func:`bearing_from`."""
+    return wrap_scalar(-heading + math.pi + math.atan2(cy - py, cx - px))
+
+
+@nb.njit(cache=True)
+def orbit_step(
+    x: float, y: float, th: float, cx: float, cy: float, heading: float, d_d: float,
+    beta_d: float, direction: float, k1: float, k2: float, o: float, v_cap: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """Scalar :func:`orbit_command`: ``(v, ω, e_β)`` of one robot."""
+    c, s = math.cos(th), math.sin(th)
+    px, py = x + o * c, y + o * s
+    rx, ry = px - cx, py - cy
+    d = max(math.sqrt(rx * rx + ry * ry), 1e-9)
+    e = wrap_scalar(beta_d - bearing_step(cx, cy, heading, px, py))
+    if direction > 0 and e < 0:
+        e += 2 * math.pi
+    if direction < 0 and e > 0:
+        e -= 2 * math.pi
+    rhx, rhy = rx / d, ry / d
+    thx, thy = -rhy, rhx  # direction of increasing β
+    ux = k1 * (d_d - d) * rhx + k2 * d * e * thx
+    uy = k1 * (d_d - d) * rhy + k2 * d * e * thy
+    speed = math.sqrt(ux * ux + uy * uy)
+    if speed > v_cap:
+        ux, uy = ux * v_cap / speed, uy * v_cap / speed
+    return ux * c + uy * s, (-ux * s + uy * c) / o, e  # Eq. (2.9)
+
+
+@nb.guvectorize(
+    ["void(float64[:], float64[:], float64[:], float64, float64, float64, float64[:], float64[:])"],
+    "(n),(m),(m),(),(),()->(),()",
+    cache=True,
+)
+def _point_gu(pose, target, vel, k, o, cap, v, w):
+    v[0], w[0] = point_step(
+        pose[0], pose[1], pose[2], target[0], target[1], vel[0], vel[1], k, o, cap
+    )
+
+
+@nb.guvectorize(
+    [
+        "void(float64[:], float64[:], float64, float64, float64, float64, float64, float64, "
+        "float64, float64, float64[:], float64[:], float64[:])"
+    ],
+    "(n),(m),(),(),(),(),(),(),(),()->(),(),()",
+    cache=True,
+)
+def _orbit_gu(pose, centre, heading, d_d, beta_d, direction, k1, k2, o, cap, v, w, e):
+    v[0], w[0], e[0] = orbit_step(
+        pose[0], pose[1], pose[2], centre[0], centre[1], heading, d_d, beta_d, direction,
+        k1, k2, o, cap,
+    )  # fmt: skip
 
 
 def point_control(
@@ -49,15 +129,9 @@ def point_control(
     Returns:
         ``(v, omega)``, shape (...) each [m/s, rad/s].
     """
-    p = np.asarray(pose, float)
-    th = p[..., 2]
-    pn = p[..., :2] + o * np.stack([np.cos(th), np.sin(th)], -1)
-    u = np.asarray(target_vel, float) + k * (np.asarray(target, float) - pn)  # Eq. (2.8)
-    speed = np.linalg.norm(u, axis=-1, keepdims=True)
-    u = u * np.minimum(1.0, v_cap / np.maximum(speed, 1e-12))
-    v = u[..., 0] * np.cos(th) + u[..., 1] * np.sin(th)  # Eq. (2.9)
-    w = (-u[..., 0] * np.sin(th) + u[..., 1] * np.cos(th)) / o  # Eq. (2.9)
-    return v, w
+    p, t, tv = (np.asarray(a, dtype=float) for a in (pose, target, target_vel))
+    v, w = _point_gu(p, t, tv, float(k), float(o), float(v_cap))
+    return np.asarray(v), np.asarray(w)
 
 
 def single_obstacle_target(
@@ -106,7 +180,7 @@ def cluster_target(
 
 
 def bearing_from(centre: ArrayLike, heading: ArrayLike, point: ArrayLike) -> NDArray:
-    """β of a point seen from a virtual leader: ``−θ_l + π + atan2(y_l − y, x_l − x)`` (SPEC §3)."""
+    """β of a point seen from a virtual leader, ``−θ_l + π + atan2(y_l − y, x_l − x)``."""
     c, p = np.asarray(centre, float), np.asarray(point, float)
     return wrap_angle(
         -np.asarray(heading, float)
@@ -144,25 +218,9 @@ def orbit_command(
     Returns:
         ``(v, omega, e_beta)``, shape (...) each; e_β is the bearing error along the way.
     """
-    p = np.asarray(pose, float)
-    c = np.asarray(centre, float)
-    th = p[..., 2]
-    pn = p[..., :2] + o * np.stack([np.cos(th), np.sin(th)], -1)
-    rel = pn - c
-    d = np.maximum(np.linalg.norm(rel, axis=-1), 1e-9)
-    beta = bearing_from(c, heading, pn)
-    e = wrap_angle(np.asarray(beta_d, float) - beta)
-    dirn = np.asarray(direction, float)
-    e = np.where((dirn > 0) & (e < 0), e + 2 * np.pi, e)
-    e = np.where((dirn < 0) & (e > 0), e - 2 * np.pi, e)
-    r_hat = rel / d[..., None]
-    t_hat = np.stack([-r_hat[..., 1], r_hat[..., 0]], -1)  # direction of increasing β
-    u = (k1 * (np.asarray(d_d, float) - d))[..., None] * r_hat + (k2 * d * e)[..., None] * t_hat
-    speed = np.linalg.norm(u, axis=-1, keepdims=True)
-    u = u * np.minimum(1.0, v_cap / np.maximum(speed, 1e-12))
-    v = u[..., 0] * np.cos(th) + u[..., 1] * np.sin(th)  # Eq. (2.9)
-    w = (-u[..., 0] * np.sin(th) + u[..., 1] * np.cos(th)) / o
-    return v, w, e
+    args = (np.asarray(a, float) for a in (pose, centre, heading, d_d, beta_d, direction))
+    v, w, e = _orbit_gu(*args, float(k1), float(k2), float(o), float(v_cap))
+    return np.asarray(v), np.asarray(w), np.asarray(e)
 
 
 def wall_target(

@@ -1,7 +1,7 @@
 """Three-robot extended formation models and controllers (thesis Sec. 5.3, Appendix B).
 
 Robot 1 is the real leader, robot 2 an obstacle or a wall (a virtual robot), robot 3
-the follower; ``γ_i3 = β_i3 + θ_i3`` with the geometry of SPEC §3 (pairs (i, 3)).
+the follower; ``γ_i3 = β_i3 + θ_i3`` with the pair geometry of Sec. 3.1 (pairs (i, 3)).
 
 **Static FL** (output: robot 3's offset point ``p_3 + o (cos θ_3, sin θ_3)``):
 

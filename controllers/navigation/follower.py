@@ -1,29 +1,48 @@
 """The DES follower expert ``expert_policy("des", env)`` (thesis Sec. 5.3, 5.4.2).
 
-Each follower runs the supervised ``O ∥ F`` automaton (Table 5.2) on events from its
-own sonars and leader measurement (:mod:`controllers.navigation.perception`):
+Every follower of every world runs the supervised ``O ∥ F`` automaton (Table 5.2) in
+one batched call (:meth:`DESFollowerExpert.act_batch`), on events from its own sonars
+and leader measurement (:mod:`controllers.navigation.perception`):
 
 =============================  =========================================================
 state (behaviour)              law
 =============================  =========================================================
 O1F2 formation keeping         the hybrid formation controller (Ch. 3–4), as ``"hybrid"``
-O3F2 obstacle avoidance +      Eq. 5.5–5.6: hold d13 = d^d to the leader and
-formation                      d23 = r + clearance to the obstacle (u2: its velocity,
-                               differenced from the echoes: other robots are moving
-                               obstacles)
-O2F2 wall following +          Eq. 5.7–5.8: hold d13 = d^d, d23 = d_wall, β23 = ∓π/2
+O3F2 obstacle avoidance +      Eq. 5.5–5.6: hold d13 = d* to the leader and
+formation                      d23 = r + clearance to the obstacle (u2: a team mate's
+                               broadcast velocity: inter-robot collision avoidance)
+O2F2 wall following +          Eq. 5.7–5.8: hold d13 = d*, d23 = d_wall, β23 = ∓π/2
 formation                      to a virtual robot sliding on the wall at speed v2
 O2F1 wall following            the leader's wall following (Sec. 5.2.2), alone
 O3F1 reactive avoidance        turn away from the nearest echo, creep forward
-O1F1 stationary                stop
+O1F1 leader lost               go to where the leader was last seen, then stop
 =============================  =========================================================
 
-The leader's pose and velocities come from the measurement through the same α-β
-tracker as the other experts (or from ``leader_state`` / ``leader_estimate`` fields).
-The closed loop uses the static-FL forms (Eq. 5.6, 5.8) by default, which have no
-singularity at v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with
-the extension ξ = v3 continued from the last command, and the static ones while
-|ξ| < 0.1 m/s, as the hybrid of Ch. 3 does.
+The slot ``(d*, β*)`` a follower holds is its reference from the DES leader's team
+channel (:mod:`controllers.navigation.formation`: its feasible slot, or a place in the
+queue along the leader's trail through a door), or its nominal slot when the leader is
+not a DES leader. The events fire only when they matter for that reference: β1 when an
+obstacle within ``obstacle_range`` lies on the way to the reference point, β2 when a
+wall alongside is nearer the reference than ``d_wall``, β3 once that has been over for
+``release_after``.
+
+"Leader lost" (γ1) fires when the leader has been unseen for ``lost_after``: out of
+sight with ``leader_info="measured"``, no message received with
+``leader_info="communicated"`` (the thesis's O2F1). Its behaviour goes beyond the
+thesis's stop: the follower drives to the leader's last known position, where it will
+usually see it again (the leader went through a door), and stops there only if not.
+
+The leader's pose and velocities come from the measurement through the α-β tracker of
+the Ch. 3 experts (or from ``leader_state`` / ``leader_estimate`` fields). The closed
+loop uses the static-FL forms (Eq. 5.6, 5.8) by default, which have no singularity at
+v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with the extension
+ξ = v3 continued from the last command, and the static ones while |ξ| < 0.1 m/s, as
+the hybrid of Ch. 3 does. Every follower's speed passes the braking-distance governor
+(:mod:`controllers.navigation.safety`), which credits a team mate (or the leader)
+moving away with its own braking distance.
+
+Each follower broadcasts its measured pose and speed on the team channel; that is the
+only thing it sends, and the channel's reference slots the only thing it receives.
 
 :class:`ShieldedPolicy` wraps any batched policy (a learned one) with this expert as a
 safety shield: in obstacle and wall states the expert's action replaces the policy's.
@@ -38,8 +57,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.des import FOLLOWER_BEHAVIOURS, SupervisedDES, follower_des
 from controllers.navigation.behaviours import point_control, wall_target
+from controllers.navigation.des import FOLLOWER_BEHAVIOURS, SupervisedDES, follower_des
 from controllers.navigation.extended import (
     ExtendedGains,
     obstacle_dynamic_command,
@@ -47,31 +66,45 @@ from controllers.navigation.extended import (
     wall_dynamic_command,
     wall_static_command,
 )
+from controllers.navigation.formation import TeamChannel
 from controllers.navigation.perception import (
+    KIND_CONTACT,
+    KIND_NONE,
     PerceptionConfig,
-    perceive_obstacle,
-    perceive_wall,
+    perceive,
     sonar_hits,
     track_wall,
 )
-from controllers.navigation.safety import EchoMemory, govern_speed
-from controllers.planner import world_walls
-from formation_env.kinematics import scale_velocity
+from controllers.navigation.planner import world_walls
+from controllers.navigation.safety import EchoMemory
+from controllers.state import pair_state
+from formation_env.kinematics import scale_velocity, wrap_angle
 
-__all__ = ["FORMS", "DESFollowerExpert", "FollowerConfig", "ShieldedPolicy", "des_expert"]
-
+__all__ = [
+    "FOLLOWER_STATES",
+    "FORMS",
+    "DESFollowerExpert",
+    "FollowerConfig",
+    "ShieldedPolicy",
+    "des_expert",
+]
 
 #: Forms of the extended controllers (Sec. 5.3): static or dynamic feedback linearization.
 FORMS = ("static", "dynamic")
+#: Follower DES states in code order: O = code // 2 + 1, F = code % 2 + 1.
+FOLLOWER_STATES = ("O1F1", "O1F2", "O2F1", "O2F2", "O3F1", "O3F2")
 #: Below this |ξ| the dynamic form hands over to the static one: Eq. 5.10 and 5.12 are
 #: singular at ξ = 0 (the hybrid of Ch. 3 switches the same way) [m/s].
 _XI_SWITCH = 0.1
+#: A robot's outline for the governor: 8 points on its circle (unit radius).
+_RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], -1)
 
 
 def _follower_perception() -> PerceptionConfig:
     return PerceptionConfig(
-        obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.2, release_angle=0.3
-    )
+        obstacle_range=0.6, wall_range=0.6, release_margin=0.25, ahead_angle=1.2, release_angle=0.3,
+        release_after=1.0,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,29 +118,57 @@ class FollowerConfig:
             from a3 and the wall's virtual robot speed v2 from a2; below |ξ| = 0.1 m/s,
             where they are singular, the static forms) in O3F2 and O2F2.
         obstacle_clearance: d23^d = obstacle radius + robot radius + this [m].
+        block_margin: A team mate is in the way when the line to the reference passes
+            within two robot radii + this of it [m].
+        block_after: The governor holding the follower back this long (below half its
+            command, for a static echo) signals an obstacle (β1) [s].
+        dwell: The way to the reference clear this long ends obstacle avoidance (β3) [s].
         d_wall: Distance held from a wall in O2F2 / O2F1 [m].
         wall_speed: Slide speed of the lone wall follower (O2F1) [m/s].
-        leader_margin: Echoes within this of the tracked leader are the leader [m].
-        stop_distance: The speed governor (:mod:`controllers.navigation.safety`) keeps
-            the body this far from every echo in its way [m].
+        leader_margin: Echoes within robot radius + this of the tracked leader are the
+            leader [m].
+        team_margin: Echoes within robot radius + this of a team mate's broadcast
+            position are that team mate [m].
+        mate_gap: A team mate coming closer than this gap on the way to the reference
+            is an obstacle (β1); one farther off, or not closing in, is left to the
+            governor [m].
+        yield_after: Held back this long next to a team mate of lower index, a
+            follower backs off (jams between team mates resolve by rank) [s].
+        yield_time: ... for this long, reversing slowly [s].
+        recovery_speed: Speed of the leader-lost search (O1F1) [m/s].
+        track_gain: Gain of the tracking of the team channel's reference point in
+            formation keeping (O1F2) [1/s].
+        track_offset: Offset of the point that tracks it [m].
+        stop_distance: The speed governor keeps the body this far from every echo in
+            its way [m].
         brake_gain: Governor bound v ≤ brake_gain · free travel near contact [1/s].
         echo_memory: Control steps of sonar echoes the governor remembers [-].
-        velocity_smoothing: Low-pass factor of the obstacles' differenced velocity [-].
+        wall_smoothing: Low-pass factor of the followed wall's refitted direction [-].
         gains: Extended-controller gains.
-        perception: Sonar event thresholds and the geometry source.
+        perception: Sonar event thresholds and the geometry source (``"map"``: the
+            privileged map-aided ablation).
     """
 
     formation: str = "hybrid"
     form: str = "static"
-    obstacle_clearance: float = 0.5  # [m]
-    d_wall: float = 0.6  # [m]
+    obstacle_clearance: float = 0.3  # [m]
+    block_margin: float = 0.1  # [m]
+    block_after: float = 0.3  # [s]
+    dwell: float = 0.5  # [s]
+    d_wall: float = 0.5  # [m]
     wall_speed: float = 0.3  # [m/s]
-    leader_margin: float = 0.6  # [m]
+    leader_margin: float = 0.3  # [m]
+    team_margin: float = 0.25  # [m]
+    mate_gap: float = 0.35  # [m]
+    yield_after: float = 1.5  # [s]
+    yield_time: float = 1.5  # [s]
+    recovery_speed: float = 0.3  # [m/s]
+    track_gain: float = 0.8  # [1/s]
+    track_offset: float = 0.15  # [m]
     stop_distance: float = 0.05  # [m]
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
     wall_smoothing: float = 0.8  # [-]
-    velocity_smoothing: float = 0.8  # [-]
     gains: ExtendedGains = field(default_factory=lambda: ExtendedGains(c=1.5))
     perception: PerceptionConfig = field(default_factory=_follower_perception)
 
@@ -116,16 +177,30 @@ class FollowerConfig:
             raise ValueError(f"FollowerConfig.form must be one of {FORMS}, got {self.form!r}")
         for name in (
             "obstacle_clearance",
+            "block_margin",
+            "block_after",
+            "dwell",
             "d_wall",
             "wall_speed",
             "leader_margin",
+            "team_margin",
+            "mate_gap",
+            "yield_after",
+            "yield_time",
+            "recovery_speed",
+            "track_gain",
+            "track_offset",
             "stop_distance",
             "brake_gain",
         ):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
-        if not isinstance(self.echo_memory, int) or self.echo_memory < 1:
+        if (
+            not isinstance(self.echo_memory, int)
+            or isinstance(self.echo_memory, bool)
+            or self.echo_memory < 1
+        ):
             raise ValueError(
                 f"FollowerConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
             )
@@ -133,154 +208,163 @@ class FollowerConfig:
             raise ValueError(
                 f"FollowerConfig.wall_smoothing must be in [0, 1), got {self.wall_smoothing!r}"
             )
-        if not 0.0 <= self.velocity_smoothing < 1.0:
-            raise ValueError(
-                "FollowerConfig.velocity_smoothing must be in [0, 1), "
-                f"got {self.velocity_smoothing!r}"
-            )
+
+
+def _segment_distance(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
+    """Distance from points c to segments a→b, batched (..., 2) → (...)."""
+    e = b - a
+    u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(a + u[..., None] * e - c, axis=-1)
 
 
 class DESFollowerExpert:
     """DES-supervised followers for a FormationEnv or FormationVectorEnv.
 
     Args:
-        env: The env (its ``obs_layout``, ``config``, agents and simulator's map).
+        env: The env: its ``obs_layout``, ``config`` (map, robot, sonar, dt), agents,
+            and its ``scripted_leader`` (a DES leader's team channel is joined).
         config: Expert settings.
 
     Attributes:
-        des: Supervised ``O ∥ F`` of every follower; unit ``b * N + k`` is follower k of
-            world b (world 0 only for a single env).
+        des: Supervised ``O ∥ F`` of every follower, batch shape (B, N).
+        channel: The team channel joined, or None (nominal slots).
     """
 
     def __init__(self, env: Any, config: FollowerConfig | None = None) -> None:
         from controllers.expert import expert_policy
 
-        self.config = cfg = FollowerConfig() if config is None else config
-        self.inner = expert_policy(cfg.formation, env)
+        cfg = FollowerConfig() if config is None else config
         self.layout = dict(env.obs_layout)
+        self.D = max(s.stop for s in self.layout.values())
         self.agents = list(getattr(env, "possible_agents", None) or env.agents)
         self.followers = [a for a in self.agents if a.startswith("follower_")]
         self.rows = np.array([self.agents.index(a) for a in self.followers], dtype=np.int64)
-        self.N = len(self.followers)
-        self.B = getattr(env, "num_envs", 1)
-        self.dt = env.config.dt
-        self.robot = env.config.robot
-        sim = env.sim
-        self.sim = sim
-        self.walls = world_walls(sim.world)
-        self.max_range = env.config.sonar.max_range
-        self.memory = EchoMemory(
-            (self.B, self.N), cfg.echo_memory, self.max_range, env.config.sonar.min_range
-        )
+        self.N = N = len(self.followers)
+        self.B = B = getattr(env, "num_envs", 1)
+        env_cfg = env.config
+        self.dt = env_cfg.dt
+        self.robot = env_cfg.robot
+        self.walls = world_walls(env_cfg.world)
+        self.max_range = env_cfg.sonar.max_range
+        self.communicated = env_cfg.leader_info == "communicated"
         self.config = cfg = dataclasses.replace(
             cfg, perception=dataclasses.replace(cfg.perception, max_range=self.max_range)
         )
+        self.inner = expert_policy(cfg.formation, env)
+        self._env = env if cfg.perception.geometry == "map" else None
+        lead = getattr(env, "scripted_leader", None)
+        channel = getattr(lead, "channel", None)
+        ok = isinstance(channel, TeamChannel) and channel.pose.shape[:2] == (B, N)
+        self.channel: TeamChannel | None = channel if ok else None
+        self.slots = np.asarray(env_cfg.slots, float)
         plant, sup = follower_des()
-        self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, self.B * self.N)
-        n = self.B * self.N
-        self.unseen = np.zeros(n)  # time the leader has been invisible [s]
-        self.free_for = np.zeros(n)  # time no obstacle has been perceived [s]
-        self.xi = np.zeros(n)  # dynamic extension ξ = v3 of the dynamic forms [m/s]
-        self.v2 = np.zeros(n)  # speed of the wall's virtual robot (dynamic form) [m/s]
-        self.obstacle: list[tuple[NDArray, float] | None] = [None] * n
-        self.obs_vel = np.zeros((n, 2))
-        self.wall: list[tuple[NDArray, NDArray, int] | None] = [None] * n
-        self.steps = 0
+        self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, (B, N))
+        self.memory = EchoMemory((B, N), cfg.echo_memory, self.max_range, env_cfg.sonar.min_range)
+        self.time = np.zeros((B, N))
+        self.unseen = np.zeros((B, N))  # time the leader has been unseen [s]
+        self.free_for = np.zeros((B, N))  # time the obstacle / wall has not mattered [s]
+        self.xi = np.zeros((B, N))  # dynamic extension ξ = v3 of the dynamic forms [m/s]
+        self.v2 = np.zeros((B, N))  # speed of the wall's virtual robot (dynamic form) [m/s]
+        self.ob = np.zeros((B, N, 3))  # remembered obstacle [cx, cy, radius]
+        self.ob_mate = np.full((B, N), -1, dtype=np.int64)  # a team mate as the obstacle
+        self.ob_dir = np.ones((B, N))  # +1: round it counterclockwise, −1: clockwise
+        self.ob_round = np.ones((B, N))  # radius it is rounded at [m]
+        self.blocked_for = np.zeros((B, N))  # time the governor has held it back [s]
+        self.stuck_for = np.zeros((B, N))  # time held back by anything [s]
+        self.backing = np.zeros((B, N))  # time left backing off for a team mate [s]
+        self.wall_point = np.zeros((B, N, 2))
+        self.wall_dir = np.zeros((B, N, 2))
+        self.wall_side = np.zeros((B, N))
+        self.last_seen = np.zeros((B, N, 2))
+        self.seen = np.zeros((B, N), dtype=bool)
+        self.target = np.zeros((B, N, 2))  # this step's reference point [m]
+        self.reference = np.zeros((B, N, 3))  # this step's reference slot (d*, β*, θ*)
 
-    def reset(self, units: NDArray | None = None) -> None:
-        """Forget the DES states and memories (all followers, or the given units)."""
-        ids = range(self.B * self.N) if units is None else [int(u) for u in units]
-        for u in ids:
-            self.obstacle[u] = None
-            self.wall[u] = None
-            self.unseen[u] = 0.0
-            self.free_for[u] = 0.0
-            self.xi[u] = self.v2[u] = 0.0
-            self.obs_vel[u] = 0.0
-        self.des.reset(ids)
-        if units is None:
-            self.memory.reset()
+    # ------------------------------------------------------------------ episodes
+    def reset(self, worlds: NDArray | None = None) -> None:
+        """Forget the DES states and memories (all worlds, or a mask/indices of worlds)."""
+        if worlds is None:
+            mask = np.ones(self.B, dtype=bool)
         else:
-            for u in ids:
-                self.memory.reset(divmod(u, self.N))
-        if units is None:
+            w = np.asarray(worlds)
+            mask = w.astype(bool) if w.dtype == bool else np.isin(np.arange(self.B), w)
+        m2 = np.broadcast_to(mask[:, None], (self.B, self.N))
+        self.des.reset(m2)
+        self.memory.reset(mask)
+        for arr in (self.time, self.unseen, self.free_for, self.xi, self.v2, self.blocked_for,
+                    self.stuck_for, self.backing):  # fmt: skip
+            arr[mask] = 0.0
+        self.ob_mate[mask] = -1
+        self.seen[mask] = False
+        if mask.all():
             self.inner.reset()
-            self.steps = 0
+        else:
+            self.inner.controller.reset(m2)
+            if self.inner.tracker.seen is not None:
+                self.inner.tracker.reset(m2)
 
     # ------------------------------------------------------------------ API
     def __call__(self, obs: dict[str, NDArray]) -> dict[str, NDArray[np.float32]]:
         """Actions of one env's followers: {agent: (2,) float32}."""
-        batch = np.stack([np.asarray(obs[a]) for a in self.agents])[None]
+        missing = [a for a in self.followers if a not in obs]
+        if missing:
+            raise ValueError(f"obs lacks the followers {missing}")
+        batch = np.zeros((1, len(self.agents), self.D))
+        for i, a in enumerate(self.agents):
+            if a in obs:
+                batch[0, i] = obs[a]
         act = self.act_batch(batch)
         return {a: act[0, i] for i, a in enumerate(self.agents) if a in self.followers}
 
     def act_batch(self, obs: NDArray, done: NDArray | None = None) -> NDArray[np.float32]:
-        """Actions for a vector env: obs (B, A, D) → actions (B, A, 2) float32.
+        """Actions for every follower of every world: obs (B, A, D) → actions (B, A, 2).
 
         Args:
             obs: Observations, shape (B, A, D).
-            done: Worlds just reset, shape (B,): their automata restart.
+            done: Worlds just reset, shape (B,): their automata and memories restart.
+
+        Raises:
+            ValueError: ``obs`` is not (B, A, D) of this env, or not finite.
         """
         obs = np.asarray(obs, dtype=float)
-        B = obs.shape[0]
+        want = (self.B, len(self.agents), self.D)
+        if obs.shape != want:
+            raise ValueError(f"obs must have shape {want} (B, A, D), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            b, a = np.argwhere(~np.isfinite(obs))[0][:2]
+            raise ValueError(f"obs of agent {self.agents[a]!r} in world {b} is not finite")
         if done is not None and np.any(done):
-            for world in np.flatnonzero(done):
-                self.reset(np.arange(world * self.N, (world + 1) * self.N))
-            if self.inner.tracker.seen is not None:
-                mask = np.broadcast_to(
-                    np.asarray(done, bool)[:, None], self.inner.tracker.seen.shape
-                )
-                self.inner.tracker.reset(mask)
-        rows = obs[:, self.rows]  # (B, N, D)
+            self.reset(np.asarray(done, bool))
+        rows = obs[:, self.rows]
+        self.time += self.dt
+        own, ranges = rows[..., self.layout["pose"]], rows[..., self.layout["sonar"]]
         ps = self.inner.pair_state(rows)
-        v_f, w_f = self.inner.controller(ps, self.dt)
-        v = np.broadcast_to(v_f, (B, self.N)).copy()
-        w = np.broadcast_to(w_f, (B, self.N)).copy()
-        L = self.layout
-        own = rows[..., L["pose"]]
-        sonar = rows[..., L["sonar"]]
-        visible = rows[..., L["leader_visible"]][..., 0] > 0.5
-        pts, valid = sonar_hits(own, sonar, self.max_range)
-        now = self.steps * self.dt
-        for b in range(B):  # per-follower DES logic
-            for k in range(self.N):
-                u = int(b * self.N + k)
-                out = self._step(
-                    u,
-                    own[b, k],
-                    sonar[b, k],
-                    pts[b, k],
-                    valid[b, k],
-                    bool(visible[b, k]),
-                    ps,
-                    (b, k),
-                    now,
-                )
-                if out is not None:
-                    v[b, k], w[b, k] = out
-        self.steps += 1
+        visible = self._visible(rows)
+        self._references(ps, rows)
+        self._broadcast(own, rows[..., self.layout["velocity"]])
+        skip, moving = self._known_echoes(own, ranges, ps)
+        self.memory.update(own, ranges, moving=skip)
+        self._events(own, ranges, skip, visible, ps)
+        v, w = self._behave(ps, own, ranges)
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
-        self.memory.update(own, sonar)
-        v = self._govern(own, v, w)
-        self.xi[: B * self.N] = v.reshape(-1)  # the dynamic forms continue from the command
-        act = np.zeros((B, len(self.agents), 2), dtype=np.float32)
+        wanted = v
+        v = self.memory.govern(
+            v, w, own, radius=rob.radius, a_max=rob.a_max, dt=self.dt,
+            gain=self.config.brake_gain, gap=self.config.stop_distance, moving=moving,
+            static_share=1.0 if self.channel is not None else None,
+        )  # fmt: skip
+        held = (np.abs(wanted) > 0.05) & (
+            np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
+        )  # the walls and furniture hold it back
+        self.blocked_for = np.where(held, self.blocked_for + self.dt, 0.0)
+        stuck = (np.abs(wanted) > 0.05) & (np.abs(v) < 0.5 * np.abs(wanted))
+        self.stuck_for = np.where(stuck, self.stuck_for + self.dt, 0.0)
+        v, w = self._yield(own, v, w)
+        self.xi = v.copy()  # the dynamic forms continue from the command
+        act = np.zeros((self.B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
         return act
-
-    def _govern(self, own: NDArray, v: NDArray, w: NDArray) -> NDArray:
-        """Never faster than one can stop before a remembered echo in the way; ω is kept."""
-        rob, c = self.robot, self.config
-        return govern_speed(
-            v,
-            w,
-            self.memory.local(own),
-            radius=rob.radius,
-            a_max=rob.a_max,
-            dt=self.dt,
-            gain=c.brake_gain,
-            gap=c.stop_distance,
-        )
 
     def govern(self, obs: NDArray, actions: NDArray) -> NDArray[np.float32]:
         """Any followers' actions (B, A, 2) through this step's speed governor.
@@ -292,191 +376,462 @@ class DESFollowerExpert:
         own = np.asarray(obs, dtype=float)[:, self.rows][..., self.layout["pose"]]
         v = act[:, self.rows, 0] * rob.v_max
         w = act[:, self.rows, 1] * rob.w_max
-        act[:, self.rows, 0] = np.clip(self._govern(own, v, w) / rob.v_max, -1.0, 1.0)
+        gv = self.memory.govern(
+            v, w, own, radius=rob.radius, a_max=rob.a_max, dt=self.dt,
+            gain=self.config.brake_gain, gap=self.config.stop_distance,
+        )  # fmt: skip
+        act[:, self.rows, 0] = np.clip(gv / rob.v_max, -1.0, 1.0)
         return act
 
     def states(self, world: int = 0) -> list[str]:
-        """DES state of every follower of one world."""
-        return [self.des.state[world * self.N + k] for k in range(self.N)]
+        """DES state name of every follower of one world."""
+        return [FOLLOWER_STATES[int(q)] for q in self.des.state[world]]
 
-    # ------------------------------------------------------------------ one follower
-    def _passed(self, u: int, pose: NDArray) -> bool:
-        """The remembered obstacle is behind the robot (as it drives) or beyond its clearance.
+    # ------------------------------------------------------------------ steps
+    def _visible(self, rows: NDArray) -> NDArray:
+        """Whether each follower has fresh leader information this step."""
+        if self.communicated:
+            return np.ones(rows.shape[:2], dtype=bool)
+        return rows[..., self.layout["leader_visible"]][..., 0] > 0.5
 
-        Free space ahead alone is not enough to leave O3F2: abeam of the obstacle the
-        formation law would cut back toward a slot on its far side.
+    def _references(self, ps: Any, rows: NDArray) -> None:
+        """This step's reference point and slot of every follower.
+
+        With a DES leader the reference is the point it sent, in the world frame (the
+        follower knows its own pose); the slot ``(d*, β*)`` the formation law holds is
+        that point seen from the follower's own estimate of the leader, so that an
+        error of that estimate moves the slot, not the point. Otherwise the nominal
+        slot from the observation, and the point it gives.
         """
-        mem = self.obstacle[u]
-        if mem is None:
-            return True
-        centre, radius = mem
-        rel = centre - pose[:2]
-        gap = float(np.linalg.norm(rel)) - radius - self.robot.radius
-        travel = 1.0 if self.xi[u] >= 0.0 else -1.0  # the way the robot is driving
-        heading = travel * np.array([np.cos(pose[2]), np.sin(pose[2])])
-        return bool(rel @ heading < -radius or gap >= self.config.obstacle_clearance)
+        nominal = rows[..., self.layout["slot"]]
+        lp = ps.leader_pose
+        ang = lp[..., 2] + nominal[..., 1]
+        target = lp[..., :2] + nominal[..., 0:1] * np.stack([np.cos(ang), np.sin(ang)], -1)
+        ref = nominal.copy()
+        ch = self.channel
+        self.target_vel = np.zeros_like(target)
+        if ch is not None:
+            sent = ch.sent[:, None, None]
+            target = np.where(sent, ch.target, target)
+            self.target_vel = np.where(sent, ch.target_vel, 0.0)
+            rel = target - lp[..., :2]
+            ref[..., 0] = np.linalg.norm(rel, axis=-1)
+            ref[..., 1] = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - lp[..., 2])
+        self.reference = ref
+        self.target = target
 
-    def _integrate(self, xi: float, a3: float) -> float:
+    def _broadcast(self, own: NDArray, vel: NDArray) -> None:
+        ch = self.channel
+        if ch is not None:
+            ch.pose[:] = own
+            ch.vel[:] = vel
+            ch.heard[:] = True
+
+    def _known_echoes(self, own: NDArray, ranges: NDArray, ps: Any) -> tuple[NDArray, tuple]:
+        """Echoes on the leader or a team mate: skipped by perception, not remembered.
+
+        Returns the skip mask (B, N, 16) and the governor's moving echoes, each credited
+        with the speed along the follower's heading of the robot it lies on.
+        """
+        cfg, r = self.config, self.robot.radius
+        pts, valid = sonar_hits(own, ranges, self.max_range)
+        B, N = own.shape[:2]
+        lp, lv = ps.leader_pose, ps.leader_vel
+        bodies = [lp[..., None, :2]]  # (B, N, 1, 2)
+        margins = [np.full((B, N, 1), r + cfg.leader_margin)]
+        vels = [
+            lv[..., None, 0:1]
+            * np.stack([np.cos(lp[..., 2]), np.sin(lp[..., 2])], -1)[..., None, :]
+        ]
+        ch = self.channel
+        if ch is not None and N > 1:
+            mates = np.broadcast_to(ch.pose[:, None, :, :2], (B, N, N, 2))
+            heading = np.stack([np.cos(ch.pose[..., 2]), np.sin(ch.pose[..., 2])], -1)
+            mv = np.broadcast_to((ch.vel[..., 0:1] * heading)[:, None], (B, N, N, 2))
+            m = np.where(np.eye(N, dtype=bool)[None], -1.0, r + cfg.team_margin)  # not itself
+            bodies.append(mates)
+            margins.append(np.broadcast_to(m, (B, N, N)))
+            vels.append(mv)
+        body = np.concatenate(bodies, axis=2)  # (B, N, J, 2)
+        margin = np.concatenate(margins, axis=2)
+        bvel = np.concatenate(vels, axis=2)
+        d = np.linalg.norm(pts[:, :, :, None] - body[:, :, None], axis=-1)  # (B, N, 16, J)
+        inside = d < margin[:, :, None]
+        skip = valid & inside.any(-1)
+        which = np.argmin(np.where(inside, d, np.inf), axis=-1)  # (B, N, 16)
+        heading = np.stack([np.cos(own[..., 2]), np.sin(own[..., 2])], -1)
+        along = np.sum(bvel * heading[:, :, None], -1)  # (B, N, J)
+        credit = np.take_along_axis(along, which, axis=-1)
+        # the bodies themselves, as outlines at their known positions: they count in
+        # the blind sectors between the cones too
+        J = body.shape[2]
+        outline = body[:, :, :, None] + r * _RING[None, None, None]  # (B, N, J, 8, 2)
+        known = np.isfinite(margin) & (margin > 0.0)  # not the follower itself
+        known[:, :, 0] &= self.unseen < self.config.perception.lost_after
+        pts_all = np.concatenate([pts, outline.reshape(B, N, J * 8, 2)], axis=2)
+        valid_all = np.concatenate([skip, np.repeat(known, 8, axis=-1)], axis=2)
+        credit_all = np.concatenate([credit, np.repeat(along, 8, axis=-1)], axis=2)
+        unc = np.zeros(valid_all.shape)
+        return skip, (pts_all, unc, valid_all, credit_all)
+
+    def _mate_in_way(self, own: NDArray) -> tuple[NDArray, NDArray]:
+        """The nearest team mate on the way to the reference within obstacle range.
+
+        Returns ``(index (B, N), -1 for none, its distance (B, N))``.
+        """
+        ch, B, N = self.channel, self.B, self.N
+        none = np.full((B, N), -1, dtype=np.int64)
+        if ch is None or N < 2:
+            return none, np.full((B, N), np.inf)
+        r = self.robot.radius
+        mates = ch.pose[:, None, :, :2]  # (B, 1, N, 2)
+        p = own[..., None, :2]  # (B, N, 1, 2)
+        t = self.target[..., None, :]
+        rel = mates - p
+        dist = np.linalg.norm(rel, axis=-1)  # (B, N, N)
+        on_path = _segment_distance(mates, p, t) < 2 * r + self.config.block_margin
+        ahead = np.sum(rel * (t - p), -1) > 0.0
+        close = dist - 2 * r < self.config.mate_gap
+        # only a team mate coming closer: one driving ahead in the same lane is the
+        # governor's business (it credits the mate's own braking distance)
+        heading = np.stack([np.cos(ch.pose[..., 2]), np.sin(ch.pose[..., 2])], -1)
+        vel = ch.vel[..., 0:1] * heading  # (B, N, 2)
+        closing = np.sum((vel[:, None] - vel[:, :, None]) * rel, -1) < -0.1 * dist
+        cand = on_path & ahead & close & closing & ~np.eye(N, dtype=bool)[None]
+        dist = np.where(cand, dist, np.inf)
+        j = np.argmin(dist, axis=-1)
+        best = np.take_along_axis(dist, j[..., None], -1)[..., 0]
+        return np.where(np.isfinite(best), j, none), best
+
+    def _events(
+        self, own: NDArray, ranges: NDArray, skip: NDArray, visible: NDArray, ps: Any
+    ) -> None:
+        """Events of every follower from its percepts, fired through its DES.
+
+        β1 fires when the follower is held back: the speed governor has cut its command
+        by half for ``block_after`` because of a static echo it perceives as an obstacle
+        (or a team mate closes in on its way), and the straight way to its reference is
+        not clear. β3 leaves the obstacle state once that way is clear (or the obstacle
+        is behind it) for ``dwell``; the wall state once the reference no longer pulls it
+        into the wall for ``release_after``. β2 fires when a wall alongside is nearer the
+        reference than ``d_wall``. Triggering on what actually stops the robot, not on
+        every echo nearby, keeps the DES out of the way of a follower that tracks a
+        reference laid clear of walls and furniture.
+        """
+        cfg, pc, r = self.config, self.config.perception, self.robot.radius
+        B, N = self.B, self.N
+        o_state, f_state = divmod(self.des.state, 2)  # FOLLOWER_STATES: O1F1, O1F2, ...
+        in_o2, in_o3, in_f2 = o_state == 1, o_state == 2, f_state == 1
+        self.unseen = np.where(visible, 0.0, self.unseen + self.dt)
+        self.last_seen = np.where(visible[..., None], ps.leader_pose[..., :2], self.last_seen)
+        self.seen |= visible
+        gamma1 = in_f2 & (self.unseen > pc.lost_after)
+        gamma2 = ~in_f2 & visible
+        M = B * N
+        circles = self._env.circles if self._env is not None else np.zeros((B, 0, 3))
+        ob, kind, wall, side = perceive(
+            own.reshape(M, 3), ranges.reshape(M, 16), skip.reshape(M, 16),
+            np.full(M, pc.obstacle_range + pc.release_margin),
+            (pc.ahead_angle + pc.release_angle * in_o3).reshape(M),
+            np.where(self.xi >= 0.0, 1.0, -1.0).reshape(M),
+            (pc.wall_range + pc.release_margin * in_o2).reshape(M),
+            pc, np.repeat(np.arange(B), N), circles, self.walls, r,
+        )  # fmt: skip
+        ob, kind = ob.reshape(B, N, 3), kind.reshape(B, N)
+        wall, side = wall.reshape(B, N, 5), side.reshape(B, N)
+        p, t = own[..., :2], self.target
+        clear = self._clear_way(own, t)
+        ch = self.channel
+        mapped = np.zeros((B, N), dtype=bool)  # the leader checked the way on its map
+        if ch is not None:
+            mapped = ch.clear & ch.sent[:, None]
+        # obstacles: a static one holding the follower back where the way is not known
+        # free, or a team mate closing in (without a team channel: with one, references
+        # are kept apart and the governor alone keeps team mates off)
+        held = (self.blocked_for >= cfg.block_after) & ~clear & ~mapped & (kind != KIND_NONE)
+        mate, _ = self._mate_in_way(own)
+        use_mate = (mate >= 0) & ~held & ~mapped
+        blocking = held | use_mate
+        is_mate = self.ob_mate >= 0
+        if ch is not None and is_mate.any():  # a team mate avoided: follow its broadcasts
+            idx = np.clip(self.ob_mate, 0, N - 1)
+            self.ob[..., :2] = np.where(
+                is_mate[..., None], np.take_along_axis(ch.pose[..., :2], idx[..., None], 1),
+                self.ob[..., :2],
+            )  # fmt: skip
+        near = (kind != KIND_NONE) & ~is_mate
+        near &= np.linalg.norm(ob[..., :2] - self.ob[..., :2], axis=-1) < 0.5
+        refresh = in_o3 & near
+        self.ob[refresh] = 0.8 * self.ob[refresh] + 0.2 * ob[refresh]
+        behind = np.sum((self.ob[..., :2] - p) * (t - p), -1) <= 0.0
+        mate_gap = np.linalg.norm(self.ob[..., :2] - p, axis=-1) - 2 * r
+        released = np.where(is_mate, mate_gap > cfg.mate_gap + 0.2, clear | behind | mapped)
+        self.free_for = np.where(in_o3 & ~released, 0.0, self.free_for)
+        # held back while rounding it: round it wider
+        self.ob_round += np.where(in_o3 & (self.blocked_for > 0.0), 0.2 * self.dt, 0.0)
+        # walls: one alongside that the reference would pull the follower into
+        have_wall = side != 0
+        wp, wd = wall[..., :2], wall[..., 2:4]
+        normal = np.stack([-wd[..., 1], wd[..., 0]], -1) * side[..., None]  # toward the wall
+        t_room = -np.sum((t - wp) * normal, -1)  # the reference's distance, robot's side
+        wall_needed = have_wall & (t_room < cfg.d_wall - 0.1)
+        pulled = have_wall & (t_room < cfg.d_wall - 0.05)
+        self.free_for = np.where(in_o2 & pulled, 0.0, self.free_for)
+        self.free_for += self.dt
+        beta3 = (in_o3 & (self.free_for >= cfg.dwell)) | (
+            in_o2 & (self.free_for >= pc.release_after)
+        )
+        beta1 = ~in_o3 & blocking
+        if beta1.any():  # remember the obstacle avoided
+            # a flat face (a contact point): a body of default radius behind it
+            flat = kind == KIND_CONTACT
+            ray = ob[..., :2] - p
+            ray = ray / np.maximum(np.linalg.norm(ray, axis=-1, keepdims=True), 1e-9)
+            ob = ob.copy()
+            ob[..., :2] = np.where(flat[..., None], ob[..., :2] + pc.default_radius * ray,
+                                   ob[..., :2])  # fmt: skip
+            ob[..., 2] = np.where(flat, pc.default_radius, ob[..., 2])
+            self.ob[beta1] = np.where(use_mate[..., None], 0.0, ob)[beta1]
+            if ch is not None:
+                mp = np.take_along_axis(ch.pose[..., :2], np.clip(mate, 0, N - 1)[..., None], 1)
+                sel = beta1 & use_mate
+                self.ob[sel, :2], self.ob[sel, 2] = mp[sel], r
+            self.ob_mate[beta1] = np.where(use_mate, mate, -1)[beta1]
+            self.ob_dir[beta1] = self._way_round(p, t, ps.leader_pose[..., :2])[beta1]
+            radius = np.linalg.norm(p - self.ob[..., :2], axis=-1)  # round it where it is
+            self.ob_round[beta1] = np.maximum(radius, self.ob[..., 2] + r + 0.1)[beta1]
+            self.free_for[beta1] = 0.0
+        beta2 = ~in_o3 & ~in_o2 & ~beta1 & wall_needed
+        if beta2.any():
+            self.wall_point[beta2], self.wall_dir[beta2] = wp[beta2], wd[beta2]
+            self.wall_side[beta2] = side[beta2]
+            self.free_for[beta2] = 0.0
+        track = in_o2 & have_wall
+        if track.any():
+            pt, d = track_wall(
+                self.wall_point[track], self.wall_dir[track], wp[track], wd[track],
+                cfg.wall_smoothing,
+            )  # fmt: skip
+            self.wall_point[track], self.wall_dir[track] = pt, d
+        des = self.des
+        for name, where in (("gamma1", gamma1), ("gamma2", gamma2), ("beta1", beta1),
+                            ("beta2", beta2), ("beta3", beta3 & ~beta1 & ~beta2)):  # fmt: skip
+            des.fire(name, where, self.time)
+        for name in ("gamma3", "beta4", "beta5"):
+            des.fire(name, True, self.time)
+        left = des.state // 2 != 2  # left O3: forget a team mate as the obstacle
+        self.ob_mate[left] = -1
+
+    def _clear_way(self, own: NDArray, target: NDArray) -> NDArray:
+        """Whether the remembered static echoes leave the straight way to the target free.
+
+        The governor's free travel facing the target: free for at least
+        ``min(distance, 1 m)`` (the reference moves; a metre is what matters now).
+        """
+        rob = self.robot
+        d = target - own[..., :2]
+        dist = np.linalg.norm(d, axis=-1)
+        facing = own.copy()
+        facing[..., 2] = np.arctan2(d[..., 1], d[..., 0])
+        need = np.minimum(dist, 1.0)
+        # the governor's bound for a free travel f: v² / 2a + v dt = f / 2 (its share)
+        a, dt = rob.a_max, self.dt
+        v_need = -a * dt + np.sqrt((a * dt) ** 2 + a * need)
+        probe = np.full(dist.shape, rob.v_max)
+        self.memory.govern(probe, np.zeros_like(probe), facing, radius=rob.radius,
+                           a_max=a, dt=dt, gain=1e6, gap=self.config.stop_distance)  # fmt: skip
+        return self.memory.static_bound >= np.minimum(v_need, rob.v_max) - 1e-9
+
+    def _way_round(self, p: NDArray, t: NDArray, leader: NDArray) -> NDArray:
+        """The way round the remembered obstacle: the side its reference is on.
+
+        Counterclockwise (+1) when the reference lies right of the line from the robot
+        to the obstacle, clockwise (−1) otherwise.
+        """
+        c = self.ob[..., :2]
+        cross = (c - p)[..., 0] * (t - p)[..., 1] - (c - p)[..., 1] * (t - p)[..., 0]
+        return np.where(cross < 0.0, 1.0, -1.0)
+
+    def _behave(self, ps: Any, own: NDArray, ranges: NDArray) -> tuple[NDArray, NDArray]:
+        """The law bound to every follower's state (the hybrid for all, others by subset)."""
+        cfg, r = self.config, self.robot.radius
+        names = self.des.behaviour_names
+        beh = self.des.behaviour_code()
+        state = pair_state(
+            ps.leader_pose, ps.leader_vel, own, self.reference,
+            leader_acc=ps.leader_acc, follower_vel=ps.follower_vel,
+        )  # fmt: skip
+        v, w = self.inner.controller(state, self.dt)  # formation keeping, O1F2
+        v, w = np.array(v, float), np.array(w, float)
+        lp, lv, la = ps.leader_pose, ps.leader_vel, ps.leader_acc
+        ch = self.channel
+        fk = beh == names.index("formation_keeping")
+        if ch is not None:  # the team's reference point: tracked from the own pose
+            fk &= ch.sent[:, None]
+            if fk.any():
+                v[fk], w[fk] = self._track(own[fk], self.target[fk], self.target_vel[fk],
+                                           lp[fk, 2])  # fmt: skip
+        d_ref = self.reference[..., 0]
+        av = beh == names.index("obstacle_avoidance_formation")
+        if av.any():
+            centre, rad = self.ob[av, :2], self.ob[av, 2]
+            u2 = np.zeros((int(av.sum()), 2))
+            heading2 = np.zeros(int(av.sum()))
+            ch = self.channel
+            mate = self.ob_mate[av]
+            if ch is not None and (mate >= 0).any():
+                b_idx = np.nonzero(av)[0]
+                m = mate >= 0
+                u2[m, 0] = ch.vel[b_idx[m], mate[m], 0]
+                heading2[m] = ch.pose[b_idx[m], mate[m], 2]
+            p2 = np.concatenate([centre, heading2[:, None]], -1)
+            d23 = rad + r + cfg.obstacle_clearance
+            xi = self.xi[av]
+            # a static obstacle: Eq. 5.5-5.6 keep d13 = d* and d23 (the bearing relaxed);
+            # their solution is where the leader's d*-circle cuts the obstacle's: the one
+            # on the chosen side (Eq. 5.6 alone settles on the nearer one, which may be on
+            # the wrong side of the obstacle). The follower slides round the obstacle's
+            # circle toward it, then holds it until its way to the reference is clear.
+            o = cfg.gains.offset
+            vo, wo = self._round(
+                own[av], centre, self.ob_round[av], self.ob_dir[av], lp[av, :2], d_ref[av],
+                self.target[av], o,
+            )  # fmt: skip
+            static = (cfg.form == "static") | (np.abs(xi) < _XI_SWITCH)
+            # the static law holds the offset point o ahead of the centre: heading at
+            # the obstacle, the body trails it by o, so the point keeps o more
+            vs, ws = obstacle_static_command(
+                lp[av], lv[av], p2, u2, own[av],
+                np.stack([d_ref[av], d23 + cfg.gains.offset], -1), cfg.gains,
+            )  # fmt: skip
+            if cfg.form == "dynamic" and (~static).any():
+                a3, wd = obstacle_dynamic_command(
+                    lp[av], lv[av], la[av], p2, u2, np.zeros_like(u2), own[av], xi,
+                    np.stack([d_ref[av], d23], -1), cfg.gains,
+                )  # fmt: skip
+                vs = np.where(static, vs, self._integrate(xi, a3))
+                ws = np.where(static, ws, wd)
+            robot = mate >= 0
+            v[av], w[av] = np.where(robot, vs, vo), np.where(robot, ws, wo)
+        wf = beh == names.index("wall_following_formation")
+        if wf.any():
+            pt, dr, sd = self.wall_point[wf], self.wall_dir[wf], self.wall_side[wf]
+            p2 = np.concatenate([pt, np.arctan2(dr[:, 1], dr[:, 0])[:, None]], -1)
+            z_d = np.stack([d_ref[wf], np.full(len(sd), cfg.d_wall), -sd * np.pi / 2], -1)
+            xi = self.xi[wf]
+            static = (cfg.form == "static") | (np.abs(xi) < _XI_SWITCH)
+            vs, ws, v2s = wall_static_command(lp[wf], lv[wf], p2, own[wf], z_d, cfg.gains)
+            vmax = self.robot.v_max
+            v2 = np.clip(v2s, -vmax, vmax)
+            if cfg.form == "dynamic" and (~static).any():
+                a3, wd, a2 = wall_dynamic_command(
+                    lp[wf], lv[wf], la[wf], p2, self.v2[wf], own[wf], xi, z_d, cfg.gains
+                )
+                vs = np.where(static, vs, self._integrate(xi, a3))
+                ws = np.where(static, ws, wd)
+                v2 = np.where(static, v2, np.clip(self.v2[wf] + a2 * self.dt, -vmax, vmax))
+            self.v2[wf] = v2
+            self.wall_point[wf] = pt + (v2 * self.dt)[:, None] * dr  # slide, ω2 = 0
+            v[wf], w[wf] = vs, ws
+        lone = beh == names.index("wall_following")
+        if lone.any():
+            pt, dr, sd = self.wall_point[lone], self.wall_dir[lone], self.wall_side[lone]
+            along = np.sum((own[lone, :2] - pt) * dr, -1)
+            pt = pt + np.clip(along + 0.3, 0.0, cfg.wall_speed * self.dt)[:, None] * dr
+            self.wall_point[lone] = pt
+            target = wall_target(pt, dr, sd, cfg.d_wall)
+            v[lone], w[lone] = point_control(
+                own[lone], target, cfg.wall_speed * dr, 0.6, cfg.gains.offset, cfg.wall_speed
+            )
+        lost = beh == names.index("stationary")  # O1F1: the search for the leader
+        if lost.any():
+            # its reference from the team channel if any (the leader's trail), else the
+            # place the leader was last seen
+            goal = (self.target if self.channel is not None else self.last_seen)[lost]
+            far = np.linalg.norm(goal - own[lost, :2], axis=-1) > 0.4
+            vl, wl = point_control(
+                own[lost], goal, np.zeros(2), 0.6, cfg.gains.offset, cfg.recovery_speed
+            )
+            go = far & self.seen[lost]
+            v[lost], w[lost] = np.where(go, vl, 0.0), np.where(go, wl, 0.0)
+        ra = beh == names.index("reactive_avoidance")
+        if ra.any():
+            rg = ranges[ra]
+            left, right = rg[:, 0:3].min(axis=1), rg[:, 5:8].min(axis=1)
+            v[ra] = 0.1 * (rg[:, 2:6].min(axis=1) > 0.6)
+            w[ra] = 0.5 * np.where(left > right, 1.0, -1.0)
+        return v, w
+
+    def _track(
+        self, pose: NDArray, target: NDArray, vel: NDArray, heading: NDArray
+    ) -> tuple[NDArray, NDArray]:
+        """Track reference points moving at ``vel``: offset-point control (Eq. 2.8–2.9).
+
+        The offset point aims ``o`` ahead of the reference along its motion (the
+        leader's heading when it stands), so that the robot's centre, which trails
+        its offset point by ``o``, settles on the reference itself.
+        """
+        cfg = self.config
+        speed = np.linalg.norm(vel, axis=-1, keepdims=True)
+        still = np.stack([np.cos(heading), np.sin(heading)], -1)
+        u = np.where(speed > 0.05, vel / np.maximum(speed, 1e-9), still)
+        o = cfg.track_offset
+        return point_control(pose, target + o * u, vel, cfg.track_gain, o, self.robot.v_max)
+
+    def _round(
+        self, pose: NDArray, centre: NDArray, radius: NDArray, way: NDArray,
+        leader: NDArray, d13: NDArray, target: NDArray, o: float,
+    ) -> tuple[NDArray, NDArray]:  # fmt: skip
+        """Slide round an obstacle's circle (centre, radius) the way ``way`` (±1) to the
+        point at ``d13`` from the leader, or, if the circles do not meet, to the point
+        nearest the target; point control of a carrot at most 0.6 rad ahead."""
+        p = pose[:, :2]
+        phi_p = np.arctan2(p[:, 1] - centre[:, 1], p[:, 0] - centre[:, 0])
+        rel = leader - centre
+        D = np.maximum(np.linalg.norm(rel, axis=-1), 1e-9)
+        meet = (D < radius + d13) & (D > np.abs(radius - d13))
+        a = (radius**2 - d13**2 + D**2) / (2 * D)
+        h = np.sqrt(np.maximum(radius**2 - a**2, 0.0))
+        phi_l = np.arctan2(rel[:, 1], rel[:, 0])
+        half = np.arctan2(h, a)  # the two meeting points at phi_l ± half
+        phi_t = np.arctan2(target[:, 1] - centre[:, 1], target[:, 0] - centre[:, 0])
+        ahead = lambda phi: np.mod(way * (phi - phi_p), 2 * np.pi)  # noqa: E731
+        first = np.minimum(ahead(phi_l + half), ahead(phi_l - half))
+        gap = np.where(meet, first, ahead(phi_t))
+        gap = np.where(gap > 2 * np.pi - 0.05, 0.0, gap)  # just past it: stay
+        phi = phi_p + way * np.minimum(gap, 0.6)
+        carrot = centre + radius[:, None] * np.stack([np.cos(phi), np.sin(phi)], -1)
+        return point_control(pose, carrot, np.zeros(2), 0.9, o, self.robot.v_max)
+
+    def _yield(self, own: NDArray, v: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
+        """Break a jam between team mates: the later one backs off for ``yield_time``.
+
+        Within a metre of each other, the one of higher index gives way: it reverses
+        slowly, straight, when it has been held back for ``yield_after`` itself, or when
+        the other one has (it may be parked on its slot in the other's way).
+        """
+        cfg, ch, N = self.config, self.channel, self.N
+        if ch is not None and N > 1:
+            d = np.linalg.norm(own[:, :, None, :2] - ch.pose[:, None, :, :2], axis=-1)
+            earlier = np.tril(np.ones((N, N), bool), k=-1)[None]  # mates j < k
+            near = (d < 1.0) & earlier
+            stuck = self.stuck_for >= cfg.yield_after
+            jam = (stuck & np.any(near, axis=-1)) | np.any(near & stuck[:, None, :], axis=-1)
+            self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
+        back = self.backing > 0.0
+        v = np.where(back, -0.15, v)
+        w = np.where(back, 0.0, w)
+        self.stuck_for[back] = 0.0
+        return v, w
+
+    def _integrate(self, xi: NDArray, a3: NDArray) -> NDArray:
         """ξ after one step of a3 within the acceleration and speed limits."""
         rob = self.robot
-        a3 = float(np.clip(a3, -rob.a_max, rob.a_max))
-        return float(np.clip(xi + a3 * self.dt, -rob.v_max, rob.v_max))
-
-    def _step(
-        self,
-        u: int,
-        pose: NDArray,
-        ranges: NDArray,
-        pts: NDArray,
-        valid: NDArray,
-        visible: bool,
-        ps: Any,
-        idx: tuple[int, int],
-        now: float,
-    ) -> tuple[float, float] | None:
-        cfg, pc = self.config, self.config.perception
-        b, k = idx
-        lp, lv = ps.leader_pose[b, k], ps.leader_vel[b, k]
-        slot = ps.slot[b, k]
-        self.unseen[u] = 0.0 if visible else self.unseen[u] + self.dt
-        q = self.des.state[u]
-        events: list[str] = []
-        if q.endswith("F2") and self.unseen[u] > pc.lost_after:
-            events.append("gamma1")
-        elif q.endswith("F1") and visible:
-            events.append("gamma2")
-        circ = self.sim.circles[b]
-        avoiding = q.startswith("O3")
-        ob = perceive_obstacle(
-            pose,
-            pts,
-            valid,
-            ranges,
-            pc,
-            pc.obstacle_range + (pc.release_margin if avoiding else 0.0),
-            segments=self.walls,
-            circles=circ,
-            robot_radius=self.robot.radius,
-            ahead_angle=pc.ahead_angle + (pc.release_angle if avoiding else 0.0),
-        )
-        if ob is not None and np.linalg.norm(ob.centre - lp[:2]) < cfg.leader_margin + ob.radius:
-            ob = None  # the leader itself: formation control keeps that distance
-        wall = perceive_wall(
-            pose,
-            pts,
-            valid,
-            ranges,
-            pc,
-            pc.wall_range + (pc.release_margin if q.startswith("O2") else 0.0),
-            segments=self.walls,
-        )
-        if wall is not None:
-            rel = lp[:2] - wall.point
-            n = np.array([-wall.direction[1], wall.direction[0]])
-            if abs(rel @ n) < self.robot.radius + 0.2 and abs(rel @ wall.direction) < 0.8:
-                wall = None  # the leader's flank alongside echoes like a wall
-        if ob is not None and wall is not None:
-            n = np.array([-wall.direction[1], wall.direction[0]])
-            if abs((ob.centre - wall.point) @ n) < 0.25 + (
-                ob.radius if ob.kind == "circle" else 0.0
-            ):
-                ob = None  # an echo of the wall alongside, not an obstacle
-        if ob is not None:
-            prev = self.obstacle[u]
-            # only a robot's echo moves as a body: a fitted centre drifts with the viewpoint
-            if (
-                ob.kind == "robot"
-                and prev is not None
-                and np.linalg.norm(prev[0] - ob.centre) < 0.3
-            ):
-                a = cfg.velocity_smoothing
-                self.obs_vel[u] = a * self.obs_vel[u] + (1 - a) * (ob.centre - prev[0]) / self.dt
-            else:
-                self.obs_vel[u] = 0.0
-            self.obstacle[u] = (ob.centre.copy(), ob.radius)
-        self.free_for[u] = self.free_for[u] + self.dt if ob is None else 0.0
-        if q.startswith("O3"):
-            if self.free_for[u] >= pc.release_after and self._passed(u, pose):
-                events.append("beta3")
-        elif ob is not None:
-            events.append("beta1")
-        else:
-            if q.startswith("O1") and wall is not None:
-                events.append("beta2")
-                self.wall[u] = (wall.point.copy(), wall.direction.copy(), wall.side)
-            elif q.startswith("O2") and wall is None:
-                events.append("beta3")
-            elif q.startswith("O2") and wall is not None and (mem := self.wall[u]) is not None:
-                point, direction, side = mem
-                self.wall[u] = (*track_wall(point, direction, wall, cfg.wall_smoothing), side)
-        for e in events:
-            self.des.fire(u, e, now)
-        for e in ("gamma3", "beta4", "beta5"):
-            self.des.fire(u, e, now)
-        beh = self.des.behaviour(u)
-        if beh == "formation_keeping":
-            return None
-        if beh == "stationary":
-            return 0.0, 0.0
-        if beh == "obstacle_avoidance_formation" and self.obstacle[u] is not None:
-            centre, radius = self.obstacle[u]  # type: ignore[misc]
-            ov = self.obs_vel[u]
-            speed = float(np.linalg.norm(ov))
-            moving = speed > 0.05
-            p2 = np.array([centre[0], centre[1], np.arctan2(ov[1], ov[0]) if moving else 0.0])
-            u2 = np.array([speed if moving else 0.0, 0.0])
-            d23 = radius + self.robot.radius + cfg.obstacle_clearance
-            xi = float(self.xi[u])
-            if cfg.form == "static" or abs(xi) < _XI_SWITCH:
-                # the static law holds the offset point o ahead of the centre: heading at
-                # the obstacle, the body trails it by o, so the point keeps o more
-                d_point = d23 + cfg.gains.offset
-                v3, w3 = obstacle_static_command(
-                    lp, lv, p2, u2, pose, [slot[0], d_point], cfg.gains
-                )
-                return float(v3), float(w3)
-            a3, w3 = obstacle_dynamic_command(
-                lp, lv, ps.leader_acc[b, k], p2, u2, np.zeros(2), pose, xi, [slot[0], d23],
-                cfg.gains,
-            )  # fmt: skip
-            return self._integrate(xi, float(a3)), float(w3)
-        if beh in ("wall_following_formation", "wall_following") and self.wall[u] is not None:
-            point, direction, side = self.wall[u]  # type: ignore[misc]
-            if beh == "wall_following":
-                along = (pose[:2] - point) @ direction
-                point = point + max(min(cfg.wall_speed * self.dt, along + 0.3), 0.0) * direction
-                self.wall[u] = (point, direction, side)
-                target = wall_target(point, direction, side, cfg.d_wall)
-                vv, ww = point_control(
-                    pose, target, cfg.wall_speed * direction, 0.6, cfg.gains.offset, cfg.wall_speed
-                )
-                return float(vv), float(ww)
-            p2 = np.array([point[0], point[1], np.arctan2(direction[1], direction[0])])
-            z_d = [slot[0], cfg.d_wall, -side * np.pi / 2]
-            vmax = self.robot.v_max
-            xi = float(self.xi[u])
-            if cfg.form == "static" or abs(xi) < _XI_SWITCH:
-                vs, ws, v2_cmd = wall_static_command(lp, lv, p2, pose, z_d, cfg.gains)
-                v_out, w_out = float(vs), float(ws)
-                v2 = float(np.clip(v2_cmd, -vmax, vmax))
-                self.v2[u] = v2  # the dynamic form continues from here
-            else:
-                a3, wd, a2 = wall_dynamic_command(
-                    lp, lv, ps.leader_acc[b, k], p2, self.v2[u], pose, xi, z_d, cfg.gains
-                )
-                v_out, w_out = self._integrate(xi, float(a3)), float(wd)
-                v2 = float(np.clip(self.v2[u] + float(a2) * self.dt, -vmax, vmax))
-                self.v2[u] = v2
-            self.wall[u] = (point + v2 * self.dt * direction, direction, side)  # slide, ω2 = 0
-            return v_out, w_out
-        if beh == "reactive_avoidance":
-            left, right = ranges[0:3].min(), ranges[5:8].min()
-            return 0.1 * float(ranges[2:6].min() > 0.6), 0.5 * (1.0 if left > right else -1.0)
-        return None
+        return np.clip(xi + np.clip(a3, -rob.a_max, rob.a_max) * self.dt, -rob.v_max, rob.v_max)
 
 
 class ShieldedPolicy:
-    """Any batched policy behind the DES shield (SPEC §6, issue item 5).
+    """Any batched policy behind the DES shield (Sec. 5.4.2).
 
     The expert runs alongside the policy every step (its automata and echo memory stay
     current). In the obstacle and wall states (where the supervisor enables β4/β5) the
@@ -508,13 +863,12 @@ class ShieldedPolicy:
         act = np.asarray(self.policy(obs), dtype=np.float32).copy()
         if not self.enabled:
             return act
-        N = self.expert.N
-        for u in range(obs.shape[0] * N):
-            b, k = divmod(u, N)
-            row = self.expert.rows[k]
-            shielded = self.expert.des.shield(u, act[b, row], expert_act[b, row])
-            self.overrides += int(not np.array_equal(shielded, act[b, row]))
-            act[b, row] = shielded
+        rows = self.expert.rows
+        shield = self.expert.des.shield_mask()  # (B, N)
+        mine = act[:, rows]
+        theirs = expert_act[:, rows]
+        self.overrides += int(np.sum(shield & np.any(mine != theirs, -1)))
+        act[:, rows] = np.where(shield[..., None], theirs, mine)
         return self.expert.govern(obs, act) if self.govern else act
 
 

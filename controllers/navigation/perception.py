@@ -1,46 +1,57 @@
-"""Perception for the DES experts: sonar hits, obstacle and wall geometry, DES events.
+"""Perception for the DES experts: sonar echoes → obstacle and wall percepts.
 
-The 16 sonars (SPEC §2, :data:`formation_env.kernels.P3AT_SONARS`) give one range per
-cone. A reading below ``max_range`` is an echo at the cone's axis::
+The 16 sonars (thesis Sec. 3.1.1, :data:`formation_env.robot.P3AT_SONARS`) give one
+range per cone. A reading below ``max_range`` is an echo at the cone's axis::
 
     hit_i = p + R(θ) m_i + r_i (cos(θ + h_i), sin(θ + h_i))
 
 with mount m_i and heading h_i. From the hits:
 
-* **obstacle** (the nearest echo ahead): with ≥ 3 neighbouring echoes a Kåsa circle fit,
-  else a circle of ``default_radius`` behind the echo along the ray. Where the ray meets
-  the surface along its normal, that circle contains every smaller one tangent there, so
-  an over-estimated radius is the safe side; an oblique echo shifts the centre sideways
-  (by up to ~0.3 m in the tests), which the avoidance margin must absorb.
-  ``geometry="map"`` (ablation) snaps the echo to the map: the circle it lies on, a
-  wall's contact point, or else another robot.
+* **obstacle** (the nearest echo in the sector the robot drives toward): with ≥ 3
+  neighbouring echoes a Kåsa circle fit, else a circle of ``default_radius`` behind the
+  echo along the ray. Where the ray meets the surface along its normal, that circle
+  contains every smaller one tangent there, so an over-estimated radius is the safe
+  side; an oblique echo shifts the centre sideways, which the avoidance margin must
+  absorb. Neighbours on a straight line are a wall's *contact point* (radius 0): a wall
+  straight ahead is handled as an obstacle (Sec. 5.2.2). ``geometry="map"`` (a
+  privileged ablation, named as such) snaps the echo to the map: the circle it lies
+  on, a wall's contact point, or else another robot.
 * **wall** (at a side): the two 90° sonars of that side and the 50° one, fitted with a
-  line (PCA); a wall when the fit's residual is below ``line_tol``. With
-  ``geometry="map"`` the nearest wall segment on that side.
+  line (PCA); a wall when both 90° sonars echo at similar ranges and the fit's
+  residual is below ``line_tol``. With ``geometry="map"`` the nearest wall segment.
 
-Events (thresholds in :class:`PerceptionConfig`): β1 detect obstacle, β2 detect wall,
-β3 detect free space (with hysteresis: ``release_margin`` on the range,
-``release_angle`` on the "ahead" sector, and free for ``release_after``), γ1 leader lost
-(invisible for ``lost_after``), γ2 leader detected.
+Echoes flagged ``skip`` (those on the robot's leader or on team mates, whose
+positions the expert knows) take part in neither.
+
+Every function here is compiled with numba: :func:`perceive` runs the percepts of a
+whole batch of robots (every follower of every world) in one call, and the single-robot
+forms :func:`perceive_obstacle` / :func:`perceive_wall` call the same scalar code.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.kernels import serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = [
     "GEOMETRY",
+    "KIND_CIRCLE",
+    "KIND_CONTACT",
+    "KIND_NONE",
     "Obstacle",
     "PerceptionConfig",
     "Wall",
     "fit_circle",
     "fit_line",
+    "perceive",
     "perceive_obstacle",
     "perceive_wall",
     "sonar_hits",
@@ -48,7 +59,13 @@ __all__ = [
 ]
 
 GEOMETRY = ("sonar", "map")
-_LEFT, _RIGHT = (15, 0, 1), (8, 7, 6)
+#: Obstacle kinds in :func:`perceive`'s output.
+KIND_NONE, KIND_CIRCLE, KIND_CONTACT, KIND_ROBOT = 0, 1, 2, 3
+_KIND_NAMES = ("none", "circle", "contact", "robot")
+_LEFT = np.array([15, 0, 1], dtype=np.int64)  # 90° rear-left, 90° front-left, 50° left
+_RIGHT = np.array([8, 7, 6], dtype=np.int64)
+_MOUNT = np.ascontiguousarray(P3AT_SONARS)
+_SNAP = 0.15  # map mode: an echo within this of a map body lies on it [m]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,14 +78,15 @@ class PerceptionConfig:
         release_margin: Free space (β3) once readings exceed the thresholds by this [m].
         release_angle: While avoiding, the "ahead" sector is this much wider [rad].
         release_after: Free space (β3) once free for this long [s].
-        ahead_angle: Sonars whose axis is within this of the heading look "ahead" [rad].
+        ahead_angle: Sonars whose axis is within this of the direction of travel look
+            "ahead" [rad].
         cluster_gap: Neighbouring echoes closer than this belong to one body [m].
         default_radius: Radius assumed for an obstacle seen by fewer than 3 sonars [m].
         max_radius: A fitted circle larger than this is not an obstacle [m].
-        line_tol: RMS residual below which side echoes are a wall [m].
+        line_tol: RMS residual below which echoes lie on a line (a wall) [m].
         parallel_tol: The two 90° sonars of a side differ by less than this along a
             wall [m].
-        lost_after: The leader invisible this long fires "leader lost" (γ1) [s].
+        lost_after: The leader unseen this long fires "leader lost" (γ1) [s].
         max_range: Sonar range meaning "no echo" [m].
         geometry: ``"sonar"`` (fitted from echoes) or ``"map"`` (map-aided ablation).
     """
@@ -112,6 +130,20 @@ class PerceptionConfig:
                 f"PerceptionConfig.geometry must be one of {GEOMETRY}, got {self.geometry!r}"
             )
 
+    def fit_params(self) -> NDArray[np.float64]:
+        """The fit settings as the array the compiled kernels take."""
+        return np.array(
+            [
+                self.cluster_gap,
+                self.default_radius,
+                self.max_radius,
+                self.line_tol,
+                self.parallel_tol,
+                self.max_range,
+                float(self.geometry == "map"),
+            ]
+        )
+
 
 class Obstacle(NamedTuple):
     """A perceived obstacle: centre (2,) [m], radius [m], kind ('circle', 'contact', 'robot')."""
@@ -145,7 +177,7 @@ def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[ND
     p = np.asarray(pose, dtype=float)
     r = np.asarray(ranges, dtype=float)
     c, s = np.cos(p[..., 2:3]), np.sin(p[..., 2:3])
-    mx, my, mh = P3AT_SONARS[:, 0], P3AT_SONARS[:, 1], P3AT_SONARS[:, 2]
+    mx, my, mh = _MOUNT[:, 0], _MOUNT[:, 1], _MOUNT[:, 2]
     ox = p[..., 0:1] + c * mx - s * my
     oy = p[..., 1:2] + s * mx + c * my
     ang = p[..., 2:3] + mh
@@ -153,8 +185,322 @@ def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[ND
     return pts, r < max_range - 1e-6
 
 
+# ---------------------------------------------------------------------- compiled core
+@nb.njit(cache=True)
+def _kasa(px: NDArray, py: NDArray, n: int) -> tuple[float, float, float, float]:
+    """Kåsa circle fit of n points: ``(cx, cy, r, rms)``; r = −1 when degenerate."""
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        mx += px[i]
+        my += py[i]
+    mx /= n
+    my /= n
+    suu = suv = svv = suuu = svvv = suvv = svuu = 0.0
+    for i in range(n):
+        u, v = px[i] - mx, py[i] - my
+        suu += u * u
+        suv += u * v
+        svv += v * v
+        suuu += u * u * u
+        svvv += v * v * v
+        suvv += u * v * v
+        svuu += v * u * u
+    det = suu * svv - suv * suv
+    if abs(det) < 1e-12:
+        return mx, my, -1.0, np.inf
+    bu = 0.5 * (suuu + suvv)
+    bv = 0.5 * (svvv + svuu)
+    uc = (bu * svv - bv * suv) / det
+    vc = (suu * bv - suv * bu) / det
+    r = math.sqrt(uc * uc + vc * vc + (suu + svv) / n)
+    cx, cy = uc + mx, vc + my
+    rms = 0.0
+    for i in range(n):
+        e = math.sqrt((px[i] - cx) ** 2 + (py[i] - cy) ** 2) - r
+        rms += e * e
+    return cx, cy, r, math.sqrt(rms / n)
+
+
+@nb.njit(cache=True)
+def _pca_line(px: NDArray, py: NDArray, n: int) -> tuple[float, float, float, float, float]:
+    """Total-least-squares line of n points: ``(mx, my, dx, dy, rms)``."""
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        mx += px[i]
+        my += py[i]
+    mx /= n
+    my /= n
+    sxx = sxy = syy = 0.0
+    for i in range(n):
+        u, v = px[i] - mx, py[i] - my
+        sxx += u * u
+        sxy += u * v
+        syy += v * v
+    ang = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # principal axis of the scatter
+    dx, dy = math.cos(ang), math.sin(ang)
+    rms = 0.0
+    for i in range(n):
+        e = -(px[i] - mx) * dy + (py[i] - my) * dx
+        rms += e * e
+    return mx, my, dx, dy, math.sqrt(rms / n)
+
+
+@nb.njit(cache=True)
+def _nearest_segment(qx: float, qy: float, seg: NDArray) -> tuple[int, float, float, float]:
+    """The wall segment nearest to q: ``(index, distance, foot x, foot y)`` (−1 if none)."""
+    best, bj, fx, fy = np.inf, -1, qx, qy
+    for j in range(seg.shape[0]):
+        ax, ay = seg[j, 0], seg[j, 1]
+        ex, ey = seg[j, 2] - ax, seg[j, 3] - ay
+        u = ((qx - ax) * ex + (qy - ay) * ey) / max(ex * ex + ey * ey, 1e-12)
+        u = min(max(u, 0.0), 1.0)
+        hx, hy = ax + u * ex, ay + u * ey
+        d = math.sqrt((hx - qx) ** 2 + (hy - qy) ** 2)
+        if d < best:
+            best, bj, fx, fy = d, j, hx, hy
+    return bj, best, fx, fy
+
+
+@nb.njit(cache=True)
+def _obstacle(
+    x: float,
+    y: float,
+    th: float,
+    ranges: NDArray,
+    skip: NDArray,
+    threshold: float,
+    half: float,
+    travel: float,
+    prm: NDArray,
+    circles: NDArray,
+    segments: NDArray,
+    robot_radius: float,
+) -> tuple[int, float, float, float]:
+    """The nearest obstacle in the sector of travel within ``threshold``.
+
+    Returns ``(kind, cx, cy, radius)``, kind :data:`KIND_NONE` when there is none.
+    """
+    gap, r_default, r_max, line_tol, max_range, use_map = (
+        prm[0], prm[1], prm[2], prm[3], prm[5], prm[6] > 0.5,
+    )  # fmt: skip
+    c, s = math.cos(th), math.sin(th)
+    hx = np.empty(16)
+    hy = np.empty(16)
+    valid = np.zeros(16, dtype=np.bool_)
+    k, best = -1, threshold
+    for i in range(16):
+        r = ranges[i]
+        mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
+        hx[i] = x + c * mx - s * my + r * math.cos(th + mh)
+        hy[i] = y + s * mx + c * my + r * math.sin(th + mh)
+        valid[i] = r < max_range - 1e-6 and not skip[i]
+        axis = mh if travel >= 0.0 else mh - math.pi  # the sector the robot drives toward
+        off = abs(math.atan2(math.sin(axis), math.cos(axis)))
+        if valid[i] and off <= half and r < best:
+            k, best = i, r
+    if k < 0:
+        return KIND_NONE, 0.0, 0.0, 0.0
+    ux, uy = math.cos(th + _MOUNT[k, 2]), math.sin(th + _MOUNT[k, 2])
+    if use_map:
+        kind, rad = KIND_ROBOT, robot_radius
+        cx, cy = hx[k] + robot_radius * ux, hy[k] + robot_radius * uy
+        bd = np.inf
+        for j in range(circles.shape[0]):
+            dj = math.sqrt((circles[j, 0] - hx[k]) ** 2 + (circles[j, 1] - hy[k]) ** 2)
+            dc = abs(dj - circles[j, 2])
+            if dc < _SNAP and dc < bd:
+                bd, kind, cx, cy, rad = dc, KIND_CIRCLE, circles[j, 0], circles[j, 1], circles[j, 2]
+        if segments.shape[0] > 0:
+            j, ds, fx, fy = _nearest_segment(hx[k], hy[k], segments)
+            if ds < min(bd, _SNAP):
+                kind, cx, cy, rad = KIND_CONTACT, fx, fy, 0.0
+        return kind, cx, cy, rad
+    # sonar mode: the cluster of neighbouring echoes around the nearest one
+    px = np.empty(7)
+    py = np.empty(7)
+    px[0], py[0] = hx[k], hy[k]
+    n = 1
+    for step in (1, -1):
+        j = k
+        for _ in range(3):  # at most 3 neighbours each way
+            m = (j + step) % 16
+            if not valid[m] or math.sqrt((hx[m] - hx[j]) ** 2 + (hy[m] - hy[j]) ** 2) > gap:
+                break
+            px[n], py[n] = hx[m], hy[m]
+            n += 1
+            j = m
+    if n >= 3:
+        cx, cy, rad, rms = _kasa(px, py, n)
+        _, _, _, _, line_rms = _pca_line(px, py, n)
+        if line_rms < line_tol:  # a flat surface ahead: a wall's contact point
+            return KIND_CONTACT, hx[k], hy[k], 0.0
+        ahead = (cx - hx[k]) * ux + (cy - hy[k]) * uy > 0.0
+        if rad > 0.0 and rms < line_tol and 0.1 <= rad <= r_max and ahead:
+            return KIND_CIRCLE, cx, cy, max(rad, 0.1)
+    return KIND_CIRCLE, hx[k] + r_default * ux, hy[k] + r_default * uy, r_default
+
+
+@nb.njit(cache=True)
+def _wall(
+    x: float,
+    y: float,
+    th: float,
+    ranges: NDArray,
+    skip: NDArray,
+    threshold: float,
+    prm: NDArray,
+    segments: NDArray,
+) -> tuple[bool, float, float, float, float, int, float]:
+    """The nearer wall at a side within ``threshold``.
+
+    Returns ``(found, point x, point y, direction x, direction y, side, distance)``:
+    the foot of the robot centre on the wall, the unit direction along the heading,
+    +1 left / −1 right, and the distance from the centre [m].
+    """
+    line_tol, par_tol, max_range, use_map = prm[3], prm[4], prm[5], prm[6] > 0.5
+    c, s = math.cos(th), math.sin(th)
+    best = (False, 0.0, 0.0, 0.0, 0.0, 0, np.inf)
+    px = np.empty(3)
+    py = np.empty(3)
+    for g in range(2):
+        side = 1 if g == 0 else -1
+        grp = _LEFT if g == 0 else _RIGHT
+        a, b = grp[0], grp[1]
+        if skip[a] or skip[b] or max(ranges[a], ranges[b]) >= threshold:
+            continue
+        if abs(ranges[a] - ranges[b]) > par_tol:
+            continue  # a wall alongside: both 90° sonars of the side echo at similar ranges
+        n = 0
+        for i in grp:
+            r = ranges[i]
+            if r < threshold + 0.5 and r < max_range - 1e-6 and not skip[i]:
+                mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
+                px[n] = x + c * mx - s * my + r * math.cos(th + mh)
+                py[n] = y + s * mx + c * my + r * math.sin(th + mh)
+                n += 1
+        if n < 2:
+            continue
+        if use_map and segments.shape[0] > 0:
+            j, ds, _, _ = _nearest_segment(px[1], py[1], segments)
+            if ds > _SNAP:
+                continue
+            ex, ey = segments[j, 2] - segments[j, 0], segments[j, 3] - segments[j, 1]
+            ne = max(math.sqrt(ex * ex + ey * ey), 1e-12)
+            dx, dy = ex / ne, ey / ne
+            _, dist, fx, fy = _nearest_segment(x, y, segments[j : j + 1])
+        else:
+            mx0, my0, dx, dy, rms = _pca_line(px, py, n)
+            if rms > line_tol:
+                continue
+            off = -(x - mx0) * dy + (y - my0) * dx  # signed distance along the normal
+            fx, fy, dist = x + off * dy, y - off * dx, abs(off)
+        if dx * c + dy * s < 0.0:
+            dx, dy = -dx, -dy
+        if dist < best[6]:
+            best = (True, fx, fy, dx, dy, side, dist)
+    return best
+
+
+def _perceive(
+    pose: NDArray,
+    ranges: NDArray,
+    skip: NDArray,
+    obstacle_threshold: NDArray,
+    half_angle: NDArray,
+    travel: NDArray,
+    wall_threshold: NDArray,
+    prm: NDArray,
+    world: NDArray,
+    circles: NDArray,
+    segments: NDArray,
+    robot_radius: float,
+    obstacle: NDArray,
+    kind: NDArray,
+    wall: NDArray,
+    side: NDArray,
+) -> None:
+    """Obstacle and wall percepts of M robots (flattened batch), written in place.
+
+    Args:
+        pose: Measured poses, shape (M, 3). ranges: Sonar ranges, shape (M, 16).
+        skip: Echoes to ignore (leader, team mates), shape (M, 16).
+        obstacle_threshold, half_angle, travel, wall_threshold: Per-robot range
+            thresholds, "ahead" half-width and direction of travel (±1), shape (M,).
+        prm: :meth:`PerceptionConfig.fit_params`.
+        world: World of each robot, shape (M,); circles (B, K, 3) per world; segments
+            (S, 4) shared.
+        obstacle: Written ``[cx, cy, radius]``, shape (M, 3); kind (M,) int.
+        wall: Written ``[px, py, dx, dy, distance]``, shape (M, 5); side (M,) int
+            (0: no wall).
+    """
+    for m in nb.prange(pose.shape[0]):
+        x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
+        circ = circles[world[m]]
+        k, cx, cy, rad = _obstacle(
+            x, y, th, ranges[m], skip[m], obstacle_threshold[m], half_angle[m], travel[m],
+            prm, circ, segments, robot_radius,
+        )  # fmt: skip
+        kind[m] = k
+        obstacle[m, 0], obstacle[m, 1], obstacle[m, 2] = cx, cy, rad
+        ok, fx, fy, dx, dy, sd, dist = _wall(
+            x, y, th, ranges[m], skip[m], wall_threshold[m], prm, segments
+        )
+        side[m] = sd if ok else 0
+        wall[m, 0], wall[m, 1], wall[m, 2], wall[m, 3], wall[m, 4] = fx, fy, dx, dy, dist
+
+
+_perceive_serial, _perceive_parallel = serial_and_parallel(_perceive)
+
+
+def perceive(
+    pose: NDArray,
+    ranges: NDArray,
+    skip: NDArray,
+    obstacle_threshold: NDArray,
+    half_angle: NDArray,
+    travel: NDArray,
+    wall_threshold: NDArray,
+    config: PerceptionConfig,
+    world: NDArray,
+    circles: NDArray,
+    segments: NDArray,
+    robot_radius: float,
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Batched percepts: see :func:`_perceive`. Inputs flattened to M robots.
+
+    Returns:
+        ``(obstacle (M, 3), kind (M,), wall (M, 5), side (M,))``.
+    """
+    M = pose.shape[0]
+    obstacle = np.zeros((M, 3))
+    kind = np.zeros(M, dtype=np.int64)
+    wall = np.zeros((M, 5))
+    side = np.zeros(M, dtype=np.int64)
+    kernel = _perceive_parallel if M >= 256 else _perceive_serial
+    kernel(
+        np.ascontiguousarray(pose, dtype=np.float64),
+        np.ascontiguousarray(ranges, dtype=np.float64),
+        np.ascontiguousarray(skip, dtype=np.bool_),
+        np.ascontiguousarray(obstacle_threshold, dtype=np.float64),
+        np.ascontiguousarray(half_angle, dtype=np.float64),
+        np.ascontiguousarray(travel, dtype=np.float64),
+        np.ascontiguousarray(wall_threshold, dtype=np.float64),
+        config.fit_params(),
+        np.ascontiguousarray(world, dtype=np.int64),
+        np.ascontiguousarray(circles, dtype=np.float64),
+        np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4),
+        float(robot_radius),
+        obstacle,
+        kind,
+        wall,
+        side,
+    )
+    return obstacle, kind, wall, side
+
+
+# ---------------------------------------------------------------------- one robot
 def fit_circle(points: ArrayLike) -> tuple[NDArray, float, float]:
-    """Kåsa algebraic circle fit: ``x² + y² + D x + E y + F = 0`` by least squares.
+    """Kåsa algebraic circle fit ``x² + y² + D x + E y + F = 0`` by least squares.
 
     Args:
         points: Shape (n, 2), n ≥ 3 [m].
@@ -163,13 +509,8 @@ def fit_circle(points: ArrayLike) -> tuple[NDArray, float, float]:
         ``(centre (2,), radius, rms residual)`` [m].
     """
     p = np.asarray(points, dtype=float)
-    A = np.column_stack([p, np.ones(len(p))])
-    b = -np.sum(p * p, axis=1)
-    (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
-    c = np.array([-D / 2, -E / 2])
-    r = float(np.sqrt(max(c @ c - F, 0.0)))
-    rms = float(np.sqrt(np.mean((np.linalg.norm(p - c, axis=1) - r) ** 2)))
-    return c, r, rms
+    cx, cy, r, rms = _kasa(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), len(p))
+    return np.array([cx, cy]), float(max(r, 0.0)), float(rms)
 
 
 def fit_line(points: ArrayLike) -> tuple[NDArray, NDArray, float]:
@@ -182,165 +523,111 @@ def fit_line(points: ArrayLike) -> tuple[NDArray, NDArray, float]:
         ``(centroid (2,), unit direction (2,), rms normal residual)``.
     """
     p = np.asarray(points, dtype=float)
-    m = p.mean(axis=0)
-    _, _, vt = np.linalg.svd(p - m)
-    direction = vt[0]
-    normal = np.array([-direction[1], direction[0]])
-    rms = float(np.sqrt(np.mean(((p - m) @ normal) ** 2)))
-    return m, direction, rms
-
-
-def _nearest_on_segments(q: NDArray, seg: NDArray) -> tuple[NDArray, NDArray]:
-    """Distance from q (2,) to each segment (S,) and the foot points (S, 2)."""
-    a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-    u = np.clip(((q - a) * e).sum(1) / np.maximum((e * e).sum(1), 1e-12), 0.0, 1.0)
-    foot = a + u[:, None] * e
-    return np.linalg.norm(foot - q, axis=1), foot
+    mx, my, dx, dy, rms = _pca_line(
+        np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), len(p)
+    )
+    return np.array([mx, my]), np.array([dx, dy]), float(rms)
 
 
 def perceive_obstacle(
-    pose: NDArray,
-    pts: NDArray,
-    valid: NDArray,
-    ranges: NDArray,
+    pose: ArrayLike,
+    ranges: ArrayLike,
     cfg: PerceptionConfig,
     threshold: float,
     *,
-    segments: NDArray | None = None,
-    circles: NDArray | None = None,
+    skip: ArrayLike | None = None,
+    segments: ArrayLike | None = None,
+    circles: ArrayLike | None = None,
     robot_radius: float = 0.3,
     ahead_angle: float | None = None,
+    travel: float = 1.0,
 ) -> Obstacle | None:
-    """The nearest obstacle ahead within ``threshold`` of a sonar, or None.
+    """The nearest obstacle ahead of one robot within ``threshold`` of a sonar, or None.
 
     Args:
-        pose: Robot pose (3,).
-        pts, valid, ranges: One robot's echoes (16, 2), (16,), (16,).
+        pose: Robot pose (3,). ranges: Its 16 sonar ranges [m].
         cfg: Perception settings.
         threshold: Range threshold [m] (``obstacle_range``, or more for hysteresis).
+        skip: Echoes to ignore (16,) bool.
         segments, circles: Map geometry, used with ``geometry="map"``.
         robot_radius: Radius of other robots (map mode: echoes on no map body) [m].
-        ahead_angle: Half-width of the "ahead" sector (default ``cfg.ahead_angle``;
-            wider while avoiding, for hysteresis) [rad].
+        ahead_angle: Half-width of the "ahead" sector (default ``cfg.ahead_angle``) [rad].
+        travel: +1 driving forward, −1 backward (the sector flips to the rear).
     """
-    half = cfg.ahead_angle if ahead_angle is None else ahead_angle
-    ahead = np.abs(np.angle(np.exp(1j * P3AT_SONARS[:, 2]))) <= half
-    cand = valid & ahead & (ranges < threshold)
-    if not cand.any():
+    p = np.asarray(pose, float)
+    kind, cx, cy, rad = _obstacle(
+        p[0], p[1], p[2],
+        np.ascontiguousarray(ranges, dtype=float),
+        np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
+        float(threshold),
+        float(cfg.ahead_angle if ahead_angle is None else ahead_angle),
+        float(travel),
+        cfg.fit_params(),
+        np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3),
+        np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
+        float(robot_radius),
+    )  # fmt: skip
+    if kind == KIND_NONE:
         return None
-    k = int(np.flatnonzero(cand)[np.argmin(ranges[cand])])
-    hit = pts[k]
-    ray = np.array([np.cos(pose[2] + P3AT_SONARS[k, 2]), np.sin(pose[2] + P3AT_SONARS[k, 2])])
-    if cfg.geometry == "map":
-        best, kind, centre, radius = np.inf, "robot", hit + robot_radius * ray, robot_radius
-        if circles is not None and len(circles):
-            dc = np.abs(np.linalg.norm(circles[:, :2] - hit, axis=1) - circles[:, 2])
-            j = int(np.argmin(dc))
-            if dc[j] < 0.15:
-                best, kind, centre, radius = (
-                    dc[j],
-                    "circle",
-                    circles[j, :2].copy(),
-                    float(circles[j, 2]),
-                )
-        if segments is not None and len(segments):
-            ds, foot = _nearest_on_segments(hit, segments)
-            j = int(np.argmin(ds))
-            if ds[j] < min(best, 0.15):
-                kind, centre, radius = "contact", foot[j], 0.0
-        return Obstacle(centre, radius, kind)
-    # sonar mode: the cluster of neighbouring echoes around the nearest one
-    members = [k]
-    for step in (1, -1):
-        j = k
-        for _ in range(3):  # at most 3 neighbours each way
-            n = (j + step) % 16
-            if not valid[n] or np.linalg.norm(pts[n] - pts[j]) > cfg.cluster_gap:
-                break
-            members.append(n)
-            j = n
-    if len(members) >= 3:
-        c, r, rms = fit_circle(pts[members])
-        _, _, line_rms = fit_line(pts[members])
-        if line_rms < cfg.line_tol:  # a flat surface ahead: a wall's contact point
-            return Obstacle(hit.copy(), 0.0, "contact")
-        if rms < cfg.line_tol and 0.1 <= r <= cfg.max_radius and (c - hit) @ ray > 0:
-            return Obstacle(c, max(r, 0.1), "circle")
-    return Obstacle(hit + cfg.default_radius * ray, cfg.default_radius, "circle")
+    return Obstacle(np.array([cx, cy]), float(rad), _KIND_NAMES[kind])
 
 
 def perceive_wall(
-    pose: NDArray,
-    pts: NDArray,
-    valid: NDArray,
-    ranges: NDArray,
+    pose: ArrayLike,
+    ranges: ArrayLike,
     cfg: PerceptionConfig,
     threshold: float,
     *,
-    segments: NDArray | None = None,
+    skip: ArrayLike | None = None,
+    segments: ArrayLike | None = None,
 ) -> Wall | None:
-    """The nearer wall at the robot's side within ``threshold``, or None.
+    """The nearer wall at one robot's side within ``threshold``, or None.
 
     Args:
-        pose: Robot pose (3,).
-        pts, valid, ranges: One robot's echoes (16, 2), (16,), (16,).
+        pose: Robot pose (3,). ranges: Its 16 sonar ranges [m].
         cfg: Perception settings.
         threshold: Range threshold of the side sonars [m].
+        skip: Echoes to ignore (16,) bool.
         segments: Map walls, used with ``geometry="map"``.
     """
-    heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    found: list[Wall] = []
-    for side, group in ((1, _LEFT), (-1, _RIGHT)):
-        g = list(group)
-        both = valid[g[0]] and valid[g[1]] and max(ranges[g[0]], ranges[g[1]]) < threshold
-        if not both or abs(ranges[g[0]] - ranges[g[1]]) > cfg.parallel_tol:
-            continue  # a wall alongside: both 90° sonars of the side echo at similar ranges
-        if cfg.geometry == "map" and segments is not None and len(segments):
-            q = pts[g[1]]
-            ds, _foot = _nearest_on_segments(q, segments)
-            j = int(np.argmin(ds))
-            if ds[j] > 0.15:
-                continue
-            e = segments[j, 2:] - segments[j, :2]
-            direction = e / max(np.linalg.norm(e), 1e-12)
-            d_c, foot_c = _nearest_on_segments(pose[:2], segments[j : j + 1])
-            point, dist = foot_c[0], float(d_c[0])
-        else:
-            use = [i for i in g if valid[i] and ranges[i] < threshold + 0.5]
-            point0, direction, rms = fit_line(pts[use])
-            if rms > cfg.line_tol:
-                continue
-            normal = np.array([-direction[1], direction[0]])
-            off = (pose[:2] - point0) @ normal
-            point, dist = pose[:2] - off * normal, float(abs(off))
-        if direction @ heading < 0:
-            direction = -direction
-        found.append(Wall(np.asarray(point, float), direction, side, dist))
-    if not found:
+    p = np.asarray(pose, float)
+    ok, fx, fy, dx, dy, side, dist = _wall(
+        p[0], p[1], p[2],
+        np.ascontiguousarray(ranges, dtype=float),
+        np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
+        float(threshold),
+        cfg.fit_params(),
+        np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
+    )  # fmt: skip
+    if not ok:
         return None
-    return min(found, key=lambda w: w.distance)
+    return Wall(np.array([fx, fy]), np.array([dx, dy]), int(side), float(dist))
 
 
 def track_wall(
-    point: NDArray, direction: NDArray, wall: Wall, smoothing: float
-) -> tuple[NDArray, NDArray]:
-    """A followed wall's memory moved onto the latest fit, keeping its place along it.
+    point: ArrayLike, direction: ArrayLike, wall_point: ArrayLike, wall_dir: ArrayLike,
+    smoothing: float,
+) -> tuple[NDArray, NDArray]:  # fmt: skip
+    """Followed walls' memories moved onto the latest fits, keeping their place along them.
 
     A line fitted once when wall following starts is off by a few degrees, and a
     virtual robot sliding along it drifts off the real wall by that much per metre.
     Each step the direction is low-passed toward the new fit (sign kept) and the point
-    is projected onto the new line.
+    is projected onto the new line. Batched over leading axes.
 
     Args:
-        point: The virtual robot on the remembered wall (2,) [m].
-        direction: The remembered unit direction (2,).
-        wall: The wall perceived this step.
+        point: Virtual robots on the remembered walls, shape (..., 2) [m].
+        direction: Remembered unit directions, shape (..., 2).
+        wall_point, wall_dir: This step's fitted walls, shape (..., 2) each.
         smoothing: Weight of the remembered direction, in [0, 1).
 
     Returns:
-        ``(point, direction)`` on the refreshed line.
+        ``(point, direction)`` on the refreshed lines, shape (..., 2) each.
     """
-    new = wall.direction if wall.direction @ direction >= 0 else -wall.direction
-    d = smoothing * direction + (1.0 - smoothing) * new
-    d = d / max(float(np.linalg.norm(d)), 1e-12)
-    return wall.point + ((point - wall.point) @ d) * d, d
+    p, d0 = np.asarray(point, float), np.asarray(direction, float)
+    wp, wd = np.asarray(wall_point, float), np.asarray(wall_dir, float)
+    new = np.where((np.sum(wd * d0, -1) >= 0)[..., None], wd, -wd)
+    d = smoothing * d0 + (1.0 - smoothing) * new
+    d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    along = np.sum((p - wp) * d, -1, keepdims=True)
+    return wp + along * d, d

@@ -12,8 +12,10 @@ commanded the speed:
    ``r_i sin c`` (the object may lie anywhere across the cone of half-width c).
 2. **Memory.** 16 cones leave blind sectors beside the body (between the 90° and the
    130° sonars): a door jamb seen a moment ago can sit there unseen. :class:`EchoMemory`
-   keeps the echoes of the last few steps in the world frame, and the governor uses
-   them all, re-expressed in the robot's current frame.
+   keeps the *static* echoes of the last few steps in the world frame, and the
+   governor uses them all, re-expressed in the robot's current frame. Echoes on a
+   moving robot whose position the expert knows (the leader, a team mate) are not
+   remembered: they would stay behind as phantom obstacles where the robot was.
 3. **Free travel.** Driving straight, the body touches an echo (x, y) after
    ``x − √((R + g)² − y'²)``, where ``y'`` is |y| shrunk by the echo's uncertainty and
    the echo is in the swept band ``y' < R + g``; ahead is the least over echoes with
@@ -21,25 +23,34 @@ commanded the speed:
    δ = ω (|v|/a_max + dt): the travel is the least over headings sampled from 0 to δ
    (a conservative stand-in for the arc).
 4. **Bound.** Each robot claims only a ``share`` of the free travel f (½: a governed
-   robot coming the other way claims the rest). From speed v the robot stops within
-   ``v²/(2 a_max)`` after reacting one control period late, so ``v`` is bounded by the
-   root of ``v²/(2 a_max) + v dt = share·f``, and by ``k share·f`` near contact so that
-   the bound goes to zero smoothly.
+   robot coming the other way claims the rest). An echo on a robot receding at u
+   along the direction of travel adds that robot's own braking distance
+   ``u²/(2 a_max)`` to f (it cannot stop sooner than that). From speed v the robot
+   stops within ``v²/(2 a_max)`` after reacting one control period late, so ``v`` is
+   bounded by the root of ``v²/(2 a_max) + v dt = share·f + u²/(2 a_max)``, and by
+   k times that right-hand side near contact so that the bound goes to zero smoothly.
 
 ω is never limited: turning in place cannot bring a circular body into contact, so a
-governed robot can always turn away. Everything is vectorized over leading axes.
+governed robot can always turn away. The governor of a whole batch is one compiled
+call (:meth:`EchoMemory.govern`).
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.kernels import serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = ["EchoMemory", "echoes", "free_travel", "govern_speed"]
 
 _CONE_HALF_WIDTH = np.radians(7.5)
+_HEADINGS = 4  # directions sampled between 0 and the turn expected while braking
 
 
 def echoes(
@@ -63,8 +74,113 @@ def echoes(
     return pts, r * np.sin(_CONE_HALF_WIDTH), raw < max_range - 1e-6
 
 
+# ---------------------------------------------------------------------- compiled core
+@nb.njit(cache=True)
+def _stop_bound(free: float, a_max: float, dt: float, gain: float) -> float:
+    """The largest v with ``v²/(2a) + v dt <= free``, and ``<= gain · free``."""
+    stop = -a_max * dt + math.sqrt((a_max * dt) ** 2 + 2.0 * a_max * max(free, 0.0))
+    return min(stop, gain * free)
+
+
+@nb.njit(cache=True)
+def _scan(
+    x: float,
+    y: float,
+    th: float,
+    pts: NDArray,
+    unc: NDArray,
+    valid: NDArray,
+    credit: NDArray,
+    use_credit: bool,
+    reach: float,
+    turn: float,
+    share: float,
+    a_max: float,
+    best: NDArray,
+) -> None:
+    """Fold echoes (world frame) into ``best = [ahead, astern]`` usable travel [m]."""
+    for h in range(_HEADINGS):
+        delta = th + turn * h / (_HEADINGS - 1)
+        c, s = math.cos(delta), math.sin(delta)
+        for p in range(pts.shape[0]):
+            if not valid[p]:
+                continue
+            dx, dy = pts[p, 0] - x, pts[p, 1] - y
+            ex = c * dx + s * dy  # the echo in the frame turned by δ
+            ey = -s * dx + c * dy
+            lat = max(abs(ey) - unc[p], 0.0)
+            if lat >= reach:
+                continue
+            depth = math.sqrt(reach * reach - lat * lat)
+            u = credit[p] if use_credit else 0.0
+            if ex > 0.0:
+                eff = share * max(ex - depth, 0.0) + (u * u / (2.0 * a_max) if u > 0.0 else 0.0)
+                best[0] = min(best[0], eff)
+            elif ex < 0.0:
+                eff = share * max(-ex - depth, 0.0) + (u * u / (2.0 * a_max) if u < 0.0 else 0.0)
+                best[1] = min(best[1], eff)
+
+
+def _govern(
+    v: NDArray,
+    w: NDArray,
+    pose: NDArray,
+    mem_pts: NDArray,
+    mem_unc: NDArray,
+    mem_valid: NDArray,
+    cur_pts: NDArray,
+    cur_unc: NDArray,
+    cur_valid: NDArray,
+    cur_credit: NDArray,
+    prm: NDArray,
+    out: NDArray,
+    static_out: NDArray,
+) -> None:
+    """Governed speeds of M robots: remembered static echoes plus this step's robot echoes.
+
+    Args:
+        v, w: Commanded speeds, shape (M,) [m/s, rad/s].
+        pose: Poses, shape (M, 3).
+        mem_pts, mem_unc, mem_valid: Remembered echoes, world frame, (M, P, 2), (M, P).
+        cur_pts, cur_unc, cur_valid: This step's echoes on moving robots, (M, Q, 2), (M, Q).
+        cur_credit: Their receding speed along each robot's heading, (M, Q) [m/s]
+            (positive: moving the way the robot faces).
+        prm: ``[radius, a_max, dt, gain, gap, share, static_share]``.
+        out: Written with the governed v, shape (M,).
+        static_out: Written with v governed by the static echoes alone, shape (M,).
+    """
+    radius, a_max, dt, gain, gap, share, static_share = (
+        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6],
+    )  # fmt: skip
+    reach = radius + gap
+    for m in nb.prange(v.shape[0]):
+        vm = v[m]
+        turn = max(min(w[m] * (abs(vm) / a_max + dt), math.pi / 2), -math.pi / 2)
+        best = np.full(2, np.inf)
+        x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
+        _scan(x, y, th, mem_pts[m], mem_unc[m], mem_valid[m], mem_unc[m], False,
+              reach, turn, static_share, a_max, best)  # fmt: skip
+        hi = _stop_bound(best[0], a_max, dt, gain)
+        lo = _stop_bound(best[1], a_max, dt, gain)
+        static_out[m] = min(max(vm, -lo), hi)
+        _scan(x, y, th, cur_pts[m], cur_unc[m], cur_valid[m], cur_credit[m], True,
+              reach, turn, share, a_max, best)  # fmt: skip
+        hi = _stop_bound(best[0], a_max, dt, gain)
+        lo = _stop_bound(best[1], a_max, dt, gain)
+        out[m] = min(max(vm, -lo), hi)
+
+
+_govern_serial, _govern_parallel = serial_and_parallel(_govern)
+
+
+def _kernel(m: int) -> Any:
+    return _govern_parallel if m >= 256 else _govern_serial
+
+
 class EchoMemory:
-    """The echoes of the last ``steps`` control steps of many robots, in the world frame.
+    """The static echoes of the last ``steps`` control steps of many robots, world frame.
+
+    A ring buffer: each :meth:`update` overwrites the oldest step.
 
     Args:
         shape: Leading shape of the robots, e.g. (B, N).
@@ -75,47 +191,112 @@ class EchoMemory:
     def __init__(
         self, shape: tuple[int, ...], steps: int, max_range: float, min_range: float
     ) -> None:
-        if not isinstance(steps, int) or steps < 1:
+        if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
             raise ValueError(f"EchoMemory.steps must be an int >= 1, got {steps!r}")
         self.max_range, self.min_range = max_range, min_range
+        self.shape = tuple(shape)
         self.points = np.zeros((*shape, steps, 16, 2))
         self.uncertainty = np.zeros((*shape, steps, 16))
         self.valid = np.zeros((*shape, steps, 16), dtype=bool)
+        self.static_bound = np.zeros(shape)
         self._slot = 0
 
-    def reset(self, index: int | tuple[int, ...] | None = None) -> None:
-        """Forget every robot's echoes, or those of ``index`` (into the leading axes)."""
+    def reset(self, index: int | tuple[int, ...] | NDArray | None = None) -> None:
+        """Forget every robot's echoes, or those of ``index`` (into the leading axes, or
+        a boolean mask of the leading shape)."""
         if index is None:
             self.valid[...] = False
         else:
             self.valid[index] = False
 
-    def update(self, pose: ArrayLike, ranges: ArrayLike) -> None:
-        """Store the current readings, poses (*shape, 3), ranges (*shape, 16)."""
+    def update(self, pose: ArrayLike, ranges: ArrayLike, moving: ArrayLike | None = None) -> None:
+        """Store the current readings: poses (*shape, 3), ranges (*shape, 16).
+
+        Args:
+            moving: Echoes on moving robots, (*shape, 16) bool: not remembered.
+        """
         p = np.asarray(pose, float)
         local, unc, valid = echoes(ranges, self.max_range, self.min_range)
         c, s = np.cos(p[..., 2:3]), np.sin(p[..., 2:3])
-        world = np.stack(
-            [
-                p[..., 0:1] + c * local[..., 0] - s * local[..., 1],
-                p[..., 1:2] + s * local[..., 0] + c * local[..., 1],
-            ],
-            -1,
-        )
         k = self._slot
-        self.points[..., k, :, :] = world
+        pts = self.points[..., k, :, :]
+        pts[..., 0] = p[..., 0:1] + c * local[..., 0] - s * local[..., 1]
+        pts[..., 1] = p[..., 1:2] + s * local[..., 0] + c * local[..., 1]
         self.uncertainty[..., k, :] = unc
-        self.valid[..., k, :] = valid
+        self.valid[..., k, :] = valid if moving is None else valid & ~np.asarray(moving, bool)
         self._slot = (k + 1) % self.valid.shape[-2]
 
     def local(self, pose: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """Every remembered echo in the frame of ``pose``: points (*shape, P, 2), P = steps·16."""
         p = np.asarray(pose, float)
-        shape = self.valid.shape[:-2]
-        d = self.points.reshape(*shape, -1, 2) - p[..., None, :2]
+        d = self.points.reshape(*self.shape, -1, 2) - p[..., None, :2]
         c, s = np.cos(p[..., 2:3]), np.sin(p[..., 2:3])
         pts = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-        return pts, self.uncertainty.reshape(*shape, -1), self.valid.reshape(*shape, -1)
+        return pts, self.uncertainty.reshape(*self.shape, -1), self.valid.reshape(*self.shape, -1)
+
+    def govern(
+        self,
+        v: ArrayLike,
+        omega: ArrayLike,
+        pose: ArrayLike,
+        *,
+        radius: float,
+        a_max: float,
+        dt: float,
+        gain: float = 1.0,
+        gap: float = 0.05,
+        share: float = 0.5,
+        static_share: float | None = None,
+        moving: tuple[NDArray, NDArray, NDArray, NDArray] | None = None,
+    ) -> NDArray:
+        """Governed speeds of every robot (one compiled call).
+
+        Args:
+            v, omega: Commands, shape ``shape`` [m/s, rad/s].
+            pose: Current poses, shape (*shape, 3).
+            radius, a_max, dt, gain, gap, share: As :func:`govern_speed`.
+            static_share: The share of the remembered echoes (default ``share``): 1
+                when every robot around is known (its echoes are ``moving`` ones, never
+                remembered), so that what is remembered cannot come the other way.
+            moving: This step's echoes on moving robots ``(points (*shape, Q, 2) world
+                frame, uncertainty (*shape, Q), valid (*shape, Q), receding speed along
+                the heading (*shape, Q))``, or None.
+
+        Returns:
+            The governed v, shape ``shape`` [m/s]. :attr:`static_bound` then holds the
+            command governed by the remembered static echoes alone (what the walls and
+            furniture allow).
+        """
+        M = int(np.prod(self.shape))
+        if moving is None:
+            cur = (np.zeros((M, 0, 2)), np.zeros((M, 0)), np.zeros((M, 0), bool), np.zeros((M, 0)))
+        else:
+            q = moving[1].shape[-1]
+            cur = (
+                np.ascontiguousarray(moving[0], float).reshape(M, q, 2),
+                np.ascontiguousarray(moving[1], float).reshape(M, q),
+                np.ascontiguousarray(moving[2], bool).reshape(M, q),
+                np.ascontiguousarray(moving[3], float).reshape(M, q),
+            )
+        out = np.empty(M)
+        static = np.empty(M)
+        _kernel(M)(
+            np.ascontiguousarray(np.broadcast_to(v, self.shape), float).reshape(M),
+            np.ascontiguousarray(np.broadcast_to(omega, self.shape), float).reshape(M),
+            np.ascontiguousarray(pose, float).reshape(M, 3),
+            self.points.reshape(M, -1, 2),
+            self.uncertainty.reshape(M, -1),
+            self.valid.reshape(M, -1),
+            *cur,
+            np.array(
+                [radius, a_max, dt, gain, gap, share, share if static_share is None
+                 else static_share], float,
+            ),  # fmt: skip
+            out,
+            static,
+        )
+        self.static_bound = static.reshape(self.shape)
+        return out.reshape(self.shape)
 
 
 def free_travel(
@@ -125,7 +306,7 @@ def free_travel(
     radius: float,
     gap: float = 0.05,
     turn: ArrayLike = 0.0,
-    headings: int = 4,
+    headings: int = _HEADINGS,
 ) -> tuple[NDArray, NDArray]:
     """Straight-line travel before the body touches an echo, ahead and astern.
 
@@ -170,17 +351,20 @@ def govern_speed(
     gap: float = 0.05,
     share: float = 0.5,
 ) -> NDArray:
-    """Clip the linear speed so that the robot can stop before any echo.
+    """Clip the linear speed so that the robot can stop before any (static) echo.
+
+    The same compiled law as :meth:`EchoMemory.govern`, for echoes already in the
+    robot frame (from :func:`echoes` or :meth:`EchoMemory.local`).
 
     Args:
         v: Commanded linear speeds, shape (...) [m/s].
         omega: Commanded turn rates, shape (...) [rad/s].
-        echoes_local: ``(points, uncertainty, valid)`` in the robot frame, from
-            :func:`echoes` or :meth:`EchoMemory.local`.
+        echoes_local: ``(points (..., P, 2), uncertainty (..., P), valid (..., P))`` in
+            the robot frame.
         radius: Robot body radius [m].
         a_max: Braking deceleration [m/s²].
         dt: Control period: the reaction delay [s].
-        gain: Bound ``|v| ≤ gain · free`` near contact [1/s].
+        gain: Bound ``|v| ≤ gain · share · free`` near contact [1/s].
         gap: Clearance kept around the body [m].
         share: Fraction of the free travel this robot may use: an echo may be another
             robot braking toward it, and two governed robots split the gap between
@@ -189,14 +373,24 @@ def govern_speed(
     Returns:
         The governed speeds, shape (...) [m/s].
     """
-    v = np.asarray(v, float)
-    turn = np.clip(np.asarray(omega, float) * (np.abs(v) / a_max + dt), -np.pi / 2, np.pi / 2)
-    ahead, astern = free_travel(*echoes_local, radius, gap, turn=turn)
-    ahead, astern = share * ahead, share * astern
-
-    def bound(free: NDArray) -> NDArray:
-        # the largest v with v² / (2a) + v dt <= free: it still stops in time
-        stop = -a_max * dt + np.sqrt((a_max * dt) ** 2 + 2.0 * a_max * free)
-        return np.minimum(stop, gain * free)
-
-    return np.clip(v, -bound(astern), bound(ahead))
+    pts, unc, valid = (np.asarray(a) for a in echoes_local)
+    shape = np.broadcast_shapes(np.shape(v), np.shape(omega), pts.shape[:-2])
+    P = pts.shape[-2]
+    M = int(np.prod(shape))
+    out = np.empty(M)
+    _kernel(M)(
+        np.ascontiguousarray(np.broadcast_to(v, shape), float).reshape(M),
+        np.ascontiguousarray(np.broadcast_to(omega, shape), float).reshape(M),
+        np.zeros((M, 3)),
+        np.ascontiguousarray(np.broadcast_to(pts, (*shape, P, 2)), float).reshape(M, P, 2),
+        np.ascontiguousarray(np.broadcast_to(unc, (*shape, P)), float).reshape(M, P),
+        np.ascontiguousarray(np.broadcast_to(valid, (*shape, P)), bool).reshape(M, P),
+        np.zeros((M, 0, 2)),
+        np.zeros((M, 0)),
+        np.zeros((M, 0), bool),
+        np.zeros((M, 0)),
+        np.array([radius, a_max, dt, gain, gap, share, share], float),
+        out,
+        np.empty(M),
+    )
+    return out.reshape(shape) if shape else out[0]

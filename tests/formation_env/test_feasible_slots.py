@@ -111,11 +111,14 @@ def test_candidates_are_rings_of_step_spacing_up_to_3_m():
         assert gap.max() <= 0.1 + 1e-9
 
 
-def reference(leader, slot, segments, circles, bounds):
-    """The rule written plainly: every candidate of the nearest feasible ring, in numpy."""
+def reference(leader, slot, segments, circles, bounds, taken=()):
+    """The rule written plainly: every candidate of the nearest feasible ring, in numpy;
+    ``taken``: the feasible slots of the followers before this one."""
 
     def free(p):  # p (M, 2)
         ok = np.linalg.norm(p - leader, axis=1) >= 2 * R + SLOT_MARGIN
+        for q in taken:
+            ok &= np.linalg.norm(p - q, axis=1) >= 2 * R + SLOT_MARGIN
         if bounds is not None:
             x0, x1, y0, y1 = bounds
             ok &= (x0 + CLEAR <= p[:, 0]) & (p[:, 0] <= x1 - CLEAR)
@@ -140,9 +143,12 @@ def reference(leader, slot, segments, circles, bounds):
     return slot, False
 
 
+@pytest.mark.parametrize("separate", [False, True])
 @pytest.mark.parametrize("kernel", [_feasible_serial, _feasible_parallel])
 @pytest.mark.parametrize("scenario", ["office", "obstacles"])
-def test_compiled_rule_matches_the_plain_one_on_random_worlds(kernel, scenario, monkeypatch):
+def test_compiled_rule_matches_the_plain_one_on_random_worlds(
+    kernel, scenario, separate, monkeypatch
+):
     import formation_env.geometry as geometry
 
     monkeypatch.setattr(geometry, "_feasible_serial", kernel)
@@ -158,12 +164,15 @@ def test_compiled_rule_matches_the_plain_one_on_random_worlds(kernel, scenario, 
     circles = np.stack([world.sample_circles(rng) for _ in range(B)])
     if scenario == "obstacles":  # slots in and near the circles
         nominal[:, :2] = circles[:, :2, :2] + rng.normal(0.0, 0.3, (B, 2, 2))
-    xy, found = feasible_slots(leader, nominal, world.segments, circles, world.bounds, R)
+    xy, found = feasible_slots(
+        leader, nominal, world.segments, circles, world.bounds, R, separate=separate
+    )
     moved = 0
     for b in range(B):
         for k in range(N):
+            taken = xy[b, :k] if separate else ()
             want, ok = reference(
-                leader[b, k], nominal[b, k], world.segments, circles[b], world.bounds
+                leader[b, k], nominal[b, k], world.segments, circles[b], world.bounds, taken
             )
             np.testing.assert_allclose(xy[b, k], want, atol=1e-12)
             assert found[b, k] == ok
@@ -200,3 +209,29 @@ def test_segment_distance_broadcasts_over_leading_axes():
     assert d.shape == (2, 2, 2)
     np.testing.assert_allclose(d[..., 0], [[1.0, 1.0], [1.0, 0.5]])
     np.testing.assert_allclose(d[..., 1], np.linalg.norm(pts, axis=-1))
+
+
+def test_slots_are_kept_apart_and_in_the_leader_room():
+    """Two slots pushed onto one free spot: the second keeps 2 r + margin from the first.
+    A slot seen through a door into the next room: brought back into the leader's room
+    when the map names its rooms."""
+    world = load_map("office")
+    leader = np.array([[[18.0, 12.0]] * 2])
+    nominal = np.array([[[18.0, 9.8], [18.05, 9.8]]])  # both in the wall below the room
+    xy, found = feasible_slots(leader, nominal, world.segments, np.zeros((1, 0, 3)),
+                               world.bounds, R)  # fmt: skip
+    assert found.all()
+    assert np.linalg.norm(xy[0, 0] - xy[0, 1]) >= 2 * R + SLOT_MARGIN - 1e-9
+    together, _ = feasible_slots(leader, nominal, world.segments, np.zeros((1, 0, 3)),
+                                 world.bounds, R, separate=False)  # fmt: skip
+    assert np.linalg.norm(together[0, 0] - together[0, 1]) < 0.1
+    # the leader in the goal room, the slot straight through the door in the hallway
+    leader = np.array([[[16.8, 11.5]]])
+    nominal = np.array([[[16.8, 9.0]]])
+    rooms = np.array(list(world.rooms.values()))
+    seen, _ = feasible_slots(leader, nominal, world.segments, np.zeros((1, 0, 3)),
+                             world.bounds, R)  # fmt: skip
+    assert seen[0, 0, 1] < 10.0  # line of sight alone: the hallway, through the door
+    kept, found = feasible_slots(leader, nominal, world.segments, np.zeros((1, 0, 3)),
+                                 world.bounds, R, rooms=rooms)  # fmt: skip
+    assert found.all() and kept[0, 0, 1] > 10.0 + R

@@ -208,13 +208,14 @@ def test_long_random_soak_has_no_nan_or_error():
     assert collisions > 0
 
 
-def test_registered_leader_plugin_is_built_from_the_simulator(monkeypatch):
+def test_registered_leader_plugin_is_built_from_a_context_not_the_simulator(monkeypatch):
     from formation_env import registry
+    from formation_env.profiles import LeaderContext
 
     built = []
 
-    def factory(sim):
-        built.append(sim)
+    def factory(context):
+        built.append(context)
         return lambda state, t: (np.full(len(t), 0.1), np.zeros(len(t)))
 
     monkeypatch.setattr(registry.LEADERS, "factories", dict(registry.LEADERS.factories))
@@ -224,7 +225,8 @@ def test_registered_leader_plugin_is_built_from_the_simulator(monkeypatch):
     env.reset(seed=0)
     for _ in range(10):
         _, _, _, _, infos = env.step({"follower_0": np.zeros(2)})
-    assert built and built[0] is env.sim
+    assert built and isinstance(built[0], LeaderContext)
+    assert built[0].num_worlds == 1 and built[0].layout == env.sim.layout
     assert infos["follower_0"]["leader_state"][3] == pytest.approx(0.1)
     for taken in ("vc_wc", "agent"):
         with pytest.raises(ValueError, match=f"leader name '{taken}' is built in"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.des import (
+from controllers.navigation.des import (
     FOLLOWER_BEHAVIOURS,
     FOLLOWER_TABLE,
     LEADER_TABLE,
@@ -84,33 +84,59 @@ def test_supervisor_enables_exactly_the_table(which):
 
 def test_supervisor_blocks_goal_computation_near_obstacles_and_logs():
     plant, sup = leader_des()
-    from controllers.des import LEADER_BEHAVIOURS
+    from controllers.navigation.des import LEADER_BEHAVIOURS
 
     des = SupervisedDES(plant, sup, LEADER_BEHAVIOURS, 2)
-    assert des.fire(0, "beta1", 1.0)  # O1G1 -> O3G1
-    assert not des.fire(0, "alpha2", 1.1)  # disabled in O3G1 (Table 5.1)
+    first = np.array([True, False])
+    np.testing.assert_array_equal(des.fire("beta1", first, 1.0), first)  # O1G1 -> O3G1
+    assert not des.fire("alpha2", first, 1.1).any()  # disabled in O3G1 (Table 5.1)
     assert des.behaviour(0) == "reactive_avoidance"
-    assert des.fire(0, "beta3", 2.0)
-    assert des.fire(0, "alpha2", 2.1)
-    assert des.state == ["O1G2", "O1G1"]
-    assert [(t.source, t.event, t.target) for t in des.log] == [
-        ("O1G1", "beta1", "O3G1"),
-        ("O3G1", "beta3", "O1G1"),
-        ("O1G1", "alpha2", "O1G2"),
+    assert des.fire("beta3", first, 2.0)[0]
+    assert des.fire("alpha2", first, 2.1)[0]
+    assert list(des.names()) == ["O1G2", "O1G1"]
+    assert [(t.unit, t.source, t.event, t.target) for t in des.log] == [
+        (0, "O1G1", "beta1", "O3G1"),
+        (0, "O3G1", "beta3", "O1G1"),
+        (0, "O1G1", "alpha2", "O1G2"),
     ]
-    assert des.fire(0, "alpha3")  # self-loop: allowed, not a state change
+    assert des.fire("alpha3", first)[0]  # self-loop: allowed, not a state change
     assert len(des.log) == 3
-    assert des.transitions_per_minute(60.0, unit=0) == 3.0
+    np.testing.assert_array_equal(des.transitions, [3, 0])
+    assert des.transitions_per_minute(60.0, where=first) == 3.0
+    # only the second visit of O1G1 (2.0 s to 2.1 s) is shorter than 0.5 s
+    np.testing.assert_array_equal(des.short_visits, [1, 0])
+    des.reset(first, time=5.0)
+    assert list(des.names()) == ["O1G1", "O1G1"] and des.transitions[0] == 0
+
+
+def test_log_is_a_bounded_ring():
+    plant, sup = leader_des()
+    from controllers.navigation.des import LEADER_BEHAVIOURS
+
+    des = SupervisedDES(plant, sup, LEADER_BEHAVIOURS, (3, 2), log_size=4)
+    for k in range(5):  # 10 transitions per round trip of the whole batch
+        des.fire("beta1", True, 2.0 * k)
+        des.fire("beta3", True, 2.0 * k + 1.0)
+    assert len(des.log) == 4
+    assert [t.time for t in des.log] == [9.0] * 4  # the newest four
+    assert des.transitions.shape == (3, 2) and (des.transitions == 10).all()
 
 
 def test_moves_and_shield():
     plant, sup = follower_des()
-    des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, 1)
-    des.update(0, ["gamma2"])
+    des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, 2)
+    des.fire("gamma2", True)
     assert des.moves(0) == {"gamma3"}
-    np.testing.assert_array_equal(des.shield(0, [1.0, 0.0], [0.0, 1.0]), [1.0, 0.0])
-    des.update(0, ["beta1"])
-    assert des.state[0] == "O3F2" and des.moves(0) == {"gamma3", "beta5"}
-    np.testing.assert_array_equal(des.shield(0, [1.0, 0.0], [0.0, 1.0]), [0.0, 1.0])
-    np.testing.assert_array_equal(des.shield(0, [1.0, 0.0], [0.0, 1.0], enabled=False), [1.0, 0.0])
+    assert not des.shield_mask().any()
+    des.fire("beta1", [True, False])
+    assert des.names()[0] == "O3F2" and des.moves(0) == {"gamma3", "beta5"}
+    np.testing.assert_array_equal(des.shield_mask(), [True, False])
+    np.testing.assert_array_equal(des.move_enabled("gamma3"), [True, True])
     assert goal_automaton().active("G2") == ("alpha1", "alpha3")
+
+
+def test_unknown_event_is_named():
+    plant, sup = follower_des()
+    des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, 1)
+    with pytest.raises(ValueError, match="unknown event 'gamma9'"):
+        des.fire("gamma9")

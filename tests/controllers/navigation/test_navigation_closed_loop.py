@@ -7,7 +7,7 @@ import pytest
 
 from controllers import expert_policy
 from controllers.navigation.follower import FORMS
-from controllers.planner import clearance, world_walls
+from controllers.navigation.planner import clearance, world_walls
 from formation_env.vector import FormationVectorEnv
 
 
@@ -57,7 +57,7 @@ def test_follower_holds_wall_distance_along_corridor(noise, form):
     gaps, states = [], []
     for k in range(350):  # bounded, inside max_cycles: no auto-reset
         obs, _, _, _, infos = env.step(ex.act_batch(obs))
-        states.append(ex.des.state[0])
+        states.append(ex.des.names()[0, 0])
         if k > 200:  # after the approach (the dynamic form settles in ~15 s)
             gaps.append(4.0 - infos["pose"][0, 0, 1])
     assert states.count("O2F2") > 150
@@ -78,7 +78,7 @@ def test_obstacle_avoidance_keeps_its_clearance(form):
     min_gap, seen = np.inf, 0
     for _ in range(700):  # bounded
         obs = sim.step(ex.act_batch(obs)).obs
-        for u, q in enumerate(ex.des.state):
+        for u, q in enumerate(ex.des.names().reshape(-1)):
             if q.startswith("O3"):
                 seen += 1
                 b, k = divmod(u, ex.N)
@@ -125,7 +125,7 @@ def test_follower_keeps_its_clearance_from_a_lone_obstacle(form, geometry):
         obs, episodes, first, was = sim.observations(), 0, [], False
         for _ in range(300):  # bounded; the leader reaches the arena wall at ~390
             obs = sim.step(ex.act_batch(obs)).obs
-            avoiding = ex.des.state[0].startswith("O3")
+            avoiding = ex.des.names()[0, 0].startswith("O3")
             episodes += avoiding and not was
             was = avoiding
             if avoiding and episodes == 1:

@@ -13,10 +13,9 @@ from controllers.navigation.perception import (
     fit_circle,
     perceive_obstacle,
     perceive_wall,
-    sonar_hits,
     track_wall,
 )
-from controllers.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
+from controllers.navigation.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
 from formation_env.robot import P3AT_SONARS
 from formation_env.world import load_map
 
@@ -50,40 +49,41 @@ def _ranges_to(pose, circles=(), walls=()):
 def test_obstacle_ahead_fires_and_far_one_does_not():
     pose = np.array([0.0, 0.0, 0.0])
     near = _ranges_to(pose, circles=[(1.2, 0.0, 0.4)])
-    pts, valid = sonar_hits(pose, near, 7.0)
-    ob = perceive_obstacle(pose, pts, valid, near, CFG, CFG.obstacle_range)
+    ob = perceive_obstacle(pose, near, CFG, CFG.obstacle_range)
     assert ob is not None
     # the assumed circle is on the right body and not smaller than it
     assert np.linalg.norm(ob.centre - [1.2, 0.0]) < ob.radius and ob.radius >= 0.4
     far = _ranges_to(pose, circles=[(3.0, 0.0, 0.4)])
-    pts, valid = sonar_hits(pose, far, 7.0)
-    assert perceive_obstacle(pose, pts, valid, far, CFG, CFG.obstacle_range) is None
+    assert perceive_obstacle(pose, far, CFG, CFG.obstacle_range) is None
+    # the same obstacle behind the robot fires only when it drives backward
+    behind = _ranges_to(pose, circles=[(-1.2, 0.0, 0.4)])
+    assert perceive_obstacle(pose, behind, CFG, CFG.obstacle_range) is None
+    assert perceive_obstacle(pose, behind, CFG, CFG.obstacle_range, travel=-1.0) is not None
+    # echoes marked as a team mate's are not an obstacle
+    skip = near < 6.9
+    assert perceive_obstacle(pose, near, CFG, CFG.obstacle_range, skip=skip) is None
 
 
 def test_wall_alongside_fires_on_the_right_side():
     pose = np.array([0.0, 0.0, 0.1])
     r = _ranges_to(pose, walls=[(-5.0, 0.7, 5.0, 0.7)])
-    pts, valid = sonar_hits(pose, r, 7.0)
-    wall = perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range)
+    wall = perceive_wall(pose, r, CFG, CFG.wall_range)
     assert wall is not None and wall.side == 1
     assert abs(wall.distance - 0.7) < 0.03
     assert abs(abs(wall.direction[0]) - 1.0) < 1e-3
     r = _ranges_to(pose, walls=[(-5.0, -0.7, 5.0, -0.7)])
-    pts, valid = sonar_hits(pose, r, 7.0)
-    assert perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range).side == -1
+    assert perceive_wall(pose, r, CFG, CFG.wall_range).side == -1
     r = _ranges_to(pose, walls=[(-5.0, 2.0, 5.0, 2.0)])
-    pts, valid = sonar_hits(pose, r, 7.0)
-    assert perceive_wall(pose, pts, valid, r, CFG, CFG.wall_range) is None
+    assert perceive_wall(pose, r, CFG, CFG.wall_range) is None
 
 
 def test_map_aided_obstacle_is_exact():
     pose = np.array([0.0, 0.0, 0.0])
     circles = np.array([[1.2, 0.1, 0.4]])
     r = _ranges_to(pose, circles=circles)
-    pts, valid = sonar_hits(pose, r, 7.0)
     cfg = PerceptionConfig(geometry="map")
     ob = perceive_obstacle(
-        pose, pts, valid, r, cfg, cfg.obstacle_range, circles=circles, segments=np.zeros((0, 4))
+        pose, r, cfg, cfg.obstacle_range, circles=circles, segments=np.zeros((0, 4))
     )
     assert ob.kind == "circle" and np.allclose(ob.centre, [1.2, 0.1]) and ob.radius == 0.4
 
@@ -130,6 +130,6 @@ def test_track_wall_converges_onto_the_refitted_line_and_keeps_its_place():
     point, direction = np.array([2.0, 3.9]), np.array([np.cos(err), -np.sin(err)])
     seen = Wall(np.array([2.5, 4.0]), np.array([-1.0, 0.0]), 1, 0.6)  # y = 4, sign flipped
     for _ in range(40):  # bounded
-        point, direction = track_wall(point, direction, seen, 0.8)
+        point, direction = track_wall(point, direction, seen.point, seen.direction, 0.8)
     np.testing.assert_allclose(direction, [1.0, 0.0], atol=1e-3)  # the memory's sign kept
     np.testing.assert_allclose(point, [2.0, 4.0], atol=1e-2)  # projected, not moved along

@@ -8,12 +8,13 @@ is ``O ∥ G`` and a follower ``O ∥ F``.
 
 A :class:`Supervisor` maps each composed state to enable (1), disable (0) or don't
 care (x) for every controllable event (Tables 5.1–5.2). :class:`SupervisedDES` runs a
-batch of robots through one composed automaton: it accepts the uncontrollable events
-of each step, fires the enabled controllable ones, records every state change in a
-transition log and names the behaviour bound to each state. It can also act as a
-safety shield around any policy (:meth:`SupervisedDES.shield`): in the states where
-the supervisor enables an obstacle or wall event, the policy's action is replaced by
-the expert's.
+batch of robots through one composed automaton, compiled into integer tables so that
+one call fires an event for every robot of every world: it takes the uncontrollable
+events of each step, fires the enabled controllable ones, counts transitions and short
+visits (chattering), keeps a bounded log of the newest state changes and names the
+behaviour bound to each state. Its :meth:`SupervisedDES.shield_mask` marks the robots
+whose state enables an obstacle or wall move: there a safety shield hands control to
+the expert (:class:`~controllers.navigation.follower.ShieldedPolicy`).
 
 Event and state names follow the thesis: ``O1`` explore, ``O2`` wall following,
 ``O3`` obstacle avoidance; ``beta1`` detect obstacle, ``beta2`` detect wall, ``beta3``
@@ -25,8 +26,8 @@ computed, ``alpha3*`` move(to goal); ``F1`` stationary, ``F2`` formation control
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -279,7 +280,7 @@ class Transition:
 
     Attributes:
         time: Time of the event [s].
-        unit: Index of the robot (row of the batch).
+        unit: Flat index of the robot in the batch.
         source: State before.
         event: The event that fired.
         target: State after.
@@ -292,92 +293,177 @@ class Transition:
     target: str
 
 
-@dataclass
 class SupervisedDES:
-    """A batch of robots, each running the same supervised automaton.
+    """A batch of robots, each running the same supervised automaton, as integer arrays.
+
+    The composed automaton and its supervisor are compiled once into tables over
+    (state, event): the successor (−1 where undefined), whether the supervisor allows
+    the event (uncontrollable events always), and whether it is an enabled controllable
+    self-loop (a "move" the behaviour may take). Firing an event is then three array
+    look-ups for the whole batch, whatever its size.
 
     Args:
         plant: Composed automaton.
         supervisor: Its supervisor.
         behaviours: Behaviour name of each state.
-        n: Number of robots in the batch.
+        shape: Leading shape of the batch, e.g. ``(B, N)`` (an int for a flat batch).
+        log_size: Transitions kept in the log, the newest (a ring: memory is bounded).
+        short_visit: A visit of a state shorter than this counts in
+            :attr:`short_visits` (chattering) [s].
 
     Attributes:
-        state: Current state of each robot, length n.
-        log: Every state change, in order.
+        state: Current state code of each robot, shape ``shape`` (index into ``states``).
+        entered: Time each robot entered its current state [s].
+        transitions: State changes of each robot since its reset.
+        short_visits: Visits shorter than ``short_visit`` of each robot since its reset.
     """
 
-    plant: Automaton
-    supervisor: Supervisor
-    behaviours: Mapping[str, str]
-    n: int
-    state: list[str] = field(init=False)
-    log: list[Transition] = field(init=False, default_factory=list)
-
-    def __post_init__(self) -> None:
-        self.state = [self.plant.initial] * self.n
-
-    def reset(self, units: Iterable[int] | None = None) -> None:
-        """Return the given robots (all by default) to the initial state; keeps the log."""
-        for u in range(self.n) if units is None else units:
-            self.state[int(u)] = self.plant.initial
-
-    def fire(self, unit: int, event: str, time: float = 0.0) -> bool:
-        """Try one event on one robot; returns whether it occurred.
-
-        An event occurs when it is defined at the current state and the supervisor
-        allows it. State changes are appended to :attr:`log`.
-        """
-        q = self.state[unit]
-        nxt = self.plant.step(q, event)
-        if nxt is None or not self.supervisor.allows(q, event):
-            return False
-        if nxt != q:
-            self.log.append(Transition(time, unit, q, event, nxt))
-            self.state[unit] = nxt
-        return True
-
-    def update(self, unit: int, events: Iterable[str], time: float = 0.0) -> str:
-        """Fire the sensed events of one robot in order; returns its new state."""
-        for e in events:
-            self.fire(unit, e, time)
-        return self.state[unit]
-
-    def behaviour(self, unit: int) -> str:
-        """The behaviour bound to a robot's current state."""
-        return self.behaviours[self.state[unit]]
-
-    def moves(self, unit: int) -> frozenset[str]:
-        """The controllable move events enabled now (the self-loops the state may take)."""
-        q = self.state[unit]
-        return frozenset(
-            e
-            for e in self.plant.controllable
-            if self.plant.step(q, e) == q and self.supervisor.allows(q, e)
+    def __init__(
+        self,
+        plant: Automaton,
+        supervisor: Supervisor,
+        behaviours: Mapping[str, str],
+        shape: int | tuple[int, ...],
+        *,
+        log_size: int = 4096,
+        short_visit: float = 0.5,
+    ) -> None:
+        if not isinstance(log_size, int) or log_size < 1:
+            raise ValueError(f"SupervisedDES.log_size must be an int >= 1, got {log_size!r}")
+        self.plant, self.supervisor = plant, supervisor
+        self.states: tuple[str, ...] = plant.states
+        self.events: tuple[str, ...] = plant.events
+        Q, E = len(self.states), len(self.events)
+        self._next = np.full((Q, E), -1, dtype=np.int64)
+        self._allowed = np.ones((Q, E), dtype=bool)
+        self._move = np.zeros((Q, E), dtype=bool)
+        for i, q in enumerate(self.states):
+            for j, e in enumerate(self.events):
+                nxt = plant.step(q, e)
+                if nxt is not None:
+                    self._next[i, j] = self.states.index(nxt)
+                self._allowed[i, j] = supervisor.allows(q, e)
+                self._move[i, j] = e in plant.controllable and nxt == q and self._allowed[i, j]
+        self.behaviour_names: tuple[str, ...] = tuple(dict.fromkeys(behaviours.values()))
+        self._behaviour = np.array(
+            [self.behaviour_names.index(behaviours[q]) for q in self.states], dtype=np.int64
         )
+        self.short_visit = float(short_visit)
+        self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self.initial = self.states.index(plant.initial)
+        self.state = np.full(self.shape, self.initial, dtype=np.int64)
+        self.entered = np.zeros(self.shape)
+        self.transitions = np.zeros(self.shape, dtype=np.int64)
+        self.short_visits = np.zeros(self.shape, dtype=np.int64)
+        self._log = np.zeros((log_size, 5))  # time, unit, source, event, target
+        self._log_count = 0
 
-    def shield(
-        self, unit: int, policy_action: ArrayLike, expert_action: ArrayLike, enabled: bool = True
-    ) -> NDArray:
-        """Safety shield: the expert's action in obstacle/wall states, else the policy's.
+    def code(self, name: str) -> int:
+        """The code of a state name."""
+        return self.states.index(name)
+
+    def event_code(self, name: str) -> int:
+        """The code of an event name."""
+        if name not in self.events:
+            raise ValueError(f"unknown event {name!r}; events are {self.events}")
+        return self.events.index(name)
+
+    def reset(self, mask: ArrayLike | None = None, time: ArrayLike = 0.0) -> None:
+        """Return the robots where ``mask`` (all by default) to the initial state.
+
+        Their counters restart; the log keeps its entries.
+        """
+        m = np.ones(self.shape, bool) if mask is None else np.broadcast_to(mask, self.shape)
+        self.state[m] = self.initial
+        self.entered[m] = np.broadcast_to(np.asarray(time, float), self.shape)[m]
+        self.transitions[m] = 0
+        self.short_visits[m] = 0
+
+    def fire(self, event: str, where: ArrayLike = True, time: ArrayLike = 0.0) -> NDArray:
+        """Try one event on the robots ``where``; returns where it occurred.
+
+        An event occurs where it is defined at the current state and the supervisor
+        allows it. State changes update the counters and the log.
 
         Args:
-            unit: Robot index.
-            policy_action: Action of any policy (a learned one), shape (2,).
-            expert_action: The expert's action for the same step, shape (2,).
-            enabled: Switch (:class:`~controllers.navigation.follower.ShieldedPolicy` ``enabled``).
-
-        Returns:
-            The action to apply, shape (2,).
+            event: Event name.
+            where: Robots the event happens to, broadcastable to the batch shape.
+            time: Time of the event [s], broadcastable to the batch shape.
         """
-        if enabled and ({"beta4", "beta5"} & self.moves(unit)):
-            return np.asarray(expert_action, dtype=float).copy()
-        return np.asarray(policy_action, dtype=float).copy()
+        e = self.event_code(event)
+        want = np.broadcast_to(np.asarray(where, bool), self.shape)
+        nxt = self._next[self.state, e]
+        ok = want & (nxt >= 0) & self._allowed[self.state, e]
+        change = ok & (nxt != self.state)
+        if change.any():
+            t = np.broadcast_to(np.asarray(time, float), self.shape)
+            self.short_visits += change & (t - self.entered < self.short_visit)
+            self.transitions += change
+            self._record(np.flatnonzero(change), t.reshape(-1), e, nxt.reshape(-1))
+            self.entered = np.where(change, t, self.entered)
+            self.state = np.where(change, nxt, self.state)
+        return ok
 
-    def transitions_per_minute(self, duration: float, unit: int | None = None) -> float:
-        """State changes per minute over ``duration`` [s] (of one robot, or averaged)."""
+    def update(self, events: Sequence[tuple[str, ArrayLike]], time: ArrayLike = 0.0) -> NDArray:
+        """Fire ``(event, where)`` pairs in order; returns the new states."""
+        for event, where in events:
+            self.fire(event, where, time)
+        return self.state
+
+    def _record(self, units: NDArray, time: NDArray, event: int, target: NDArray) -> None:
+        src = self.state.reshape(-1)[units]
+        rows = np.stack([time[units], units, src, np.full(len(units), event), target[units]], -1)
+        L, n = len(self._log), len(rows)
+        kept = rows[-L:]  # a batch larger than the ring keeps its newest L
+        at = (self._log_count + n - len(kept) + np.arange(len(kept))) % L
+        self._log[at] = kept
+        self._log_count += n
+
+    @property
+    def log(self) -> list[Transition]:
+        """The newest logged transitions (at most ``log_size``), oldest first."""
+        L = len(self._log)
+        n = min(self._log_count, L)
+        start = (self._log_count - n) % L
+        rows = self._log[(start + np.arange(n)) % L]
+        return [
+            Transition(
+                float(t), int(u), self.states[int(s)], self.events[int(e)], self.states[int(q)]
+            )
+            for t, u, s, e, q in rows
+        ]
+
+    def behaviour_code(self) -> NDArray:
+        """Index into :attr:`behaviour_names` of each robot's behaviour."""
+        return self._behaviour[self.state]
+
+    def behaviour(self, unit: int | tuple[int, ...]) -> str:
+        """The behaviour bound to one robot's current state."""
+        return self.behaviour_names[int(self._behaviour[self.state[unit]])]
+
+    def names(self) -> NDArray:
+        """Each robot's state name, an array of str of the batch shape."""
+        return np.asarray(self.states, dtype=object)[self.state]
+
+    def moves(self, unit: int | tuple[int, ...]) -> frozenset[str]:
+        """The controllable move events enabled at one robot's state (its self-loops)."""
+        row = self._move[int(self.state[unit])]
+        return frozenset(e for e, m in zip(self.events, row) if m)
+
+    def move_enabled(self, event: str) -> NDArray:
+        """Where the self-loop ``event`` is enabled at the current state, batch shape."""
+        return self._move[self.state, self.event_code(event)]
+
+    def shield_mask(self) -> NDArray:
+        """Robots whose state enables an obstacle or wall move (β4 or β5).
+
+        There a safety shield hands control to the expert (:class:`ShieldedPolicy`).
+        """
+        return self.move_enabled("beta4") | self.move_enabled("beta5")
+
+    def transitions_per_minute(self, duration: float, where: ArrayLike | None = None) -> float:
+        """State changes per minute and robot over ``duration`` [s] (robots ``where``)."""
         if duration <= 0:
             return 0.0
-        count = sum(1 for t in self.log if unit is None or t.unit == unit)
-        per = count if unit is not None else count / max(self.n, 1)
-        return 60.0 * per / duration
+        m = np.ones(self.shape, bool) if where is None else np.broadcast_to(where, self.shape)
+        return 60.0 * float(self.transitions[m].mean()) / duration if m.any() else 0.0
