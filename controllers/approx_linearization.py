@@ -66,7 +66,10 @@ def approx_linearization_command(
         ``(v, omega)``, each shape (...) [m/s, rad/s], before velocity scaling.
     """
     ff = feedforward(
-        state.leader_pose, state.leader_vel, state.leader_acc, state.slot,
+        state.leader_pose,
+        state.leader_vel,
+        state.leader_acc,
+        state.slot,
         rest_speed=gains.rest_speed,
     )
     e1, e2, e3 = np.moveaxis(tracking_errors(ff.pose, state.follower_pose), -1, 0)

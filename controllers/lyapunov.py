@@ -47,9 +47,7 @@ class LyapunovGains:
         if not self.k2_bar > 0.0:
             raise ValueError(f"LyapunovGains.k2_bar must be > 0, got {self.k2_bar!r}")
         if not self.rest_speed > 0.0:
-            raise ValueError(
-                f"LyapunovGains.rest_speed must be > 0 [m/s], got {self.rest_speed!r}"
-            )
+            raise ValueError(f"LyapunovGains.rest_speed must be > 0 [m/s], got {self.rest_speed!r}")
 
 
 def lyapunov_command(state: PairState, gains: LyapunovGains) -> tuple[NDArray, NDArray]:
@@ -63,7 +61,10 @@ def lyapunov_command(state: PairState, gains: LyapunovGains) -> tuple[NDArray, N
         ``(v, omega)``, each shape (...) [m/s, rad/s], before velocity scaling.
     """
     ff = feedforward(
-        state.leader_pose, state.leader_vel, state.leader_acc, state.slot,
+        state.leader_pose,
+        state.leader_vel,
+        state.leader_acc,
+        state.slot,
         rest_speed=gains.rest_speed,
     )
     e1, e2, e3 = np.moveaxis(tracking_errors(ff.pose, state.follower_pose), -1, 0)

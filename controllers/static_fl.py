@@ -110,9 +110,7 @@ def static_fl_command(state: PairState, gains: StaticFLGains) -> tuple[NDArray, 
     """
     o = gains.offset
     z_d = static_fl_target(state, gains)
-    d, beta, _, gamma = formation_geometry(
-        state.leader_pose, offset_point(state.follower_pose, o)
-    )
+    d, beta, _, gamma = formation_geometry(state.leader_pose, offset_point(state.follower_pose, o))
     d = np.maximum(d, MIN_SEPARATION)  # G1 is singular at d = 0 (Eq. 3.17)
     v_l, w_l = state.leader_vel[..., 0], state.leader_vel[..., 1]
     r1 = gains.k1 * (z_d[..., 0] - d) + np.cos(beta) * v_l  # K(z^d − z) − F1 u_l, Eq. (3.18)

@@ -24,14 +24,14 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kernels import serial_and_parallel
+from formation_env.jit import serial_and_parallel
 from formation_env.kinematics import wrap_angle
 
 __all__ = [
     "SLOT_MARGIN",
-    "SLOT_SPACING_MARGIN",
     "SLOT_SEARCH_RADIUS",
     "SLOT_SEARCH_STEP",
+    "SLOT_SPACING_MARGIN",
     "feasible_slots",
     "formation_errors",
     "formation_geometry",

@@ -11,7 +11,6 @@ them for a single env (B = 1) and for 1024 worlds alike.
 from __future__ import annotations
 
 import math
-import types
 from types import SimpleNamespace
 
 import numba as nb
@@ -19,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env.geometry import point_segment_sq, segment_offset
+from formation_env.jit import serial_and_parallel
 from formation_env.kinematics import arc_step, limit_step, scale_command, wrap_scalar
 
 __all__ = [
@@ -29,7 +29,6 @@ __all__ = [
     "leader_occluded",
     "move",
     "resolve_collisions",
-    "serial_and_parallel",
     "sonar_rays",
     "write_observations",
 ]
@@ -702,26 +701,6 @@ def _write_observations(
             if layout[7] >= 0:
                 for j in range(7):
                     row[layout[7] + j] = received[b, k, j]
-
-
-def serial_and_parallel(py_func):
-    """Compile one kernel twice: serial, and thread-parallel (``prange`` over robots).
-
-    numba's on-disk cache names its entries by the function's qualified name, not by
-    its compile flags: two compilations of one function object with ``cache=True``
-    share an entry, and whichever compiled first is loaded for both. The parallel one
-    is therefore compiled from a copy of the function under its own name.
-
-    Returns:
-        ``(serial, parallel)`` dispatchers.
-    """
-    clone = types.FunctionType(
-        py_func.__code__, py_func.__globals__, py_func.__name__ + "_parallel",
-        py_func.__defaults__, py_func.__closure__,
-    )  # fmt: skip
-    clone.__qualname__ = py_func.__qualname__ + "_parallel"
-    clone.__doc__ = py_func.__doc__
-    return nb.njit(cache=True)(py_func), nb.njit(cache=True, parallel=True)(clone)
 
 
 def _dispatch(py_func):

@@ -56,12 +56,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_env.geometry import _OFFSETS, _crosses, _to_segment, feasible_slots, slot_position
-from formation_env.kernels import serial_and_parallel
+from formation_env.jit import serial_and_parallel
 
 __all__ = [
     "MODE_QUEUED",
-    "MODE_SLOT",
     "MODE_SETTLING",
+    "MODE_SLOT",
     "MODE_WAITING",
     "TeamChannel",
     "TeamConfig",
@@ -108,8 +108,6 @@ class TeamConfig:
         min_pace: The slowest pace, as a fraction of the commanded speed [-].
         team_speed: Speed budget of the slots abreast of the leader [m/s].
         trail_spacing: Points of the leader's trail are this far apart [m].
-        queue_hysteresis: A follower overtakes the one ahead of it in the queue order
-            only when this much farther along the trail [m].
         look_ahead: A slot's lane across the path must be free over this much of the
             path ahead of it [m].
         leash: A reference moves away from its follower only while it stays within
@@ -125,7 +123,6 @@ class TeamConfig:
     min_pace: float = 0.15  # [-]
     team_speed: float = 0.5  # [m/s]
     trail_spacing: float = 0.1  # [m]
-    queue_hysteresis: float = 0.3  # [m]
     look_ahead: float = 1.5  # [m]
     leash: float = 1.0  # [m]
 
@@ -140,7 +137,6 @@ class TeamConfig:
             "min_pace",
             "team_speed",
             "trail_spacing",
-            "queue_hysteresis",
             "look_ahead",
             "leash",
         ):
@@ -475,10 +471,10 @@ def _via(
     for i in range(nx):
         for j in range(ny):
             free[i, j] = _clearance(x0 + i * _GRID, y0 + j * _GRID, segments, circles) >= clear
-    si = min(max(int(round((qx - x0) / _GRID)), 0), nx - 1)
-    sj = min(max(int(round((qy - y0) / _GRID)), 0), ny - 1)
-    gi = min(max(int(round((cx - x0) / _GRID)), 0), nx - 1)
-    gj = min(max(int(round((cy - y0) / _GRID)), 0), ny - 1)
+    si = min(max(int((qx - x0) / _GRID + 0.5), 0), nx - 1)
+    sj = min(max(int((qy - y0) / _GRID + 0.5), 0), ny - 1)
+    gi = min(max(int((cx - x0) / _GRID + 0.5), 0), nx - 1)
+    gj = min(max(int((cy - y0) / _GRID + 0.5), 0), ny - 1)
     free[si, sj] = True  # the robot's own cell, and its goal
     free[gi, gj] = True
     parent = np.full(nx * ny, -1, dtype=np.int64)
@@ -603,13 +599,13 @@ def _team_references(
         stopped: Worlds whose leader is at its goal, shape (B,).
         offsets: Candidate offsets of via points, nearest first, shape (V, 2) [m].
         prm: ``[radius, spacing_margin, wall_margin, ref_margin, ref_speed, dt,
-            queue_hysteresis, look_ahead, leash]``.
+            look_ahead, leash]``.
         fresh: Worlds whose references start on their desired points (B,).
         rank, mode, desired, target, target_vel, ref, lag, clear, via: The
             channel's fields, updated (:class:`TeamChannel`).
     """
-    radius, gap, wall_margin, ref_margin, ref_speed, dt, hyst, look, leash = (
-        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8],
+    radius, gap, wall_margin, ref_margin, ref_speed, dt, look, leash = (
+        prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7],
     )  # fmt: skip
     apart = 2.0 * radius + gap
     body = radius + wall_margin
@@ -783,9 +779,17 @@ def team_references(
         np.ascontiguousarray(stopped, dtype=np.bool_),
         _OFFSETS,
         np.array(
-            [radius, c.spacing_margin, c.wall_margin, c.ref_margin, c.ref_speed, dt,
-             c.queue_hysteresis, c.look_ahead, c.leash]
-        ),  # fmt: skip
+            [
+                radius,
+                c.spacing_margin,
+                c.wall_margin,
+                c.ref_margin,
+                c.ref_speed,
+                dt,
+                c.look_ahead,
+                c.leash,
+            ]
+        ),
         ch.fresh,
         ch.rank,
         ch.mode,

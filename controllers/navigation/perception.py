@@ -38,7 +38,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kernels import serial_and_parallel
+from formation_env.jit import serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = [

@@ -44,7 +44,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.kernels import serial_and_parallel
+from formation_env.jit import serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = ["EchoMemory", "echoes", "free_travel", "govern_speed"]
@@ -289,9 +289,17 @@ class EchoMemory:
             self.valid.reshape(M, -1),
             *cur,
             np.array(
-                [radius, a_max, dt, gain, gap, share, share if static_share is None
-                 else static_share], float,
-            ),  # fmt: skip
+                [
+                    radius,
+                    a_max,
+                    dt,
+                    gain,
+                    gap,
+                    share,
+                    share if static_share is None else static_share,
+                ],
+                float,
+            ),
             out,
             static,
         )

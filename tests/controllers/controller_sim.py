@@ -74,7 +74,10 @@ def run(
         else:
             vl, wl, al, alphal = profile(k * dt)
         state = pair_state(
-            np.broadcast_to(lp, (n, 3)), np.broadcast_to([vl, wl], (n, 2)), fp, slots,
+            np.broadcast_to(lp, (n, 3)),
+            np.broadcast_to([vl, wl], (n, 2)),
+            fp,
+            slots,
             leader_acc=np.broadcast_to([al, alphal], (n, 2)),
             follower_vel=np.stack([v, w], -1),
         )
@@ -89,8 +92,11 @@ def run(
         lps.append(lp)
         fps.append(fp)
     return Trace(
-        errors=np.array(errs), leader=np.array(lps), followers=np.array(fps),
-        commands=np.array(cmds), applied=np.array(apps),
+        errors=np.array(errs),
+        leader=np.array(lps),
+        followers=np.array(fps),
+        commands=np.array(cmds),
+        applied=np.array(apps),
     )
 
 

@@ -100,8 +100,11 @@ def test_extended_controllers_emit_commands_inside_limits(cls) -> None:
     rng = np.random.default_rng(3)
     n = 200
     state = pair_state(
-        rng.normal(0, 2, (n, 3)), rng.uniform(-0.5, 0.5, (n, 2)), rng.normal(0, 2, (n, 3)),
-        TABLE3_1[rng.integers(0, 5, n)], follower_vel=rng.uniform(-0.6, 0.6, (n, 2)),
+        rng.normal(0, 2, (n, 3)),
+        rng.uniform(-0.5, 0.5, (n, 2)),
+        rng.normal(0, 2, (n, 3)),
+        TABLE3_1[rng.integers(0, 5, n)],
+        follower_vel=rng.uniform(-0.6, 0.6, (n, 2)),
     )
     ctrl = cls()
     for _ in range(5):
@@ -117,8 +120,10 @@ def test_batched_equals_per_follower(name: str) -> None:
     state = pair_state(
         rng.normal(0, 1, (B, N, 3)),
         np.tile([0.3, 0.05], (B, N, 1)) + rng.normal(0, 0.05, (B, N, 2)),
-        rng.normal(0, 2, (B, N, 3)), np.broadcast_to(TABLE3_1, (B, N, 3)),
-        leader_acc=rng.normal(0, 0.05, (B, N, 2)), follower_vel=rng.uniform(0, 0.4, (B, N, 2)),
+        rng.normal(0, 2, (B, N, 3)),
+        np.broadcast_to(TABLE3_1, (B, N, 3)),
+        leader_acc=rng.normal(0, 0.05, (B, N, 2)),
+        follower_vel=rng.uniform(0, 0.4, (B, N, 2)),
     )
     batched = CONTROLLERS[name]()
     singles = [[CONTROLLERS[name]() for _ in range(N)] for _ in range(B)]

@@ -20,7 +20,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def _labels(infos):
-    return np.stack([infos[a]["expert_action"] for a in sorted(infos) if "expert_action" in infos[a]])
+    return np.stack(
+        [infos[a]["expert_action"] for a in sorted(infos) if "expert_action" in infos[a]]
+    )
 
 
 def _episode(env, steps, seed):

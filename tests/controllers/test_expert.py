@@ -54,8 +54,10 @@ def test_vector_form_equals_single_env() -> None:
     venv = FormationVectorEnv(B, motion_noise=False, sensor_noise=True, max_cycles=400)
     vobs, _ = venv.reset(seed=5)
     vex = expert_policy("blended_hybrid", venv)
-    envs = [formation_env.parallel_env(motion_noise=False, sensor_noise=True, max_cycles=400)
-            for _ in range(B)]
+    envs = [
+        formation_env.parallel_env(motion_noise=False, sensor_noise=True, max_cycles=400)
+        for _ in range(B)
+    ]
     sobs = [e.reset(seed=5 + b)[0] for b, e in enumerate(envs)]
     sex = [expert_policy("blended_hybrid", e) for e in envs]
     for _ in range(20):
@@ -70,11 +72,19 @@ def test_vector_form_equals_single_env() -> None:
 
 
 def test_leader_estimate_field_is_preferred() -> None:
-    layout = {"leader_measurement": slice(0, 3), "leader_visible": slice(3, 4),
-              "pose": slice(4, 7), "velocity": slice(7, 9), "slot": slice(9, 12),
-              "leader_estimate": slice(12, 17)}
-    env = SimpleNamespace(obs_layout=layout, possible_agents=["follower_0"],
-                          config=formation_env.parallel_env().config)
+    layout = {
+        "leader_measurement": slice(0, 3),
+        "leader_visible": slice(3, 4),
+        "pose": slice(4, 7),
+        "velocity": slice(7, 9),
+        "slot": slice(9, 12),
+        "leader_estimate": slice(12, 17),
+    }
+    env = SimpleNamespace(
+        obs_layout=layout,
+        possible_agents=["follower_0"],
+        config=formation_env.parallel_env().config,
+    )
     ex = expert_policy("approx_linearization", env)
     row = np.zeros(17)
     row[9:12] = [1.0, np.pi / 2, 0.0]
@@ -117,12 +127,12 @@ def test_bad_names_and_layouts_raise() -> None:
         expert_policy("pid", env)
     with pytest.raises(TypeError):
         expert_policy("static_fl", env, ofset=0.2)
-    bad = SimpleNamespace(obs_layout={"pose": slice(0, 3)}, possible_agents=["follower_0"],
-                          config=env.config)
+    bad = SimpleNamespace(
+        obs_layout={"pose": slice(0, 3)}, possible_agents=["follower_0"], config=env.config
+    )
     with pytest.raises(ValueError, match="obs_layout lacks the field 'leader_measurement'"):
         expert_policy("lyapunov", bad)
-    assert set(EXPERTS) >= {"approx_linearization", "lyapunov", "static_fl", "dynamic_fl",
-                            "hybrid"}
+    assert set(EXPERTS) >= {"approx_linearization", "lyapunov", "static_fl", "dynamic_fl", "hybrid"}
 
 
 def test_act_batch_restarts_the_dynamic_extension_of_reset_worlds_only():

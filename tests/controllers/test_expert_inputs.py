@@ -177,12 +177,16 @@ def test_act_batch_and_call_reject_other_observation_widths(width):
     assert obs.shape[-1] == 30
     expert = expert_policy("blended_hybrid", venv)
     wrong = np.zeros((2, venv.num_agents, width), np.float32)
-    with pytest.raises(ValueError, match=rf"obs must have shape \(B, 5, 30\), got \(2, 5, {width}\)"):
+    with pytest.raises(
+        ValueError, match=rf"obs must have shape \(B, 5, 30\), got \(2, 5, {width}\)"
+    ):
         expert.act_batch(wrong)
     env = formation_env.parallel_env()
     single, _ = env.reset(seed=0)
     single["follower_4"] = np.zeros(width, np.float32)
-    with pytest.raises(ValueError, match=rf"'follower_4' must have shape \(30,\), got \({width},\)"):
+    with pytest.raises(
+        ValueError, match=rf"'follower_4' must have shape \(30,\), got \({width},\)"
+    ):
         expert_policy("lyapunov", env)(single)
 
 

@@ -15,7 +15,13 @@ from controllers.navigation.perception import (
     perceive_wall,
     track_wall,
 )
-from controllers.navigation.planner import PlannerConfig, VoronoiPlanner, clearance, plan_path, world_walls
+from controllers.navigation.planner import (
+    PlannerConfig,
+    VoronoiPlanner,
+    clearance,
+    plan_path,
+    world_walls,
+)
 from formation_env.robot import P3AT_SONARS
 from formation_env.world import load_map
 
