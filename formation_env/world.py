@@ -70,8 +70,10 @@ class WorldMap:
         default_formation: Formation used when the config names none.
         random_circles: Parameters of per-episode random circles, or None.
         default_max_cycles: Episode length when the config gives none [steps].
-        rooms: Named rooms, name → ``(xmin, xmax, ymin, ymax)`` [m] (metrics only).
-        doors: Segments across the doorways, shape (D, 4) [m] (metrics only).
+        rooms: Named rooms, name → ``(xmin, xmax, ymin, ymax)`` [m] (metrics, and a
+            feasible slot lies in its leader's room).
+        doors: Segments across the doorways, shape (D, 4) [m] (metrics, and no
+            feasible slot blocks one: :func:`formation_env.geometry.feasible_slots`).
         axis: Corridor centre line ``[x1, y1, x2, y2]``, shape (4,) [m], or None.
     """
 

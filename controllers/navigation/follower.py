@@ -96,6 +96,8 @@ FOLLOWER_STATES = ("O1F1", "O1F2", "O2F1", "O2F2", "O3F1", "O3F2")
 #: Below this |ξ| the dynamic form hands over to the static one: Eq. 5.10 and 5.12 are
 #: singular at ξ = 0 (the hybrid of Ch. 3 switches the same way) [m/s].
 _XI_SWITCH = 0.1
+#: An echo this near the line of the wall alongside is on that wall [m].
+_ON_WALL = 0.2
 #: A robot's outline for the governor: 8 points on its circle (unit radius).
 _RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], -1)
 
@@ -117,7 +119,9 @@ class FollowerConfig:
             (Eq. 5.10, 5.12: the origin, with the dynamic extension ξ = v3 integrated
             from a3 and the wall's virtual robot speed v2 from a2; below |ξ| = 0.1 m/s,
             where they are singular, the static forms) in O3F2 and O2F2.
-        obstacle_clearance: d23^d = obstacle radius + robot radius + this [m].
+        obstacle_clearance: d23^d of a team mate avoided as an obstacle (Eq. 5.5–5.6):
+            its radius + robot radius + this [m]. A static obstacle is rounded at the
+            distance the follower was held back at, at least robot radius + 0.1 m.
         block_margin: A team mate is in the way when the line to the reference passes
             within two robot radii + this of it [m].
         block_after: The governor holding the follower back this long (below half its
@@ -548,7 +552,18 @@ class DESFollowerExpert:
         # obstacles: a static one holding the follower back where the way is not known
         # free, or a team mate closing in (without a team channel: with one, references
         # are kept apart and the governor alone keeps team mates off)
+        # an echo on the wall alongside (the one perceived, or the one followed) is the
+        # wall's business (β2), not an obstacle: noisy ranges off a flat wall read as
+        # contacts ahead
+        have_wall = side != 0
+        wp, wd = wall[..., :2], wall[..., 2:4]
+        normal = np.stack([-wd[..., 1], wd[..., 0]], -1) * side[..., None]  # toward the wall
+        followed = np.stack([-self.wall_dir[..., 1], self.wall_dir[..., 0]], -1)
+        off = np.abs(np.sum((ob[..., :2] - wp) * normal, -1)) - ob[..., 2]  # its surface
+        off_followed = np.abs(np.sum((ob[..., :2] - self.wall_point) * followed, -1)) - ob[..., 2]
+        on_wall = (have_wall & (off < _ON_WALL)) | (in_o2 & (off_followed < _ON_WALL))
         held = (self.blocked_for >= cfg.block_after) & ~clear & ~mapped & (kind != KIND_NONE)
+        held &= ~on_wall
         mate, _ = self._mate_in_way(own)
         use_mate = (mate >= 0) & ~held & ~mapped
         blocking = held | use_mate
@@ -570,9 +585,6 @@ class DESFollowerExpert:
         # held back while rounding it: round it wider
         self.ob_round += np.where(in_o3 & (self.blocked_for > 0.0), 0.2 * self.dt, 0.0)
         # walls: one alongside that the reference would pull the follower into
-        have_wall = side != 0
-        wp, wd = wall[..., :2], wall[..., 2:4]
-        normal = np.stack([-wd[..., 1], wd[..., 0]], -1) * side[..., None]  # toward the wall
         t_room = -np.sum((t - wp) * normal, -1)  # the reference's distance, robot's side
         wall_needed = have_wall & (t_room < cfg.d_wall - 0.1)
         pulled = have_wall & (t_room < cfg.d_wall - 0.05)

@@ -7,6 +7,7 @@ import pytest
 
 from formation_env.geometry import (
     SLOT_MARGIN,
+    SLOT_SPACING_MARGIN,
     _feasible_parallel,
     _feasible_serial,
     feasible_slots,
@@ -111,14 +112,17 @@ def test_candidates_are_rings_of_step_spacing_up_to_3_m():
         assert gap.max() <= 0.1 + 1e-9
 
 
-def reference(leader, slot, segments, circles, bounds, taken=()):
+def reference(leader, slot, segments, circles, bounds, taken=(), doors=()):
     """The rule written plainly: every candidate of the nearest feasible ring, in numpy;
     ``taken``: the feasible slots of the followers before this one."""
 
     def free(p):  # p (M, 2)
         ok = np.linalg.norm(p - leader, axis=1) >= 2 * R + SLOT_MARGIN
         for q in taken:
-            ok &= np.linalg.norm(p - q, axis=1) >= 2 * R + SLOT_MARGIN
+            ok &= np.linalg.norm(p - q, axis=1) >= 2 * R + SLOT_SPACING_MARGIN - 1e-12
+        for door in doors:
+            middle, half = (door[:2] + door[2:]) / 2, np.hypot(*(door[2:] - door[:2])) / 2
+            ok &= np.linalg.norm(p - middle, axis=1) >= half + CLEAR - 1e-12
         if bounds is not None:
             x0, x1, y0, y1 = bounds
             ok &= (x0 + CLEAR <= p[:, 0]) & (p[:, 0] <= x1 - CLEAR)
@@ -165,15 +169,17 @@ def test_compiled_rule_matches_the_plain_one_on_random_worlds(
     if scenario == "obstacles":  # slots in and near the circles
         nominal[:, :2] = circles[:, :2, :2] + rng.normal(0.0, 0.3, (B, 2, 2))
     xy, found = feasible_slots(
-        leader, nominal, world.segments, circles, world.bounds, R, separate=separate
-    )
+        leader, nominal, world.segments, circles, world.bounds, R, separate=separate,
+        doors=world.doors,
+    )  # fmt: skip
     moved = 0
     for b in range(B):
         for k in range(N):
             taken = xy[b, :k] if separate else ()
             want, ok = reference(
-                leader[b, k], nominal[b, k], world.segments, circles[b], world.bounds, taken
-            )
+                leader[b, k], nominal[b, k], world.segments, circles[b], world.bounds, taken,
+                world.doors,
+            )  # fmt: skip
             np.testing.assert_allclose(xy[b, k], want, atol=1e-12)
             assert found[b, k] == ok
             moved += not np.array_equal(want, nominal[b, k])

@@ -93,17 +93,18 @@ def test_obstacle_avoidance_keeps_its_clearance(form):
 
 @pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("geometry", ["sonar", "map"])
-def test_follower_keeps_its_clearance_from_a_lone_obstacle(form, geometry):
-    """One follower whose slot line runs through a post: while it avoids the post (its
-    first O3F2 episode) its body keeps the clearance it was given, less the reaction
-    after the event fires, and it never touches it."""
+def test_follower_rounds_a_lone_obstacle_clear_of_it_and_returns_to_formation(form, geometry):
+    """One follower whose slot line runs through a post: held back by it, it enters O3F2
+    (β1), rounds the post at no less than its rounding floor (robot radius + 0.1 m from
+    the post's surface, less the offset point's lag), never touches it, and is back in
+    pure formation keeping (O1F2) once past it."""
     import dataclasses
     import math
 
     from controllers.navigation.follower import _follower_perception
 
     leader = lambda state, t: (np.full(len(t), 0.3), np.zeros(len(t)))  # noqa: E731
-    post, radius, clearance = np.array([6.0, 1.5]), 0.4, 0.5
+    post, radius, body = np.array([6.0, 1.5]), 0.4, 0.3
     for seed in range(3):
         env = FormationVectorEnv(
             1,
@@ -119,20 +120,20 @@ def test_follower_keeps_its_clearance_from_a_lone_obstacle(form, geometry):
         sim.circles[0] = [[100.0 + 5.0 * i, 100.0, 0.1] for i in range(sim.circles.shape[1])]
         sim.circles[0, 0] = [*post, radius]  # the only obstacle, on the follower's line
         perception = dataclasses.replace(_follower_perception(), geometry=geometry)
-        ex = expert_policy(
-            "des", env, form=form, perception=perception, obstacle_clearance=clearance
-        )
+        ex = expert_policy("des", env, form=form, perception=perception)
         obs, episodes, first, was = sim.observations(), 0, [], False
-        for _ in range(300):  # bounded; the leader reaches the arena wall at ~390
+        for _ in range(380):  # bounded; the leader reaches the arena wall at ~390
             obs = sim.step(ex.act_batch(obs)).obs
             avoiding = ex.des.names()[0, 0].startswith("O3")
             episodes += avoiding and not was
             was = avoiding
             if avoiding and episodes == 1:
-                first.append(np.linalg.norm(sim.pose[0, 1, :2] - post) - radius - 0.3)
-        assert len(first) > 10
-        assert min(first) > clearance - 0.1, (seed, min(first))
+                first.append(np.linalg.norm(sim.pose[0, 1, :2] - post) - radius - body)
+        assert len(first) > 10, seed
+        assert min(first) > 0.1 - 0.05, (seed, min(first))
         assert sim.collisions[0, 1] == 0
+        assert sim.pose[0, 1, 0] > post[0] + 1.0, seed  # past the post
+        assert ex.des.names()[0, 0] == "O1F2", seed
 
 
 def test_follower_config_errors_name_the_field():
