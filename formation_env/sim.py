@@ -218,7 +218,6 @@ class Simulator:
         self._meta: list[np.random.SeedSequence | None] = [None] * B
         self._first_row = 0 if (self.leader_learns or self.leader_observes) else 1
         self._rows = np.zeros((B, R - self._first_row, self.obs_dim), dtype=np.float32)
-        self._obs = self._rows[:, 1:] if self.leader_observes else self._rows
         self.err = np.zeros((B, N, 3))
         self.visible = np.zeros((B, N), dtype=bool)
         sn, L, ns = self.sensor, self.layout, self._noise_slices
@@ -374,7 +373,7 @@ class Simulator:
         "_goal_dist",
         "_hist",
         "received",
-        "_obs",
+        "_rows",
         "circles",
         "_noise_buf",
         "_noise_pos",
@@ -600,7 +599,7 @@ class Simulator:
         if cfg.terminate_on_collision:
             terminated |= np.any(self.contact & ~was_contact, axis=1)
         truncated = self.step_count >= cfg.episode_cycles
-        return StepResult(self._obs.copy(), rewards, terminated, truncated & ~terminated)
+        return StepResult(self._agent_rows(), rewards, terminated, truncated & ~terminated)
 
     # ------------------------------------------------------------------ sensing
     def _take_noise(self, ids: NDArray) -> NDArray:
@@ -746,9 +745,17 @@ class Simulator:
         """True ``(e_d, e_β, e_θ)`` of every follower, shape (B, N, 3) [m, rad, rad]."""
         return self.err.copy()
 
+    def _agent_rows(self) -> NDArray[np.float32]:
+        """A copy of the agents' observation rows (not the scripted leader's own row).
+
+        Sliced here, never kept as a view: a copied simulator (deepcopy, pickle) would
+        keep a view as an array of its own, frozen.
+        """
+        return (self._rows[:, 1:] if self.leader_observes else self._rows).copy()
+
     def observations(self) -> NDArray[np.float32]:
         """A fresh copy of the current observations, shape (B, A, D)."""
-        return self._obs.copy()
+        return self._agent_rows()
 
     def truth(self) -> dict[str, NDArray]:
         """Ground truth per agent for ``infos`` (fresh arrays, leading shape (B, A))."""

@@ -96,6 +96,18 @@ FOLLOWER_STATES = ("O1F1", "O1F2", "O2F1", "O2F2", "O3F1", "O3F2")
 #: Below this |ξ| the dynamic form hands over to the static one: Eq. 5.10 and 5.12 are
 #: singular at ξ = 0 (the hybrid of Ch. 3 switches the same way) [m/s].
 _XI_SWITCH = 0.1
+#: Per-world arrays of :class:`DESFollowerExpert` that one episode changes.
+_EPISODE_STATE = (
+    "time", "unseen", "free_for", "xi", "v2", "ob", "ob_mate", "ob_dir", "ob_round",
+    "blocked_for", "stuck_for", "backing", "wall_point", "wall_dir", "wall_side",
+    "last_seen", "seen", "target", "reference",
+)  # fmt: skip
+#: A follower this near a reference standing still has reached it [m].
+_ARRIVED = 0.08
+#: Heading gain driving at a reference standing still [1/s].
+_TURN_GAIN = 1.5
+#: Top speed driving at a reference standing still [m/s].
+_SETTLE_SPEED = 0.3
 #: An echo this near the line of the wall alongside is on that wall [m].
 _ON_WALL = 0.2
 #: A robot's outline for the governor: 8 points on its circle (unit radius).
@@ -256,10 +268,10 @@ class DESFollowerExpert:
         )
         self.inner = expert_policy(cfg.formation, env)
         self._env = env if cfg.perception.geometry == "map" else None
-        lead = getattr(env, "scripted_leader", None)
-        channel = getattr(lead, "channel", None)
-        ok = isinstance(channel, TeamChannel) and channel.pose.shape[:2] == (B, N)
-        self.channel: TeamChannel | None = channel if ok else None
+        # the leader's channel is looked up through the env each time (never held): a
+        # copy of the expert made with its env (the env's reset does one) must read the
+        # channel that env's leader writes, not a frozen copy of it
+        self._source = env
         self.slots = np.asarray(env_cfg.slots, float)
         plant, sup = follower_des()
         self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, (B, N))
@@ -283,6 +295,15 @@ class DESFollowerExpert:
         self.seen = np.zeros((B, N), dtype=bool)
         self.target = np.zeros((B, N, 2))  # this step's reference point [m]
         self.reference = np.zeros((B, N, 3))  # this step's reference slot (d*, β*, θ*)
+        # a world's episode state as built: reset restores it (nothing carries over)
+        self._fresh = {name: getattr(self, name).copy() for name in _EPISODE_STATE}
+
+    @property
+    def channel(self) -> TeamChannel | None:
+        """The team channel of the env's DES leader, or None (no such leader)."""
+        channel = getattr(getattr(self._source, "scripted_leader", None), "channel", None)
+        ok = isinstance(channel, TeamChannel) and channel.pose.shape[:2] == (self.B, self.N)
+        return channel if ok else None
 
     # ------------------------------------------------------------------ episodes
     def reset(self, worlds: NDArray | None = None) -> None:
@@ -295,11 +316,8 @@ class DESFollowerExpert:
         m2 = np.broadcast_to(mask[:, None], (self.B, self.N))
         self.des.reset(m2)
         self.memory.reset(mask)
-        for arr in (self.time, self.unseen, self.free_for, self.xi, self.v2, self.blocked_for,
-                    self.stuck_for, self.backing):  # fmt: skip
-            arr[mask] = 0.0
-        self.ob_mate[mask] = -1
-        self.seen[mask] = False
+        for name, fresh in self._fresh.items():
+            getattr(self, name)[mask] = fresh[mask]
         if mask.all():
             self.inner.reset()
         else:
@@ -586,8 +604,10 @@ class DESFollowerExpert:
         self.ob_round += np.where(in_o3 & (self.blocked_for > 0.0), 0.2 * self.dt, 0.0)
         # walls: one alongside that the reference would pull the follower into
         t_room = -np.sum((t - wp) * normal, -1)  # the reference's distance, robot's side
-        wall_needed = have_wall & (t_room < cfg.d_wall - 0.1)
-        pulled = have_wall & (t_room < cfg.d_wall - 0.05)
+        # (not where the leader's map shows the straight way to the reference free: the
+        # team layer lays references clear of walls, and the governor keeps the body off)
+        wall_needed = have_wall & (t_room < cfg.d_wall - 0.1) & ~mapped
+        pulled = have_wall & (t_room < cfg.d_wall - 0.05) & ~mapped
         self.free_for = np.where(in_o2 & pulled, 0.0, self.free_for)
         self.free_for += self.dt
         beta3 = (in_o3 & (self.free_for >= cfg.dwell)) | (
@@ -788,7 +808,23 @@ class DESFollowerExpert:
         still = np.stack([np.cos(heading), np.sin(heading)], -1)
         u = np.where(speed > 0.05, vel / np.maximum(speed, 1e-9), still)
         o = cfg.track_offset
-        return point_control(pose, target + o * u, vel, cfg.track_gain, o, self.robot.v_max)
+        v, w = point_control(pose, target + o * u, vel, cfg.track_gain, o, self.robot.v_max)
+        # a reference standing still (a via point, a slot at the goal): drive at it, turn
+        # toward it first when it lies off the heading; offset-point control of a point
+        # that does not move swings the body round it (ω saturating both ways)
+        rel = target - pose[..., :2]
+        dist = np.linalg.norm(rel, axis=-1)
+        err = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - pose[..., 2])
+        near = dist < _ARRIVED
+        err = np.where(near, wrap_angle(heading - pose[..., 2]), err)  # settle: face along
+        w_goto = np.clip(_TURN_GAIN * err, -self.robot.w_max, self.robot.w_max)
+        v_goto = np.where(
+            near,
+            0.0,
+            np.minimum(cfg.track_gain * dist, _SETTLE_SPEED) * np.maximum(np.cos(err), 0.0) ** 2,
+        )
+        standing = speed[..., 0] <= 0.05
+        return np.where(standing, v_goto, v), np.where(standing, w_goto, w)
 
     def _round(
         self, pose: NDArray, centre: NDArray, radius: NDArray, way: NDArray,

@@ -203,6 +203,8 @@ class TeamChannel:
         self.rank[w] = np.arange(len(self.slots))
         self.lag[w] = 0.0
         self.clear[w] = False
+        for field in (self.pose, self.vel, self.target, self.desired, self.via):
+            field[w] = 0.0
 
 
 class Trail:

@@ -67,6 +67,14 @@ from formation_env.kinematics import scale_velocity, wrap_angle
 
 __all__ = ["LEADER_STATES", "DESLeader", "LeaderConfig", "make_des_leader"]
 
+#: Per-world arrays of :class:`DESLeader` that one episode changes.
+_EPISODE_STATE = (
+    "behaviour", "targets", "final_pose", "has_final", "waypoints", "n_waypoints", "index",
+    "plan_status", "home", "goal_xy", "need_plan", "time", "av_centre", "av_radius",
+    "av_heading", "av_beta", "av_direction", "av_cluster", "wm_point", "wm_dir", "wm_side",
+    "_patrol_goal",
+)  # fmt: skip
+
 #: The rear sonars facing straight back (±170°) of the P3AT ring.
 _REAR = np.array([11, 12])
 
@@ -244,8 +252,11 @@ class DESLeader:
         self.wm_point = np.zeros((B, 2))
         self.wm_dir = np.zeros((B, 2))
         self.wm_side = np.zeros(B)
+        self._patrol_goal = np.zeros(B, dtype=bool)
         self._roadmaps: OrderedDict[bytes, VoronoiPlanner] = OrderedDict()
         self._plans: OrderedDict[bytes, tuple[NDArray, str]] = OrderedDict()
+        # a world's episode state as built: reset restores it (nothing carries over)
+        self._fresh = {name: getattr(self, name).copy() for name in _EPISODE_STATE}
 
     # ------------------------------------------------------------------ episode
     def reset(self, ids: NDArray, circles: NDArray | None = None) -> None:
@@ -256,16 +267,13 @@ class DESLeader:
         ids = np.asarray(ids, dtype=np.int64)
         if circles is not None:
             self.circles[ids] = np.asarray(circles, float).reshape(len(ids), -1, 3)
+        for name, fresh in self._fresh.items():
+            getattr(self, name)[ids] = fresh[ids]
         self.need_plan[ids] = True
-        self.index[ids] = 0
-        self.time[ids] = 0.0
         self.des.reset(np.isin(np.arange(self.B), ids))
         self.memory.reset(np.isin(np.arange(self.B), ids))
         self.channel.reset(ids)
         self.trail.reset(ids)
-        self.av_cluster[ids] = False
-        self.behaviour[ids] = 0
-        self.has_final[ids] = False
 
     def _roadmap(self, b: int) -> VoronoiPlanner:
         key = self.circles[b].round(6).tobytes()

@@ -268,8 +268,8 @@ class StatefulLeader:
 
     fail = False
 
-    def __init__(self, sim):
-        self.sim, self.resets = sim, 0
+    def __init__(self, context):
+        self.context, self.resets = context, 0
 
     def reset(self, ids):
         self.resets += 1
@@ -297,7 +297,8 @@ def test_a_failed_leader_plugin_reset_restores_the_plugin(stateful_leader):
     with pytest.raises(RuntimeError, match="no path"):
         env.reset(seed=1)
     assert env.sim.driver.policy.resets == 1  # the state before the failed reset
-    assert env.sim.driver.policy.sim is env.sim  # the copy still drives this simulator
+    assert env.sim.driver.policy is not policy  # the copy taken before the reset
+    assert env.sim.driver.policy.context.config == env.sim.config
     assert policy.resets == 2
 
 
