@@ -66,7 +66,7 @@ from controllers.navigation.extended import (
     wall_dynamic_command,
     wall_static_command,
 )
-from controllers.navigation.formation import TeamChannel
+from controllers.navigation.formation import MODE_SETTLING, TeamChannel
 from controllers.navigation.perception import (
     KIND_CONTACT,
     KIND_NONE,
@@ -701,8 +701,9 @@ class DESFollowerExpert:
         if ch is not None:  # the team's reference point: tracked from the own pose
             fk &= ch.sent[:, None]
             if fk.any():
+                settling = ch.mode == MODE_SETTLING
                 v[fk], w[fk] = self._track(own[fk], self.target[fk], self.target_vel[fk],
-                                           lp[fk, 2])  # fmt: skip
+                                           lp[fk, 2], settling[fk])  # fmt: skip
         d_ref = self.reference[..., 0]
         av = beh == names.index("obstacle_avoidance_formation")
         if av.any():
@@ -795,13 +796,15 @@ class DESFollowerExpert:
         return v, w
 
     def _track(
-        self, pose: NDArray, target: NDArray, vel: NDArray, heading: NDArray
+        self, pose: NDArray, target: NDArray, vel: NDArray, heading: NDArray, settling: NDArray
     ) -> tuple[NDArray, NDArray]:
         """Track reference points moving at ``vel``: offset-point control (Eq. 2.8–2.9).
 
         The offset point aims ``o`` ahead of the reference along its motion (the
         leader's heading when it stands), so that the robot's centre, which trails
-        its offset point by ``o``, settles on the reference itself.
+        its offset point by ``o``, settles on the reference itself. A reference that
+        stands still, or that leads to a slot at the goal (``settling``), is driven at
+        instead: turn toward it, drive, then face along the leader.
         """
         cfg = self.config
         speed = np.linalg.norm(vel, axis=-1, keepdims=True)
@@ -821,9 +824,12 @@ class DESFollowerExpert:
         v_goto = np.where(
             near,
             0.0,
-            np.minimum(cfg.track_gain * dist, _SETTLE_SPEED) * np.maximum(np.cos(err), 0.0) ** 2,
+            np.minimum(
+                cfg.track_gain * dist + speed[..., 0], np.maximum(_SETTLE_SPEED, speed[..., 0])
+            )
+            * np.maximum(np.cos(err), 0.0) ** 2,
         )
-        standing = speed[..., 0] <= 0.05
+        standing = (speed[..., 0] <= 0.05) | settling
         return np.where(standing, v_goto, v), np.where(standing, w_goto, w)
 
     def _round(

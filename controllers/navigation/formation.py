@@ -502,15 +502,16 @@ def _via(
         return qx, qy, False
     # walk back from the goal; keep the cell nearest the goal seen straight from q
     best_x, best_y = cx, cy
-    cell = goal
+    cell, first = goal, goal
     while cell != start:
         px, py = x0 + (cell // ny) * _GRID, y0 + (cell % ny) * _GRID
         if _passable(qx, qy, px, py, segments, circles, radius):
             best_x, best_y = px, py
             break
+        first = cell
         cell = parent[cell]
-    if cell == start:  # only its own cell: the next one on the way
-        best_x, best_y = qx, qy
+    if cell == start:  # none seen straight from q: the next cell on the way
+        best_x, best_y = x0 + (first // ny) * _GRID, y0 + (first % ny) * _GRID
     return best_x, best_y, True
 
 
@@ -639,19 +640,24 @@ def _team_references(
             if stopped[b]:
                 cx, cy = feasible[b, k, 0], feasible[b, k, 1]
                 mode[b, k] = MODE_SETTLING
-                # the team mates, where they are, are obstacles on the way there too
+                # from where the follower is (else its reference)
+                qx, qy = (fpose[b, k, 0], fpose[b, k, 1]) if heard[b, k] else (rx, ry)
+                # the team mates, where they are, are obstacles on the way there too; a
+                # mate already nearer than its margin shrinks to just clear q (the way
+                # away from it stays open: two close mates must not lock each other)
                 K = circ.shape[0]
                 around = np.empty((K + N + 1, 3))
                 around[:K] = circ
-                for j in range(N):
-                    far = j == k or not heard[b, j]
-                    around[K + j, 0] = 1e9 if far else fpose[b, j, 0]
-                    around[K + j, 1] = 1e9 if far else fpose[b, j, 1]
-                    around[K + j, 2] = radius + _MATE_MARGIN
-                around[K + N, 0], around[K + N, 1] = lx, ly  # and the leader
-                around[K + N, 2] = radius + _MATE_MARGIN
-                # from where the follower is (else its reference)
-                qx, qy = (fpose[b, k, 0], fpose[b, k, 1]) if heard[b, k] else (rx, ry)
+                for j in range(N + 1):
+                    if j == N:  # and the leader
+                        mx, my = lx, ly
+                    elif j == k or not heard[b, j]:
+                        mx, my = 1e9, 1e9
+                    else:
+                        mx, my = fpose[b, j, 0], fpose[b, j, 1]
+                    gap = math.hypot(qx - mx, qy - my) - radius - 0.06
+                    around[K + j, 0], around[K + j, 1] = mx, my
+                    around[K + j, 2] = max(min(radius + _MATE_MARGIN, gap), 0.0)
                 if not fresh[b] and not _passable(qx, qy, cx, cy, segments, around, radius):
                     # not straight there: by the via point nearest it that is straight
                     # on the way (kept while it serves)
