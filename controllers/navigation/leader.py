@@ -83,6 +83,7 @@ LEADER_STATES = ("O1G1", "O1G2", "O2G1", "O2G2", "O3G1", "O3G2")
 _CACHE = 16  # roadmaps and plans kept (least recently used dropped)
 _HEADINGS = 24  # headings tried for the formation at the goal
 _SETTLE_REACH = 0.4  # [m] from the goal, where the leader may settle
+_TRAVEL_WEIGHT = 0.3  # [-] weight of the followers' way to their slots at the goal
 _SETTLE_SPEED = 0.15  # [m/s] of that last move
 
 
@@ -629,8 +630,10 @@ class DESLeader:
         Candidates: positions within ``_SETTLE_REACH`` of the goal on a 0.2 m grid
         (where the leader's body fits) × ``_HEADINGS`` headings. The best has the
         least total displacement of its feasible slots from the nominal ones (an
-        infeasible slot counts 10 m), then the least way from where the leader
-        stopped. This goes beyond the thesis, whose leader stops as it arrives:
+        infeasible slot counts 10 m), plus ``_TRAVEL_WEIGHT`` × the followers' straight
+        way to their slots (a formation laid on the far side of the leader makes the
+        team file past it, and the first to settle box in the last), plus half the way
+        from where the leader stopped. This goes beyond the thesis, whose leader stops as it arrives:
         behind a leader that arrives through a door, the rear slots lie in the doorway
         or the next room, and the feasible slots they move to crowd round the door,
         where the followers that settle first wall off those that come last.
@@ -663,6 +666,12 @@ class DESLeader:
             axis=-1, initial=np.inf,
         ))  # fmt: skip
         score = moved + 10.0 * (gap < self.robot.radius + 0.1)
+        # the way its followers have to go there (straight, from where they are heard)
+        ch = self.channel
+        team = np.repeat(ch.pose[worlds, :, :2], P * H, axis=0)
+        heard = np.repeat(ch.heard[worlds], P * H, axis=0)
+        travel = np.where(heard, np.linalg.norm(feasible - team, axis=-1), 0.0).sum(-1)
+        score = score + _TRAVEL_WEIGHT * travel
         score = score + 0.5 * np.linalg.norm(flat[:, :2] - np.repeat(pose[:, :2], P * H, 0), axis=1)
         best = np.argmin(score.reshape(k, P * H), axis=1)
         return cand.reshape(k, P * H, 3)[np.arange(k), best]
