@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import os
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -393,8 +394,17 @@ class Simulator:
             d = self.driver
             saved["driver"] = (d.waypoint.copy(), d.coef[ids].copy())
             if callable(getattr(d.policy, "reset", None)):  # a stateful policy or plugin
-                saved["policy"] = copy.deepcopy(d.policy, {id(self): self})
+                saved["policy"] = copy.deepcopy(d.policy, self._shared_memo())
         return saved
+
+    def _shared_memo(self) -> dict[int, Any]:
+        """A deepcopy memo of what a leader plugin may share with this simulator and
+        must keep sharing in its copy: the simulator, its config, layout slices and
+        arrays (the copy restored after a failed reset is the policy as it was)."""
+        shared: list[Any] = [self, self.config, *self.layout.values()]
+        shared += [v for k, v in vars(self).items() if k not in ("driver", "scripted_leader")]
+        shared += [getattr(self.config, f.name) for f in dataclasses.fields(self.config)]
+        return {id(x): x for x in shared}
 
     def _meta_of(self, ids: NDArray) -> list[np.random.SeedSequence | None]:
         return [self._meta[b] for b in ids]
@@ -412,6 +422,8 @@ class Simulator:
         if self.driver is not None:
             self.driver.waypoint, self.driver.coef[ids] = saved["driver"]
             if "policy" in saved:
+                if self.scripted_leader is self.driver.policy:
+                    self.scripted_leader = saved["policy"]
                 self.driver.policy = saved["policy"]
 
     def _spawn(self, rng: np.random.Generator, circles: NDArray) -> tuple[NDArray, int]:

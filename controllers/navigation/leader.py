@@ -263,13 +263,19 @@ class DESLeader:
     def reset(self, ids: NDArray, circles: NDArray | None = None) -> None:
         """Start new episodes in worlds ``ids``: their map (circles (k, K, 3)) and automata.
 
-        Planning happens at the world's first step, from its measured position.
+        The roadmap of each world's map is built (or found in the cache) now; the
+        plan at the world's first step, from its measured position.
+
+        Raises:
+            ValueError: A map the planner cannot decompose (fewer than 2 bodies).
         """
         ids = np.asarray(ids, dtype=np.int64)
         if circles is not None:
             self.circles[ids] = np.asarray(circles, float).reshape(len(ids), -1, 3)
         for name, fresh in self._fresh.items():
             getattr(self, name)[ids] = fresh[ids]
+        for b in ids:  # a map it cannot plan on fails here, not mid-episode
+            self._roadmap(b)
         self.need_plan[ids] = True
         self.des.reset(np.isin(np.arange(self.B), ids))
         self.memory.reset(np.isin(np.arange(self.B), ids))
@@ -633,10 +639,11 @@ class DESLeader:
         infeasible slot counts 10 m), plus ``_TRAVEL_WEIGHT`` × the followers' straight
         way to their slots (a formation laid on the far side of the leader makes the
         team file past it, and the first to settle box in the last), plus half the way
-        from where the leader stopped. This goes beyond the thesis, whose leader stops as it arrives:
-        behind a leader that arrives through a door, the rear slots lie in the doorway
-        or the next room, and the feasible slots they move to crowd round the door,
-        where the followers that settle first wall off those that come last.
+        from where the leader stopped. This goes beyond the thesis, whose leader stops
+        as it arrives: behind a leader that arrives through a door, the rear slots lie
+        in the doorway or the next room, and the feasible slots they move to crowd
+        round the door, where the followers that settle first wall off those that come
+        last.
 
         Returns:
             ``(x, y, θ)`` of each world, shape (k, 3).
