@@ -144,3 +144,28 @@ def test_follower_config_errors_name_the_field():
         expert_policy("des", env, d_wall=-1.0)
     with pytest.raises(ValueError, match=r"FollowerConfig\.echo_memory must be an int >= 1"):
         expert_policy("des", env, echo_memory=0)
+
+
+@pytest.mark.parametrize(("formation", "seed"), [("wedge", 5), ("triangle", 0)])
+def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
+    """Four followers behind the DES leader through the office: every one ends within
+    the arrival tolerance of its feasible slot, in the goal room, inside 120 s, and no
+    robot touches anything. (Cases that once deadlocked: three followers locking each
+    other in the goal door; a triangle laid past the leader boxing its last follower.)"""
+    env = FormationVectorEnv(
+        1, scenario="office", leader="des", formation=formation, n_followers=4,
+        max_cycles=1200,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=seed)
+    ex = expert_policy("des", env)
+    sim, arrived = env.sim, False
+    for _ in range(1200):  # bounded: the episode ends at team arrival
+        obs, _, terminated, truncated, infos = env.step(ex.act_batch(obs))
+        assert infos["robot_collisions"][0].sum() == 0
+        if terminated[0].any() or truncated[0].any():
+            arrived = bool(infos["team_arrived"][0])
+            break
+    assert arrived, (formation, seed, sim.slot_error[0])
+    x0, x1, y0, y1 = sim.world.rooms["upper_right"]
+    pose = infos["pose"][0]
+    assert np.all((x0 < pose[:, 0]) & (pose[:, 0] < x1) & (y0 < pose[:, 1]) & (pose[:, 1] < y1))
