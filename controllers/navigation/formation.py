@@ -319,30 +319,46 @@ def _lay(
 
 
 @nb.njit(cache=True)
-def _lane_free(
+def _lane_points(
     points: NDArray, count: int, head: int, plan: NDArray, n_plan: int, lx: float,
-    ly: float, lth: float, arc: float, shift: float, look: float, sx: float, sy: float,
-    segments: NDArray, circles: NDArray, body: float, radius: float,
-) -> bool:  # fmt: skip
-    """Whether the lane ``shift`` across the path is free from ``arc`` over ``look`` ahead.
+    ly: float, lth: float, arc: float, look: float, out: NDArray,
+) -> int:  # fmt: skip
+    """The path points 0.25 m apart from ``arc`` over ``look`` ahead, with the path's
+    direction at each (rows ``[x, y, dx, dy]`` of ``out``; their count returned):
+    computed once per arc for every lane across it."""
+    k = 0
+    ahead = 0.0
+    while ahead <= look + 1e-9 and k < out.shape[0]:
+        px, py, dx, dy = _lay(points, count, head, plan, n_plan, lx, ly, lth, arc - ahead)
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = px, py, dx, dy
+        k += 1
+        ahead += 0.25
+    return k
 
-    The lane is the line of points at ``shift`` (left positive) across the path. It is
-    free when a disc of ``body`` fits at each of its points 0.25 m apart, a robot can
-    drive straight between consecutive ones, and from (sx, sy) onto the first: a lane
-    that leads through a wall into the next room, or behind an obstacle the way in
-    from (sx, sy) is blocked by, is not.
+
+@nb.njit(cache=True)
+def _lane_free_at(
+    lane: NDArray, k: int, shift: float, sx: float, sy: float, segments: NDArray,
+    circles: NDArray, body: float, radius: float,
+) -> bool:  # fmt: skip
+    """Whether the lane ``shift`` across the path (left positive) is free over the
+    path points of :func:`_lane_points`.
+
+    The lane is the line of points at ``shift`` across the path. It is free when a
+    disc of ``body`` fits at each of its points, a robot can drive straight between
+    consecutive ones, and from (sx, sy) onto the first: a lane that leads through a
+    wall into the next room, or behind an obstacle the way in from (sx, sy) is
+    blocked by, is not.
     """
     prev_x, prev_y = sx, sy
-    ahead = 0.0
-    while ahead <= look + 1e-9:
-        px, py, dx, dy = _lay(points, count, head, plan, n_plan, lx, ly, lth, arc - ahead)
+    for i in range(k):
+        px, py, dx, dy = lane[i, 0], lane[i, 1], lane[i, 2], lane[i, 3]
         qx, qy = px - dy * shift, py + dx * shift
         if _clearance(qx, qy, segments, circles) < body:
             return False
         if not _passable(prev_x, prev_y, qx, qy, segments, circles, radius):
             return False
         prev_x, prev_y = qx, qy
-        ahead += 0.25
     return True
 
 
@@ -529,19 +545,21 @@ def _place(
     nearest the slot's first (on
     its side of the path, up to ``_LANE_WIDEN`` steps farther out), whose point is
     clear of the ``placed`` ones and which is free and can be entered straight from
-    (sx, sy) (:func:`_lane_free`).
+    (sx, sy) (:func:`_lane_free_at`).
 
     Returns:
         ``(x, y, found)``: found 1 for the slot itself, 2 for another place, 0 for none.
     """
     sign = 1.0 if oy >= 0.0 else -1.0
     lanes = int(abs(oy) / _LANE_STEP) + 1
+    lane = np.empty((int(look / 0.25) + 2, 4))
     for n in range(2 * int(_QUEUE_REACH / _QUEUE_STEP) + 1):
         # the slot's place, then alternately one step back and one forward
         arc = -ox + (n + 1) // 2 * _QUEUE_STEP * (1.0 if n % 2 == 1 else -1.0)
         if arc < min(-ox, 0.0) - 1e-9:  # never ahead of the leader unless the slot is
             continue
         px, py, dx, dy = _lay(points, count, head, plan, n_plan, lx, ly, lth, arc)
+        k = -1  # the lane points of this arc, computed at the first lane checked
         for m in range(2 * max(lanes, _LANE_WIDEN) + 1):
             # the slot's lane, then alternately one farther in and one farther out
             step = (m + 1) // 2
@@ -555,8 +573,10 @@ def _place(
             cx, cy = px - dy * shift, py + dx * shift
             if _clashes(cx, cy, placed, n_placed, apart):
                 continue
-            if _lane_free(points, count, head, plan, n_plan, lx, ly, lth, arc, shift, look,
-                          sx, sy, segments, circles, body, radius):  # fmt: skip
+            if k < 0:
+                k = _lane_points(points, count, head, plan, n_plan, lx, ly, lth, arc, look,
+                                 lane)  # fmt: skip
+            if _lane_free_at(lane, k, shift, sx, sy, segments, circles, body, radius):
                 return cx, cy, 1 if (m == 0 and n == 0) else 2
     return sx, sy, 0
 
