@@ -732,9 +732,10 @@ class Simulator:
         measured leader is not visible).
         """
         L = self.layout
-        rows = np.arange(self.A - self.N, self.A)  # the followers' observation rows
+        first = 1 - self._first_row  # the followers' rows (robots 1..N) in self._rows
+        rows = np.arange(first, first + self.N)
         at = (ids[:, None], rows[None, :])
-        obs = self._obs[at].astype(np.float64)  # (k, N, D)
+        obs = self._rows[at].astype(np.float64)  # (k, N, D)
         if self.communicated:
             own, lead = obs[..., L["pose"]], obs[..., L["leader_state"]]
             dx, dy = lead[..., 0] - own[..., 0], lead[..., 1] - own[..., 1]
@@ -743,14 +744,14 @@ class Simulator:
             rth = wrap_angle(lead[..., 2] - own[..., 2])
             seen = np.ones(rx.shape, dtype=bool)
             ego = np.stack([rx, ry, rth, lead[..., 3], lead[..., 4]], -1)
-            self._obs[(*at, L["leader_ego"])] = ego
+            self._rows[(*at, L["leader_ego"])] = ego
         else:
             m = obs[..., L["leader_measurement"]]
             rx, ry, rth = m[..., 0] * np.cos(m[..., 1]), m[..., 0] * np.sin(m[..., 1]), m[..., 2]
             seen = obs[..., L["leader_visible"]][..., 0] > 0.5
         d, beta = self.slots[:, 0], self.slots[:, 1]
         slot = np.stack([rx + d * np.cos(rth + beta), ry + d * np.sin(rth + beta)], -1)
-        self._obs[(*at, L["slot_ego"])] = np.where(seen[..., None], slot, 0.0)
+        self._rows[(*at, L["slot_ego"])] = np.where(seen[..., None], slot, 0.0)
 
     # ------------------------------------------------------------------ truth
     def formation_error(self) -> NDArray:
