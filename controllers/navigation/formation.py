@@ -66,6 +66,7 @@ __all__ = [
     "TeamChannel",
     "TeamConfig",
     "Trail",
+    "slots_reachable",
     "team_references",
 ]
 
@@ -529,6 +530,32 @@ def _via(
     if cell == start:  # none seen straight from q: the next cell on the way
         best_x, best_y = x0 + (first // ny) * _GRID, y0 + (first % ny) * _GRID
     return best_x, best_y, True
+
+
+def slots_reachable(
+    team: NDArray, heard: NDArray, rank: NDArray, leader: NDArray, slots: NDArray,
+    segments: NDArray, circles: NDArray, radius: float,
+) -> bool:  # fmt: skip
+    """Whether the heard followers (positions ``team`` (N, 2)), settling in their queue
+    order (``rank``, the channel's), can each reach its slot (``slots`` (N, 2)) round
+    walls, circles (K, 3), the leader at ``leader`` and the followers settled before
+    it: no slot boxes a later one in. One grid search (:func:`_via`) per follower."""
+    segs = np.ascontiguousarray(segments, float).reshape(-1, 4)
+    circ = np.asarray(circles, float).reshape(-1, 3)
+    order = [k for k in np.argsort(rank, kind="stable") if heard[k]]
+    for i, k in enumerate(order):
+        others = np.zeros((i + 1, 3))
+        others[0, :2], others[1:, :2] = leader, slots[order[:i]]
+        # one it stands in already shrinks to clear it, as on the way (_team_references)
+        gap = np.hypot(*(others[:, :2] - team[k]).T) - radius - 0.06
+        others[:, 2] = np.maximum(np.minimum(radius + _MATE_MARGIN, gap), 0.0)
+        _, _, found = _via(
+            team[k, 0], team[k, 1], slots[k, 0], slots[k, 1], leader[0], leader[1], segs,
+            np.concatenate([circ, others]), radius,
+        )  # fmt: skip
+        if not found:
+            return False
+    return True
 
 
 @nb.njit(cache=True)

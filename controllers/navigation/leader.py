@@ -50,6 +50,7 @@ from controllers.navigation.formation import (
     TeamChannel,
     TeamConfig,
     Trail,
+    slots_reachable,
     team_references,
 )
 from controllers.navigation.perception import (
@@ -84,6 +85,7 @@ _CACHE = 16  # roadmaps and plans kept (least recently used dropped)
 _HEADINGS = 24  # headings tried for the formation at the goal
 _SETTLE_REACH = 0.4  # [m] from the goal, where the leader may settle
 _TRAVEL_WEIGHT = 0.3  # [-] weight of the followers' way to their slots at the goal
+_BOX_CHECKS = 40  # arrival poses, best first, checked for a boxed-in follower
 _SETTLE_SPEED = 0.15  # [m/s] of that last move
 
 
@@ -680,8 +682,28 @@ class DESLeader:
         travel = np.where(heard, np.linalg.norm(feasible - team, axis=-1), 0.0).sum(-1)
         score = score + _TRAVEL_WEIGHT * travel
         score = score + 0.5 * np.linalg.norm(flat[:, :2] - np.repeat(pose[:, :2], P * H, 0), axis=1)
-        best = np.argmin(score.reshape(k, P * H), axis=1)
-        return cand.reshape(k, P * H, 3)[np.arange(k), best]
+        # the best that boxes no follower in: each can still reach its slot round the
+        # leader and every other follower standing at its own (whoever settles first)
+        score = score.reshape(k, P * H)
+        cand = cand.reshape(k, P * H, 3)
+        feasible = feasible.reshape(k, P * H, -1, 2)
+        best = np.argmin(score, axis=1)
+        for q, b in enumerate(worlds):  # once per arrival, not every step
+            for c in np.argsort(score[q], kind="stable")[:_BOX_CHECKS]:
+                if self._unboxed(b, cand[q, c], feasible[q, c]):
+                    best[q] = c
+                    break
+        return cand[np.arange(k), best]
+
+    def _unboxed(self, b: int, pose: NDArray, slots: NDArray) -> bool:
+        """Whether every heard follower of world b can reach its slot (slots (N, 2)) on
+        the map with the leader at ``pose`` and the followers before it in the queue
+        order standing at their slots (:func:`.formation.slots_reachable`)."""
+        ch = self.channel
+        return slots_reachable(
+            ch.pose[b, :, :2], ch.heard[b], ch.rank[b], pose[:2], slots, self.walls,
+            self.circles[b], self.robot.radius,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ views
     def waypoints_of(self, b: int = 0) -> NDArray:

@@ -1,0 +1,76 @@
+"""The team layer's geometry: the via search and the boxed-in check of arrival poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.navigation.formation import TeamConfig, _via, slots_reachable
+
+R = 0.3
+# a corridor 1.2 m wide along x (walls at y = ±0.6), closed at x = -5 and x = 5
+CORRIDOR = np.array(
+    [[-5.0, -0.6, 5.0, -0.6], [-5.0, 0.6, 5.0, 0.6], [-5.0, -0.6, -5.0, 0.6], [5.0, -0.6, 5.0, 0.6]]
+)
+NO_CIRCLES = np.zeros((0, 3))
+
+
+def test_a_follower_behind_an_earlier_slot_in_a_narrow_corridor_is_boxed_in():
+    """Two followers at x = -3 and -4 whose slots are at x = 0 and x = 1, the leader at
+    x = 3: whoever settles at x = 0 first walls the corridor off for the other."""
+    team = np.array([[-3.0, 0.0], [-4.0, 0.0]])
+    slots = np.array([[0.0, 0.0], [1.0, 0.0]])
+    leader, heard = np.array([3.0, 0.0]), np.array([True, True])
+    args = (leader, slots, CORRIDOR, NO_CIRCLES, R)
+    assert not slots_reachable(team, heard, np.array([0, 1]), *args)  # x = 0 first: boxed
+    assert slots_reachable(team, heard, np.array([1, 0]), *args)  # the deeper one first
+    # a follower not heard is not checked
+    assert slots_reachable(team, np.array([True, False]), np.array([0, 1]), *args)
+
+
+def test_a_follower_standing_in_a_mates_margin_is_not_locked_in_by_it():
+    """A follower 0.6 m from a settled mate (inside the mate's margin plus its own
+    clearance: no grid cell next to it is clear) can still move away from it to its
+    slot."""
+    team = np.array([[0.0, 0.0], [-2.0, 0.0]])
+    slots = np.array([[-2.7, 0.0], [0.7, 3.0]])  # follower 0 settled; 1's slot is off
+    open_map = np.array([[-9.0, -9.0, 9.0, -9.0], [-9.0, 9.0, 9.0, 9.0]])
+    team[1] = slots[0] + [0.6, 0.0]  # follower 1 stands 0.6 m from follower 0's slot
+    assert slots_reachable(
+        team, np.array([True, True]), np.array([0, 1]), np.array([5.0, 5.0]), slots, open_map,
+        NO_CIRCLES, R,
+    )  # fmt: skip
+
+
+def test_the_via_point_leads_round_a_corner_and_is_never_the_start_when_a_way_exists():
+    """From inside an L-bend, the goal round the corner: the via point is on the way,
+    seen straight from the start, and not the start itself."""
+    walls = np.array(
+        [[-3.0, -0.6, 0.6, -0.6], [0.6, -0.6, 0.6, 3.0], [-3.0, 0.6, -0.6, 0.6], [-0.6, 0.6, -0.6, 3.0],
+         [-3.0, -0.6, -3.0, 0.6], [-0.6, 3.0, 0.6, 3.0]]
+    )  # fmt: skip  (closed at both ends)
+    q, goal = np.array([-2.0, 0.0]), np.array([0.0, 2.5])
+    vx, vy, found = _via(q[0], q[1], goal[0], goal[1], q[0], q[1], walls, NO_CIRCLES, R)
+    assert found
+    assert np.hypot(vx - q[0], vy - q[1]) > 0.5  # it leads on, to the corner
+    assert abs(vy) < 0.6 and vx > q[0]
+    # a goal walled off: not found, the start returned
+    shut = np.vstack([walls, [[-0.6, 1.0, 0.6, 1.0]]])
+    vx, vy, found = _via(q[0], q[1], goal[0], goal[1], q[0], q[1], shut, NO_CIRCLES, R)
+    assert not found and (vx, vy) == (q[0], q[1])
+
+
+def test_a_via_point_from_a_start_too_near_an_obstacle_is_the_next_cell_on_the_way():
+    """No straight line from the start clears a post 0.4 m off: the via point is the
+    first cell of the way, not the start (which held the follower for good)."""
+    post = np.array([[0.4, 0.0, 0.1]])
+    open_map = np.array([[-9.0, -9.0, 9.0, -9.0], [-9.0, 9.0, 9.0, 9.0]])
+    vx, vy, found = _via(0.0, 0.0, -3.0, 0.0, 0.0, 0.0, open_map, post, R)
+    assert found and (vx, vy) != (0.0, 0.0)
+    assert np.hypot(vx, vy) == pytest.approx(0.1, abs=0.05) and vx < 0.0
+
+
+@pytest.mark.parametrize("field", ["leash", "ref_speed", "look_ahead"])
+def test_team_config_names_a_bad_field(field):
+    with pytest.raises(ValueError, match=f"TeamConfig.{field} must be finite and > 0, got -1"):
+        TeamConfig(**{field: -1.0})
