@@ -371,11 +371,12 @@ class DESFollowerExpert:
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
         wanted = v
-        v = self.memory.govern(
-            v, w, own, radius=rob.radius, a_max=rob.a_max, dt=self.dt,
-            gain=self.config.brake_gain, gap=self.config.stop_distance, moving=moving,
+        governed = dict(
+            radius=rob.radius, a_max=rob.a_max, dt=self.dt, gain=self.config.brake_gain,
+            gap=self.config.stop_distance, moving=moving,
             static_share=1.0 if self.channel is not None else None,
-        )  # fmt: skip
+        )
+        v = self.memory.govern(v, w, own, **governed)
         held = (np.abs(wanted) > 0.05) & (
             np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
         )  # the walls and furniture hold it back
@@ -383,6 +384,9 @@ class DESFollowerExpert:
         stuck = (np.abs(wanted) > 0.05) & (np.abs(v) < 0.5 * np.abs(wanted))
         self.stuck_for = np.where(stuck, self.stuck_for + self.dt, 0.0)
         v, w = self._yield(own, v, w)
+        back = self.backing > 0.0
+        if back.any():  # backing off for a mate is governed too (by the echoes behind)
+            v = np.where(back, self.memory.govern(v, w, own, **governed), v)
         self.xi = v.copy()  # the dynamic forms continue from the command
         act = np.zeros((self.B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
