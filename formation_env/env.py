@@ -95,7 +95,28 @@ def validate_actions(actions: NDArray, names: list[str], *, worlds: bool = False
     return np.clip(actions, -1.0, 1.0)
 
 
-class FormationEnv(ParallelEnv):
+class SimulatorViews:
+    """Read-only views of the simulator shared by :class:`FormationEnv` and
+    :class:`~formation_env.vector.FormationVectorEnv` (both hold it as ``sim``)."""
+
+    sim: Simulator
+
+    @property
+    def scripted_leader(self) -> Any:
+        """The scripted leader's policy object (e.g. the DES leader), or None.
+
+        An expert of the followers may join it (the DES team channel); the leader
+        itself acts on its own observation rows, never on the simulator.
+        """
+        return self.sim.scripted_leader
+
+    @property
+    def circles(self) -> NDArray:
+        """This episode's circular obstacles of every world, shape (B, K, 3) [m] (a copy)."""
+        return self.sim.circles.copy()
+
+
+class FormationEnv(SimulatorViews, ParallelEnv):
     """Leader-follower formation control of Pioneer 3-AT robots (PettingZoo Parallel API).
 
     ## Description
@@ -452,20 +473,6 @@ class FormationEnv(ParallelEnv):
             _ = self.np_random
         assert self._np_random_seed is not None
         return self._np_random_seed
-
-    @property
-    def scripted_leader(self) -> Any:
-        """The scripted leader's policy object (e.g. the DES leader), or None.
-
-        An expert of the followers may join it (the DES team channel); the leader
-        itself acts on its own observation rows, never on the simulator.
-        """
-        return self.sim.scripted_leader
-
-    @property
-    def circles(self) -> NDArray:
-        """This episode's circular obstacles of every world, shape (B, K, 3) [m] (a copy)."""
-        return self.sim.circles.copy()
 
     def state(self) -> NDArray[np.float32]:
         """Global state: x, y, θ, v, ω of every robot (leader first), shape (5 (N+1),)."""

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from formation_env.config import FormationConfig
 from formation_env.env import (
+    SimulatorViews,
     _observation_space,
     as_action,
     make_config,
@@ -31,7 +32,7 @@ def _masked(x: Any) -> bool:
     return isinstance(x, np.ma.MaskedArray) and bool(np.ma.is_masked(x))
 
 
-class FormationVectorEnv:
+class FormationVectorEnv(SimulatorViews):
     """B worlds of one scenario, arrays shaped ``(B, A, …)`` with A agents per world.
 
     ``reset(seed=s)`` seeds world b with ``s + b``, so world b equals a single env
@@ -217,20 +218,6 @@ class FormationVectorEnv:
         infos["done"] = done
         infos["step"] = self.sim.step_count.copy()
         return infos
-
-    @property
-    def scripted_leader(self) -> Any:
-        """The scripted leader's policy object (e.g. the DES leader), or None.
-
-        An expert of the followers may join it (the DES team channel); the leader
-        itself acts on its own observation rows, never on the simulator.
-        """
-        return self.sim.scripted_leader
-
-    @property
-    def circles(self) -> NDArray:
-        """This episode's circular obstacles of every world, shape (B, K, 3) [m] (a copy)."""
-        return self.sim.circles.copy()
 
     def state(self) -> NDArray[np.float32]:
         """Global state of every world, shape (B, 5 R)."""
