@@ -210,3 +210,14 @@ def test_tracker_treats_a_non_finite_measurement_as_missing():
         runs.append(np.concatenate([*out, tr.seen[:, None]], axis=-1))
     assert np.isfinite(runs[0]).all()
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_the_des_expert_names_a_missing_follower_and_a_non_finite_pose():
+    env = formation_env.parallel_env(scenario="office")
+    obs, _ = env.reset(seed=0)
+    expert = expert_policy("des", env)
+    with pytest.raises(ValueError, match=r"obs lacks the followers \['follower_1'\]"):
+        expert({a: o for a, o in obs.items() if a != "follower_1"})
+    obs["follower_2"][env.obs_layout["pose"]][0] = np.inf
+    with pytest.raises(ValueError, match=r"obs of agent 'follower_2' in world 0 is not finite"):
+        expert(obs)
