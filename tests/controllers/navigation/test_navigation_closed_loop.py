@@ -146,12 +146,13 @@ def test_follower_config_errors_name_the_field():
         expert_policy("des", env, echo_memory=0)
 
 
-@pytest.mark.parametrize(("formation", "seed"), [("wedge", 5), ("triangle", 0)])
+@pytest.mark.parametrize(("formation", "seed"), [("wedge", 5), ("diamond", 0), ("triangle", 3)])
 def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     """Four followers behind the DES leader through the office: every one ends within
     the arrival tolerance of its feasible slot, in the goal room, inside 120 s, and no
     robot touches anything. (Cases that once deadlocked: three followers locking each
-    other in the goal door; a triangle laid past the leader boxing its last follower.)"""
+    other in the goal door (wedge 5); a settle pose whose first slots box the last
+    follower in (diamond 0).)"""
     env = FormationVectorEnv(
         1, scenario="office", leader="des", formation=formation, n_followers=4,
         max_cycles=1200,
