@@ -70,7 +70,7 @@ def test_a_room_without_a_door_is_found_disconnected():
 
 @pytest.mark.parametrize("seed", [0, 1, 2, TRAIN_SEEDS.start + 11, EVAL_SEEDS.start + 3])
 def test_the_des_leader_plans_and_the_team_spawns_in_each_office(seed):
-    from controllers.planner import plan_path
+    from controllers.navigation.planner import plan_path
 
     w = office_layout(seed)
     path = plan_path(w, w.start, w.goal)
