@@ -166,6 +166,19 @@ def _callbacks(args: argparse.Namespace, total: int) -> Any:
     return CallbackList(cbs)
 
 
+def add_ppo_arguments(p: argparse.ArgumentParser) -> None:
+    """The reward weights and PPO settings both training scripts take."""
+    p.add_argument("--w-d", type=float, default=20.0)
+    p.add_argument("--w-beta", type=float, default=20.0)
+    p.add_argument("--w-theta", type=float, default=0.0)
+    p.add_argument("--w-rate", type=float, default=0.01)
+    p.add_argument("--n-steps", type=int, default=128)
+    p.add_argument("--batch-size", type=int, default=4096)
+    p.add_argument("--n-epochs", type=int, default=5)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--log-std-init", type=float, default=-1.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     p = argparse.ArgumentParser(description="Train PPO formation followers (SB3, native VecEnv).")
@@ -180,15 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--features", default="tracking", choices=["tracking", "raw"])
     p.add_argument("--num-worlds", type=int, default=32)
     p.add_argument("--max-cycles", type=int, default=500)
-    p.add_argument("--w-d", type=float, default=20.0)
-    p.add_argument("--w-beta", type=float, default=20.0)
-    p.add_argument("--w-theta", type=float, default=0.0)
-    p.add_argument("--w-rate", type=float, default=0.01)
-    p.add_argument("--n-steps", type=int, default=128)
-    p.add_argument("--batch-size", type=int, default=4096)
-    p.add_argument("--n-epochs", type=int, default=5)
-    p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--log-std-init", type=float, default=-1.0)
+    add_ppo_arguments(p)
     p.add_argument("--init", type=Path, default=None, help="warm-start weights (e.g. BC model)")
     p.add_argument("--tensorboard", default=None, help="TensorBoard log dir (optional)")
     p.add_argument("--checkpoint-every", type=int, default=500_000, help="0: no checkpoints")

@@ -33,6 +33,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from train_sb3_ppo import add_ppo_arguments, make_model
+
 #: First training seed of the learning-curve episodes (clear of the training worlds,
 #: which are seeded 0, 1, … by ``--seed`` × 1000).
 CURVE_SEED = 900_000
@@ -67,15 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--num-worlds", type=int, default=32)
     p.add_argument("--max-cycles", type=int, default=None,
                    help="training episode length (default: the task's)")
-    p.add_argument("--w-d", type=float, default=20.0)
-    p.add_argument("--w-beta", type=float, default=20.0)
-    p.add_argument("--w-theta", type=float, default=0.0)
-    p.add_argument("--w-rate", type=float, default=0.01)
-    p.add_argument("--n-steps", type=int, default=128)
-    p.add_argument("--batch-size", type=int, default=4096)
-    p.add_argument("--n-epochs", type=int, default=5)
-    p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--log-std-init", type=float, default=-1.0)
+    add_ppo_arguments(p)
     p.add_argument("--curve-every", type=int, default=100_000, help="env-steps; 0: no curve")
     p.add_argument("--curve-episodes", type=int, default=6)
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
@@ -97,7 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
-    from train_sb3_ppo import make_model
 
     from baselines.benchmark import evaluate
     from baselines.policies import Policy
@@ -209,5 +202,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     raise SystemExit(main())

@@ -38,6 +38,8 @@ def test_docstring_examples_run(name, monkeypatch, tmp_path):
     try:
         module = importlib.import_module(name)
     except ImportError as exc:  # an integration whose library is not installed
+        if not name.startswith("formation_env.integrations."):
+            raise  # the core imports no optional library: a broken import is a failure
         pytest.skip(f"{name}: {exc}")
     # the module's docstring, then what it defines (not what it imported: a library's
     # module may fail the finder's probes, as supersuit's __getattr__ does)
