@@ -229,8 +229,7 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
     var = np.diagonal(S, axis1=-2, axis2=-1)
     proper = (var > 0.0).all(axis=-1) | ~mask
     if not proper.all():
-        idx = tuple(int(i) for i in np.argwhere(~proper)[0])
-        where = f"z[{', '.join(map(str, idx))}]" if idx else "z"
+        idx, where = _first_bad(proper)
         raise ValueError(
             f"the innovation covariance of {where} is not positive definite (diagonal "
             f"{var[idx].tolist()}), so the update is undefined; a sigma-point set with a "
@@ -239,13 +238,18 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
     sd = np.sqrt(np.where(mask[..., None], var, 1.0))
     ok = (np.abs(nu) < MAX_INNOVATION_SIGMAS * sd).all(axis=-1) | ~mask
     if not ok.all():
-        idx = tuple(int(i) for i in np.argwhere(~ok)[0])
-        where = f"z[{', '.join(map(str, idx))}]" if idx else "z"
+        idx, where = _first_bad(ok)
         raise ValueError(
             f"{where} = {z[idx].tolist()} is too far from the prediction to update on: its "
             f"innovation {nu[idx].tolist()} overflows the NIS (the measurement is far "
             "outside the model's scale)"
         )
+
+
+def _first_bad(good: NDArray) -> tuple[tuple[int, ...], str]:
+    """The index of the first False of ``good`` and its name in messages (``z[i, j]``)."""
+    idx = tuple(int(i) for i in np.argwhere(~good)[0])
+    return idx, f"z[{', '.join(map(str, idx))}]" if idx else "z"
 
 
 class UpdateFromInnovation:
