@@ -9,12 +9,13 @@ axes ``(...)``. The robot's limits are a :class:`formation_env.robot.RobotConfig
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, ClassVar, Generic, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MIN_SEPARATION", "PairState", "check_positive", "pair_state"]
+__all__ = ["MIN_SEPARATION", "PairState", "StatelessController", "check_positive", "pair_state"]
 
 #: Floor of the separation d in the 1/d terms of the linearizing laws [m]. Their
 #: decoupling matrices are singular at d = 0 (det G1 = o/d, Eq. 3.17; det G2 = ξ/d,
@@ -100,3 +101,44 @@ def pair_state(
     return PairState(
         **{k: np.broadcast_to(a, batch + a.shape[-1:]).copy() for k, a in arrays.items()}
     )
+
+
+GainsT = TypeVar("GainsT")
+
+
+class StatelessController(Generic[GainsT]):
+    """A controller without episode state: its command is a pure law of state and gains.
+
+    A subclass names its gains dataclass and its law,
+    ``class StaticFL(StatelessController[StaticFLGains], gains=StaticFLGains,
+    law=static_fl_command)``; the instance holds only the gains.
+
+    Args:
+        gains: Controller gains; thesis defaults when omitted.
+    """
+
+    name: ClassVar[str]
+    _default_gains: ClassVar[Callable[[], Any]]
+    _law: ClassVar[Callable[[PairState, Any], tuple[NDArray, NDArray]]]
+
+    def __init_subclass__(
+        cls,
+        *,
+        gains: Callable[[], GainsT],
+        law: Callable[[PairState, GainsT], tuple[NDArray, NDArray]],
+        **kwargs: Any,
+    ) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._default_gains = gains
+        cls._law = staticmethod(law)
+
+    def __init__(self, gains: GainsT | None = None) -> None:
+        self.gains: GainsT = type(self)._default_gains() if gains is None else gains
+
+    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
+        """Forget episode state (none for this controller; ``mask`` is accepted for the
+        batched interface)."""
+
+    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
+        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each; ``dt`` [s] is unused."""
+        return type(self)._law(state, self.gains)

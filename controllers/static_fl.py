@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controllers.feedforward import feedforward
-from controllers.state import MIN_SEPARATION, PairState, check_positive
+from controllers.state import MIN_SEPARATION, PairState, StatelessController, check_positive
 from formation_env.geometry import formation_geometry
 from formation_env.kinematics import wrap_angle
 
@@ -121,7 +121,7 @@ def static_fl_command(state: PairState, gains: StaticFLGains) -> tuple[NDArray, 
     return v, omega
 
 
-class StaticFL:
+class StaticFL(StatelessController[StaticFLGains], gains=StaticFLGains, law=static_fl_command):
     """Controller 3, static feedback linearization with an offset point (Eq. 3.16–3.18).
 
     Stateless.
@@ -131,14 +131,3 @@ class StaticFL:
     """
 
     name = "static_fl"
-
-    def __init__(self, gains: StaticFLGains | None = None) -> None:
-        self.gains = StaticFLGains() if gains is None else gains
-
-    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
-        """Forget episode state (none for this controller; ``mask`` is accepted for the
-        batched interface)."""
-
-    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
-        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each; ``dt`` [s] is unused."""
-        return static_fl_command(state, self.gains)
