@@ -25,7 +25,10 @@ to the dynamic law starts from the speed the robot actually has.
 
 from __future__ import annotations
 
+import abc
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, ClassVar, Generic, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,46 +106,56 @@ def _smoothstep(x: NDArray) -> NDArray:
     return x * x * (3.0 - 2.0 * x)
 
 
-class _ExtendedState:
-    """Holds ξ for a batch and starts it from the applied speed after a reset."""
-
-    def __init__(self) -> None:
-        self.xi: NDArray[np.float64] | None = None
-
-    def current(self, state: PairState, v_lower: float) -> NDArray:
-        self.xi = start_extension(self.xi, state)
-        return reset_singular(self.xi, self.xi, v_lower)
-
-    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
-        self.xi = forget_extension(self.xi, mask)
-
-
 def _check_dt(dt: float) -> None:
     if not dt > 0.0:
         raise ValueError(f"dt must be > 0 [s], got {dt!r}")
 
 
-class ThesisHybrid:
-    """The thesis's hybrid: a hard switch at ``|v_s| = v_threshold`` (Ch. 4 intro).
+class _Branches(NamedTuple):
+    """One step's two candidate commands, and ξ and a_s they came from, shape (...) each.
 
-    Args:
-        gains: Gains; thesis defaults when omitted.
+    Attributes:
+        xi: ξ at the start of the step [m/s].
+        a_s: Controller 4's acceleration, clipped to ±a_max [m/s²].
+        v_static, w_static: Controller 3's command, scaled into the limits [m/s, rad/s].
+        v_dynamic, w_dynamic: Controller 4's: ξ after the step, ω clipped [m/s, rad/s].
     """
 
-    name = "hybrid"
+    xi: NDArray
+    a_s: NDArray
+    v_static: NDArray
+    w_static: NDArray
+    v_dynamic: NDArray
+    w_dynamic: NDArray
 
-    def __init__(self, gains: ThesisHybridGains | None = None) -> None:
-        self.gains = ThesisHybridGains() if gains is None else gains
-        self._ext = _ExtendedState()
+
+HybridGainsT = TypeVar("HybridGainsT", "ThesisHybridGains", "BlendedHybridGains")
+
+
+class _Hybrid(Generic[HybridGainsT], abc.ABC):
+    """What both hybrids share: ξ, ``reset``, and the two branches they choose between.
+
+    Each step computes controller 4's command (a_s clipped to ±a_max, ξ integrated and
+    clipped to ±v_max, ω clipped: clip, never scale ξ) and controller 3's (velocity
+    scaled into the limits); :meth:`_mix` of the subclass combines them, and ξ is held
+    at the commanded speed.
+    """
+
+    name: ClassVar[str]
+    _default_gains: ClassVar[Callable[[], Any]]
+
+    def __init__(self, gains: HybridGainsT | None = None) -> None:
+        self.gains: HybridGainsT = type(self)._default_gains() if gains is None else gains
+        self._xi: NDArray[np.float64] | None = None
 
     @property
     def xi(self) -> NDArray | None:
         """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
-        return self._ext.xi
+        return self._xi
 
     def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
         """Forget ξ, everywhere or where ``mask`` (batch shape) is True."""
-        self._ext.reset(mask)
+        self._xi = forget_extension(self._xi, mask)
 
     def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
         """Command ``(v, omega)`` [m/s, rad/s], shape (...) each, inside the limits.
@@ -152,21 +165,41 @@ class ThesisHybrid:
         """
         _check_dt(dt)
         dyn, lim = self.gains.dynamic, self.gains.dynamic.limits
-        xi = self._ext.current(state, dyn.v_lower)
+        self._xi = start_extension(self._xi, state)
+        xi = reset_singular(self._xi, self._xi, dyn.v_lower)
         a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
-        xi_new = np.clip(xi + np.clip(a_s, -lim.a_max, lim.a_max) * dt, -lim.v_max, lim.v_max)
+        a_s = np.clip(a_s, -lim.a_max, lim.a_max)
+        xi_new = np.clip(xi + a_s * dt, -lim.v_max, lim.v_max)
         w_dyn = np.clip(w_dyn, -lim.w_max, lim.w_max)  # as controller 4: clip, never scale ξ
         v_st, w_st = scale_velocity(
             *static_fl_command(state, self.gains.static), lim.v_max, lim.w_max
         )
-        use_static = np.abs(state.follower_vel[..., 0]) < self.gains.v_threshold  # Ch. 4
-        v = np.where(use_static, v_st, xi_new)
-        omega = np.where(use_static, w_st, w_dyn)
-        self._ext.xi = reset_singular(v, xi, dyn.v_lower)
+        v, omega = self._mix(state, _Branches(xi, a_s, v_st, w_st, xi_new, w_dyn))
+        self._xi = reset_singular(v, xi, dyn.v_lower)
         return v, omega
 
+    @abc.abstractmethod
+    def _mix(self, state: PairState, b: _Branches) -> tuple[NDArray, NDArray]:
+        """The command ``(v, omega)`` from the two branches."""
 
-class BlendedHybrid:
+
+class ThesisHybrid(_Hybrid[ThesisHybridGains]):
+    """The thesis's hybrid: a hard switch at ``|v_s| = v_threshold`` (Ch. 4 intro).
+
+    Args:
+        gains: Gains; thesis defaults when omitted.
+    """
+
+    name = "hybrid"
+    _default_gains = ThesisHybridGains
+
+    def _mix(self, state: PairState, b: _Branches) -> tuple[NDArray, NDArray]:
+        use_static = np.abs(state.follower_vel[..., 0]) < self.gains.v_threshold  # Ch. 4
+        v = np.where(use_static, b.v_static, b.v_dynamic)
+        return v, np.where(use_static, b.w_static, b.w_dynamic)
+
+
+class BlendedHybrid(_Hybrid[BlendedHybridGains]):
     """This project's hybrid: a look-ahead, acceleration-aware blend (module docstring).
 
     Args:
@@ -174,19 +207,7 @@ class BlendedHybrid:
     """
 
     name = "blended_hybrid"
-
-    def __init__(self, gains: BlendedHybridGains | None = None) -> None:
-        self.gains = BlendedHybridGains() if gains is None else gains
-        self._ext = _ExtendedState()
-
-    @property
-    def xi(self) -> NDArray | None:
-        """The dynamic extension ξ [m/s], shape (...), or None after a reset."""
-        return self._ext.xi
-
-    def reset(self, mask: NDArray[np.bool_] | None = None) -> None:
-        """Forget ξ, everywhere or where ``mask`` (batch shape) is True."""
-        self._ext.reset(mask)
+    _default_gains = BlendedHybridGains
 
     def blend_weight(self, xi: NDArray, a_s: NDArray) -> NDArray:
         """Weight w ∈ [0, 1] of the dynamic law for speed ξ [m/s], acceleration a_s [m/s²]."""
@@ -195,24 +216,8 @@ class BlendedHybrid:
         s_hi = g.s_lo + g.dynamic.limits.a_max * g.band_time
         return _smoothstep((s - g.s_lo) / (s_hi - g.s_lo))
 
-    def __call__(self, state: PairState, dt: float) -> tuple[NDArray, NDArray]:
-        """Command ``(v, omega)`` [m/s, rad/s], shape (...) each, inside the limits.
-
-        Raises:
-            ValueError: If ``dt`` is not positive.
-        """
-        _check_dt(dt)
-        dyn, lim = self.gains.dynamic, self.gains.dynamic.limits
-        xi = self._ext.current(state, dyn.v_lower)
-        a_s, w_dyn = dynamic_fl_accel(state, xi, dyn)
-        a_s = np.clip(a_s, -lim.a_max, lim.a_max)
-        xi_new = np.clip(xi + a_s * dt, -lim.v_max, lim.v_max)
-        w_dyn = np.clip(w_dyn, -lim.w_max, lim.w_max)  # as controller 4: clip, never scale ξ
-        v_st, w_st = scale_velocity(
-            *static_fl_command(state, self.gains.static), lim.v_max, lim.w_max
-        )
-        w = self.blend_weight(xi, a_s)
-        v = (1.0 - w) * v_st + w * xi_new  # both branches inside the limits: so is the blend
-        omega = (1.0 - w) * w_st + w * w_dyn
-        self._ext.xi = reset_singular(v, xi, dyn.v_lower)
+    def _mix(self, state: PairState, b: _Branches) -> tuple[NDArray, NDArray]:
+        w = self.blend_weight(b.xi, b.a_s)
+        v = (1.0 - w) * b.v_static + w * b.v_dynamic  # both inside the limits: so is the blend
+        omega = (1.0 - w) * b.w_static + w * b.w_dynamic
         return v, omega
