@@ -6,7 +6,7 @@ import abc
 import dataclasses
 import functools
 import math
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numba as nb
 import numpy as np
@@ -15,18 +15,23 @@ from numpy.typing import ArrayLike, NDArray
 from estimators.gaussian import Gaussian
 from estimators.linalg import floor_eigenvalues
 from estimators.models import StateSpaceModel
+from estimators.sigma_points import SigmaSet, cdkf_set, merwe_set
 
 __all__ = [
     "MAX_DT",
     "MAX_INNOVATION_SIGMAS",
     "SYMMETRY_RTOL",
+    "CentralDifferenceStep",
     "Innovation",
     "KalmanFilterBase",
+    "MerweScaling",
+    "SigmaPointFilter",
     "check_array",
     "check_covariance",
     "check_dt",
     "check_innovation",
     "check_mask",
+    "follower_aux",
 ]
 
 
@@ -252,26 +257,89 @@ def _first_bad(good: NDArray) -> tuple[tuple[int, ...], str]:
     return idx, f"z[{', '.join(map(str, idx))}]" if idx else "z"
 
 
-class UpdateFromInnovation:
-    """``update`` for every filter: :meth:`update_with_innovation` without the innovation.
+BeliefT = TypeVar("BeliefT")
 
-    Each filter (Gaussian, particle, IMM, filterpy backend) implements
-    ``update_with_innovation(belief, z, follower_pose=None, mask=None)``; ``z=None``
-    (or ``mask`` False) keeps the belief.
+
+class UpdateFromInnovation(Generic[BeliefT], abc.ABC):
+    """``update`` and ``update_with_innovation`` for every filter (Gaussian, particle,
+    IMM, filterpy backend); each filter implements :meth:`_innovate`.
+
+    ``z=None`` (or ``mask`` False) keeps the belief.
     """
 
     def update(
         self,
-        belief: Any,
+        belief: BeliefT,
         z: ArrayLike | None,
         follower_pose: ArrayLike | None = None,
         mask: ArrayLike | None = None,
-    ) -> Any:
+    ) -> BeliefT:
         """Measurement update; see :meth:`update_with_innovation`."""
-        return self.update_with_innovation(belief, z, follower_pose, mask)[0]  # type: ignore[attr-defined]
+        return self.update_with_innovation(belief, z, follower_pose, mask)[0]
+
+    def update_with_innovation(
+        self,
+        belief: BeliefT,
+        z: ArrayLike | None,
+        follower_pose: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> tuple[BeliefT, Innovation | None]:
+        """Measurement update that also returns the innovation statistics.
+
+        Args:
+            belief: Prior, batch shape (...) (the filterpy backend: one belief).
+            z: Measurements, shape (..., m) ([m, rad, rad] for the leader model), or
+                ``None`` when nothing was measured (the belief is returned unchanged).
+            follower_pose: Measuring robot's pose, broadcastable to (..., 3)
+                [m, m, rad]; required by models with ``dim_aux > 0``.
+            mask: Optional bool, shape broadcastable to the batch (...): False marks
+                an element as not measured (its prior is kept and its row of ``z``
+                may hold NaN).
+
+        Returns:
+            ``(posterior, innovation)``; the innovation is ``None`` when ``z`` is None.
+            The particle filter's is that of the particle mean, the IMM's the
+            μ-weighted combination of its modes'.
+
+        Raises:
+            ValueError: If ``z`` or ``follower_pose`` holds NaN or inf (in a measured
+                element) or has the wrong trailing shape, or a measurement overflows
+                the update (:func:`check_innovation`, naming the element).
+        """
+        b = self._check_update(belief, mask)
+        if z is None:
+            return b, None
+        return self._innovate(b, z, follower_pose, mask)
+
+    def _check_update(self, belief: BeliefT, mask: ArrayLike | None) -> BeliefT:
+        """The belief to update, checked where the filter checks it."""
+        return belief
+
+    @abc.abstractmethod
+    def _innovate(
+        self, b: BeliefT, z: ArrayLike, follower_pose: ArrayLike | None, mask: ArrayLike | None
+    ) -> tuple[BeliefT, Innovation | None]:
+        """:meth:`update_with_innovation` of a checked belief with a measurement."""
 
 
-class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
+def follower_aux(
+    model: StateSpaceModel, follower_pose: ArrayLike | None, batch: tuple[int, ...]
+) -> NDArray[np.float64]:
+    """The update's auxiliary input: the checked follower pose (..., 3), or an empty
+    (*batch, 0) for a model with ``dim_aux == 0``.
+
+    Raises:
+        ValueError: If the model needs ``follower_pose`` and it is None, or it holds
+            NaN or inf or has the wrong trailing shape.
+    """
+    if not model.dim_aux:
+        return np.zeros((*batch, 0))
+    if follower_pose is None:
+        raise ValueError("follower_pose (..., 3) is required by this model's update")
+    return check_array("follower_pose", follower_pose, (model.dim_aux,))
+
+
+class KalmanFilterBase(UpdateFromInnovation[Gaussian], abc.ABC):
     """Base of the Gaussian filters: ``initial_belief``, ``predict``, ``update``.
 
     Subclasses implement ``_predict(b) -> Gaussian`` and
@@ -332,36 +400,12 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         """
         return self._repair(self._predict(self._check_belief(belief)))
 
-    def update_with_innovation(
-        self,
-        belief: Gaussian,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> tuple[Gaussian, Innovation | None]:
-        """Measurement update that also returns the innovation statistics.
+    def _check_update(self, belief: Gaussian, mask: ArrayLike | None) -> Gaussian:
+        return self._check_belief(belief)
 
-        Args:
-            belief: Prior, mean (..., n).
-            z: Measurements, shape (..., m) ([m, rad, rad] for the leader model), or
-                ``None`` when nothing was measured (the belief is returned unchanged).
-            follower_pose: Measuring robot's pose, broadcastable to (..., 3)
-                [m, m, rad]; required by models with ``dim_aux > 0``.
-            mask: Optional bool, shape broadcastable to the batch (...): False marks
-                an element as not measured (its prior is kept and its row of ``z``
-                may hold NaN).
-
-        Returns:
-            ``(posterior, innovation)``; the innovation is ``None`` when ``z`` is None.
-
-        Raises:
-            ValueError: If ``z`` or ``follower_pose`` holds NaN or inf (in a measured
-                element) or has the wrong trailing shape, or a measurement overflows
-                the update (:func:`check_innovation`, naming the element).
-        """
-        b = self._check_belief(belief)
-        if z is None:
-            return b, None
+    def _innovate(
+        self, b: Gaussian, z: ArrayLike, follower_pose: ArrayLike | None, mask: ArrayLike | None
+    ) -> tuple[Gaussian, Innovation]:
         mdl = self.model
         batch = b.mean.shape[:-1]
         z = np.asarray(z, dtype=float)
@@ -369,12 +413,7 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
         if mask is not None:
             z = np.where(m[..., None], z, 0.0)
         z = check_array("z", z, (mdl.dim_z,))
-        if mdl.dim_aux:
-            if follower_pose is None:
-                raise ValueError("follower_pose (..., 3) is required by this model's update")
-            aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
-        else:
-            aux = np.zeros((*batch, 0))
+        aux = follower_aux(mdl, follower_pose, batch)
         if z.shape[:-1] != batch:
             z = np.broadcast_to(z, (*batch, mdl.dim_z))
         if aux.shape[:-1] != batch:
@@ -439,3 +478,66 @@ class KalmanFilterBase(UpdateFromInnovation, abc.ABC):
     def _update(self, b: Gaussian, z: NDArray, aux: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
         """Update of a checked belief; returns ``(posterior, nu (..., m), S (..., m, m))``
         with a positive definite posterior covariance (see :meth:`_repair`)."""
+
+
+class SigmaPointFilter(KalmanFilterBase):
+    """A Kalman filter on one sigma-point set, :attr:`sigma`, drawn by :meth:`_make_set`
+    when the filter is built."""
+
+    def __init__(self, model: StateSpaceModel, dt: float) -> None:
+        super().__init__(model, dt)
+        self.sigma = self._make_set()
+
+    @abc.abstractmethod
+    def _make_set(self) -> SigmaSet:
+        """The filter's sigma-point set for ``model.dim_x``."""
+
+
+class MerweScaling:
+    """The ``alpha, beta, kappa`` keywords of the scaled sigma points (App. A).
+
+    A mixin before a filter base (``class UKF(MerweScaling, SigmaPointFilter)``): it
+    keeps them as floats, then runs that base's ``__init__(model, dt)``, which may use
+    them.
+    """
+
+    model: StateSpaceModel
+
+    def __init__(
+        self,
+        model: StateSpaceModel,
+        dt: float,
+        *,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+    ) -> None:
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+        super().__init__(model, dt)  # type: ignore[call-arg]  # the filter base's
+
+    def _make_set(self) -> SigmaSet:
+        return merwe_set(self.model.dim_x, self.alpha, self.beta, self.kappa)
+
+    def _params_repr(self) -> str:
+        return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
+
+
+class CentralDifferenceStep:
+    """The ``h`` keyword of the central-difference filters and their point set (App. A).
+
+    A mixin before :class:`SigmaPointFilter`, as :class:`MerweScaling`.
+    """
+
+    model: StateSpaceModel
+
+    def __init__(
+        self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))
+    ) -> None:
+        self.h = float(h)
+        super().__init__(model, dt)  # type: ignore[call-arg]  # the filter base's
+
+    def _make_set(self) -> SigmaSet:
+        return cdkf_set(self.model.dim_x, self.h)
+
+    def _params_repr(self) -> str:
+        return f"h={self.h}"

@@ -11,11 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators._base import KalmanFilterBase
+from estimators._base import CentralDifferenceStep, SigmaPointFilter
 from estimators.gaussian import Gaussian
 from estimators.linalg import floor_eigenvalues, symmetrize
-from estimators.models import StateSpaceModel
-from estimators.sigma_points import cdkf_set, points
+from estimators.sigma_points import points
 
 __all__ = ["CDKF", "central_differences"]
 
@@ -52,7 +51,7 @@ def _gram(A: NDArray) -> NDArray:
     return np.swapaxes(A, -1, -2) @ A
 
 
-class CDKF(KalmanFilterBase):
+class CDKF(CentralDifferenceStep, SigmaPointFilter):
     """Central difference Kalman filter.
 
     Predict: ``Y = f(X)``, ``P⁻ = Σ A Aᵀ + Σ B Bᵀ + Q(x)``. Update with points
@@ -67,16 +66,6 @@ class CDKF(KalmanFilterBase):
     """
 
     name = "cdkf"
-
-    def __init__(
-        self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))
-    ) -> None:
-        super().__init__(model, dt)
-        self.h = float(h)
-        self.sigma = cdkf_set(model.dim_x, self.h)
-
-    def _params_repr(self) -> str:
-        return f"h={self.h}"
 
     def _predict(self, b: Gaussian) -> Gaussian:
         mdl = self.model

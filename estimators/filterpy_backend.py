@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from estimators._base import (
     Innovation,
+    MerweScaling,
     UpdateFromInnovation,
     check_array,
     check_covariance,
@@ -40,16 +41,13 @@ def _require_filterpy() -> Any:
     return fk
 
 
-class _FilterpyBase(UpdateFromInnovation, abc.ABC):
+class _FilterpyBase(UpdateFromInnovation[Gaussian], abc.ABC):
     name = "base"
-
-    @abc.abstractmethod
-    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
-        """Run the filterpy update on belief ``b``; returns ``(posterior, y, S)``."""
 
     def __init__(self, model: StateSpaceModel, dt: float) -> None:
         self.model = model
         self.dt = check_dt(dt)
+        self._kf = self._build()
 
     def initial_belief(self, mean: ArrayLike, cov: ArrayLike) -> Gaussian:
         """One belief: ``mean`` shape (n,), ``cov`` (n, n); batches are not supported.
@@ -69,9 +67,42 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
         cov, _ = check_covariance(cov_in, n, ())
         return Gaussian(self.model.x_wrap(mean), cov.copy())
 
-    @abc.abstractmethod
     def _build(self) -> Any:
         """The filterpy filter object (a work area, rebuilt after unpickling)."""
+        kf = self._make_kf(_require_filterpy())
+        kf.R = self.model.R
+        return kf
+
+    @abc.abstractmethod
+    def _make_kf(self, fk: Any) -> Any:
+        """A new filterpy filter from the ``filterpy.kalman`` module ``fk``."""
+
+    def _load(self, b: Gaussian) -> Any:
+        """The work area holding (a copy of) belief ``b``."""
+        kf = self._kf
+        kf.x, kf.P = b.mean.copy(), b.cov.copy()
+        return kf
+
+    def predict(self, belief: Gaussian) -> Gaussian:
+        """filterpy ``predict`` with ``Q = Q(x)`` (and for the EKF ``F = G(x)``)."""
+        kf = self._load(belief)
+        self._linearize(kf, belief.mean)
+        kf.Q = self.model.Q(belief.mean, self.dt)
+        kf.predict()
+        return self._out(kf.x, kf.P)
+
+    def _linearize(self, kf: Any, x: NDArray) -> None:
+        """Set what filterpy's predict needs besides Q at the mean ``x``; the UKF: nothing."""
+
+    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
+        """Run the filterpy update on belief ``b``; returns ``(posterior, y, S)``."""
+        kf = self._load(b)
+        self._filterpy_update(kf, z, fp)
+        return self._out(kf.x, kf.P), np.array(kf.y, dtype=float), np.array(kf.S, dtype=float)
+
+    @abc.abstractmethod
+    def _filterpy_update(self, kf: Any, z: NDArray, fp: NDArray) -> None:
+        """filterpy's ``update`` of the loaded ``kf`` with ``z`` seen from ``fp``."""
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -89,27 +120,26 @@ class _FilterpyBase(UpdateFromInnovation, abc.ABC):
         cov = floor_eigenvalues(symmetrize(np.array(P, dtype=float)))
         return Gaussian(self.model.x_wrap(np.array(x, dtype=float).reshape(-1)), cov)
 
-    def update_with_innovation(
-        self,
-        belief: Gaussian,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> tuple[Gaussian, Innovation | None]:
-        """Update of one belief with ``z`` (m,) seen from ``follower_pose`` (3,)."""
+    def _check_update(self, belief: Gaussian, mask: ArrayLike | None) -> Gaussian:
         if mask is not None and np.asarray(mask).size != 1:
             raise ValueError(
                 f"mask of a filterpy filter (one belief) must be one bool, got shape "
                 f"{np.shape(mask)}"
             )
-        if z is None or (mask is not None and not bool(np.asarray(mask))):
-            return belief, None
+        return belief
+
+    def _innovate(
+        self, b: Gaussian, z: ArrayLike, follower_pose: ArrayLike | None, mask: ArrayLike | None
+    ) -> tuple[Gaussian, Innovation | None]:
+        """Update of one belief with ``z`` (m,) seen from ``follower_pose`` (3,)."""
+        if mask is not None and not bool(np.asarray(mask)):
+            return b, None
         mdl = self.model
         z = check_array("z", z, (mdl.dim_z,))
         if follower_pose is None:
             raise ValueError("follower_pose (3,) is required by this model's update")
         fp = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
-        post, nu, S = self._fp_update(belief, z, fp)
+        post, nu, S = self._fp_update(b, z, fp)
         check_innovation(nu, S, z, np.array(True))
         return post, innovation_stats(nu, S, np.array(True))
 
@@ -119,63 +149,34 @@ class FilterpyEKF(_FilterpyBase):
 
     name = "ekf"
 
-    def __init__(self, model: StateSpaceModel, dt: float) -> None:
-        super().__init__(model, dt)
-        self._kf = self._build()
-
-    def _build(self) -> Any:
-        fk = _require_filterpy()
+    def _make_kf(self, fk: Any) -> Any:
         fx, dt, mdl = self.model.fx, self.dt, self.model
 
         class _EKF(fk.ExtendedKalmanFilter):  # type: ignore[name-defined]
             def predict_x(self, u: Any = 0) -> None:
                 self.x = fx(self.x, dt)  # type: ignore[has-type]
 
-        kf = _EKF(dim_x=mdl.dim_x, dim_z=mdl.dim_z)
-        kf.R = mdl.R
-        return kf
+        return _EKF(dim_x=mdl.dim_x, dim_z=mdl.dim_z)
 
-    def predict(self, belief: Gaussian) -> Gaussian:
-        """filterpy ``predict`` with ``F = G(x)``, ``Q = Q(x)``."""
-        kf, mdl = self._kf, self.model
-        kf.x, kf.P = belief.mean.copy(), belief.cov.copy()
-        kf.F = mdl.F_jac(belief.mean, self.dt)
-        kf.Q = mdl.Q(belief.mean, self.dt)
-        kf.predict()
-        return self._out(kf.x, kf.P)
+    def _linearize(self, kf: Any, x: NDArray) -> None:
+        kf.F = self.model.F_jac(x, self.dt)
 
-    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
-        kf, mdl = self._kf, self.model
-        kf.x, kf.P = b.mean.copy(), b.cov.copy()
+    def _filterpy_update(self, kf: Any, z: NDArray, fp: NDArray) -> None:
+        mdl = self.model
         kf.update(z, mdl.H_jac, mdl.hx, args=(fp,), hx_args=(fp,), residual=mdl.z_residual)
-        return self._out(kf.x, kf.P), np.array(kf.y, dtype=float), np.array(kf.S, dtype=float)
 
 
-class FilterpyUKF(_FilterpyBase):
+class FilterpyUKF(MerweScaling, _FilterpyBase):
     """filterpy ``UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints(α, β, κ)``."""
 
     name = "ukf"
 
-    def __init__(
-        self,
-        model: StateSpaceModel,
-        dt: float,
-        *,
-        alpha: float = 1.0,
-        beta: float = 2.0,
-        kappa: float = 0.0,
-    ) -> None:
-        super().__init__(model, dt)
-        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
-        self._kf = self._build()
-
-    def _build(self) -> Any:
-        fk = _require_filterpy()
+    def _make_kf(self, fk: Any) -> Any:
         mdl = self.model
         pts = fk.MerweScaledSigmaPoints(
             mdl.dim_x, alpha=self.alpha, beta=self.beta, kappa=self.kappa, subtract=mdl.x_residual
         )
-        kf = fk.UnscentedKalmanFilter(
+        return fk.UnscentedKalmanFilter(
             dim_x=mdl.dim_x,
             dim_z=mdl.dim_z,
             dt=self.dt,
@@ -187,20 +188,7 @@ class FilterpyUKF(_FilterpyBase):
             residual_x=mdl.x_residual,
             residual_z=mdl.z_residual,
         )
-        kf.R = mdl.R
-        return kf
 
-    def predict(self, belief: Gaussian) -> Gaussian:
-        """filterpy ``predict`` with ``Q = Q(x)``."""
-        kf, mdl = self._kf, self.model
-        kf.x, kf.P = belief.mean.copy(), belief.cov.copy()
-        kf.Q = mdl.Q(belief.mean, self.dt)
-        kf.predict()
-        return self._out(kf.x, kf.P)
-
-    def _fp_update(self, b: Gaussian, z: NDArray, fp: NDArray) -> tuple[Gaussian, NDArray, NDArray]:
-        kf = self._kf
-        kf.x, kf.P = b.mean.copy(), b.cov.copy()
+    def _filterpy_update(self, kf: Any, z: NDArray, fp: NDArray) -> None:
         kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)  # points of this prior
         kf.update(z, follower_pose=fp)
-        return self._out(kf.x, kf.P), np.array(kf.y, dtype=float), np.array(kf.S, dtype=float)

@@ -12,7 +12,9 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Gaussian"]
+from formation_env.kinematics import wrap_angle
+
+__all__ = ["Gaussian", "angle_residual"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,3 +53,15 @@ class Gaussian:
     def var(self) -> NDArray[np.float64]:
         """Diagonal of ``cov``, shape (..., n)."""
         return np.diagonal(self.cov, axis1=-2, axis2=-1).copy()
+
+
+def angle_residual(x: NDArray, ref: NDArray, angles: tuple[int, ...]) -> NDArray:
+    """``x − ref`` with the entries ``angles`` wrapped by
+    :func:`~formation_env.kinematics.wrap_angle`; shapes broadcast to (..., n).
+
+    The spread of a mixture's components (IMM modes, particles) about a mean.
+    """
+    d = x - ref
+    for i in angles:
+        d[..., i] = wrap_angle(d[..., i])
+    return d

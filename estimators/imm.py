@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators._base import Innovation, KalmanFilterBase, UpdateFromInnovation, innovation_stats
-from estimators.gaussian import Gaussian
+from estimators.gaussian import Gaussian, angle_residual
 from formation_env.kinematics import wrap_angle
 
 __all__ = ["IMM", "IMMBelief"]
@@ -58,28 +58,21 @@ class IMMBelief:
         return np.diagonal(self.cov, axis1=-2, axis2=-1).copy()
 
 
-def _resid(x: NDArray, ref: NDArray, angles: tuple[int, ...]) -> NDArray:
-    d = x - ref
-    for i in angles:
-        d[..., i] = wrap_angle(d[..., i])
-    return d
-
-
 def _mix_mean(x: NDArray, w: NDArray, angles: tuple[int, ...]) -> NDArray:
     """``Σ_j w_j x_j`` over axis -2 of x (..., M, n), w (..., M); angles about mode 0."""
     ref = x[..., :1, :]
-    m = ref[..., 0, :] + np.einsum("...j,...jn->...n", w, _resid(x, ref, angles))
+    m = ref[..., 0, :] + np.einsum("...j,...jn->...n", w, angle_residual(x, ref, angles))
     for i in angles:
         m[..., i] = wrap_angle(m[..., i])
     return m
 
 
 def _mix_cov(x: NDArray, P: NDArray, w: NDArray, m: NDArray, angles: tuple[int, ...]) -> NDArray:
-    d = _resid(x, m[..., None, :], angles)
+    d = angle_residual(x, m[..., None, :], angles)
     return np.einsum("...j,...jab->...ab", w, P + d[..., :, None] * d[..., None, :])
 
 
-class IMM(UpdateFromInnovation):
+class IMM(UpdateFromInnovation[IMMBelief]):
     """IMM over mode filters sharing one state space.
 
     Args:
@@ -144,29 +137,13 @@ class IMM(UpdateFromInnovation):
             covs.append(g.cov)
         return IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), cbar, ang)
 
-    def update_with_innovation(
-        self,
-        belief: IMMBelief,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> tuple[IMMBelief, Innovation | None]:
-        """As :meth:`update`, also returning the μ-weighted combined innovation.
-
-        Args:
-            belief: Prior.
-            z: Measurements (..., m) or ``None``.
-            follower_pose: Measuring robot's pose, broadcastable to (..., 3).
-            mask: Optional bool (...): False keeps that element predict-only.
-
-        Raises:
-            ValueError: If ``z`` or ``follower_pose`` holds NaN in a measured element.
-        """
-        if z is None:
-            return belief, None
+    def _innovate(
+        self, b: IMMBelief, z: ArrayLike, follower_pose: ArrayLike | None, mask: ArrayLike | None
+    ) -> tuple[IMMBelief, Innovation]:
+        """Each mode's update, μ from their likelihoods; the innovation is μ-weighted."""
         means, covs, lls, nus, Ss = [], [], [], [], []
         for j, f in enumerate(self.filters):
-            g = Gaussian(belief.modes.mean[..., j, :], belief.modes.cov[..., j, :, :])
+            g = Gaussian(b.modes.mean[..., j, :], b.modes.cov[..., j, :, :])
             post, inn = f.update_with_innovation(g, z, follower_pose, mask)
             assert inn is not None  # z is not None here
             measured = inn.mask
@@ -185,10 +162,10 @@ class IMM(UpdateFromInnovation):
                 f"{where} = {zz[idx].tolist()} has zero likelihood under every IMM mode "
                 "(its NIS overflows)"
             )
-        logp = np.log(belief.mu) + ll
+        logp = np.log(b.mu) + ll
         mu = np.exp(logp - np.logaddexp.reduce(logp, axis=-1, keepdims=True))
-        mu = np.where(measured[..., None], mu, belief.mu)
-        nu = np.einsum("...j,...jm->...m", belief.mu, np.stack(nus, -2))
-        S = np.einsum("...j,...jab->...ab", belief.mu, np.stack(Ss, -3))
-        post_b = IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), mu, belief.angles)
+        mu = np.where(measured[..., None], mu, b.mu)
+        nu = np.einsum("...j,...jm->...m", b.mu, np.stack(nus, -2))
+        S = np.einsum("...j,...jab->...ab", b.mu, np.stack(Ss, -3))
+        post_b = IMMBelief(Gaussian(np.stack(means, -2), np.stack(covs, -3)), mu, b.angles)
         return post_b, innovation_stats(nu, S, measured)

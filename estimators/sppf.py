@@ -38,12 +38,12 @@ from estimators._base import (
     check_dt,
     check_innovation,
     check_mask,
+    follower_aux,
     innovation_stats,
 )
-from estimators.gaussian import Gaussian
+from estimators.gaussian import Gaussian, angle_residual
 from estimators.models import StateSpaceModel
 from estimators.ukf import UKF
-from formation_env.kinematics import wrap_angle
 
 #: σ floor of the particle kernels [state units], keeping P_i positive definite.
 _KERNEL_FLOOR = 1e-6
@@ -81,7 +81,7 @@ class ParticleBelief:
     def cov(self) -> NDArray[np.float64]:
         """Mixture covariance ``Σ w_i (P_i + d_i d_iᵀ)``, shape (..., n, n)."""
         w = self.weights
-        d = _resid(self.particles, self.mean[..., None, :], self.angles)
+        d = angle_residual(self.particles, self.mean[..., None, :], self.angles)
         return np.einsum("...k,...ki,...kj->...ij", w, d, d) + np.einsum(
             "...k,...kij->...ij", w, self.covs
         )
@@ -90,13 +90,6 @@ class ParticleBelief:
     def var(self) -> NDArray[np.float64]:
         """Diagonal of :attr:`cov`, shape (..., n)."""
         return np.diagonal(self.cov, axis1=-2, axis2=-1).copy()
-
-
-def _resid(x: NDArray, m: NDArray, angles: tuple[int, ...]) -> NDArray:
-    d = x - m
-    for i in angles:
-        d[..., i] = wrap_angle(d[..., i])
-    return d
 
 
 def _cloud_mean(x: NDArray, w: NDArray, angles: tuple[int, ...]) -> NDArray:
@@ -146,7 +139,7 @@ def _take(a: NDArray, idx: NDArray) -> NDArray:
     return np.take_along_axis(a, idx.reshape(idx.shape + (1,) * extra), axis=idx.ndim - 1)
 
 
-class SPPF(UpdateFromInnovation):
+class SPPF(UpdateFromInnovation[ParticleBelief]):
     """Sigma-point particle filter with a per-particle UKF proposal.
 
     Args:
@@ -239,51 +232,33 @@ class SPPF(UpdateFromInnovation):
         w = np.full(x.shape[:-1], 1.0 / N) if log_w is None else np.exp(log_w)
         centres = x if prop is None else prop.mean
         m = _cloud_mean(centres, w, mdl.x_angles)
-        dc = _resid(centres, m[..., None, :], mdl.x_angles)
+        dc = angle_residual(centres, m[..., None, :], mdl.x_angles)
         Sigma = np.einsum("...k,...ki,...kj->...ij", w, dc, dc)
         if prop is not None:
             Sigma = Sigma + np.einsum("...k,...kij->...ij", w, prop.cov)
         P = h**2 * Sigma + _KERNEL_FLOOR**2 * np.eye(x.shape[-1])
-        d = _resid(x if idx is None else _take(x, idx), m[..., None, :], mdl.x_angles)
+        d = angle_residual(x if idx is None else _take(x, idx), m[..., None, :], mdl.x_angles)
         parts = mdl.x_wrap(m[..., None, :] + np.sqrt(1.0 - h**2) * d)
         covs = np.broadcast_to(P[..., None, :, :], parts.shape + parts.shape[-1:]).copy()
         return ParticleBelief(parts, covs, np.full(parts.shape[:-1], -np.log(N)), mdl.x_angles)
 
-    def update_with_innovation(
+    def _innovate(
         self,
-        belief: ParticleBelief,
-        z: ArrayLike | None,
-        follower_pose: ArrayLike | None = None,
-        mask: ArrayLike | None = None,
-    ) -> tuple[ParticleBelief, Innovation | None]:
-        """As :meth:`update`, also returning the innovation of the particle mean.
-
-        Args:
-            belief: Prior, particles (..., N, n).
-            z: Measurements (..., m) or ``None``.
-            follower_pose: Measuring robot's pose, broadcastable to (..., 3).
-            mask: Optional bool (...): False keeps that element predict-only.
-
-        Raises:
-            ValueError: If ``z`` or ``follower_pose`` holds NaN in a measured element.
-        """
-        if z is None:
-            return belief, None
+        b: ParticleBelief,
+        z: ArrayLike,
+        follower_pose: ArrayLike | None,
+        mask: ArrayLike | None,
+    ) -> tuple[ParticleBelief, Innovation]:
+        """The update of particles (..., N, n); its innovation is the particle mean's."""
         mdl = self.model
-        batch = belief.particles.shape[:-2]
+        batch = b.particles.shape[:-2]
         z = np.asarray(z, dtype=float)
         m = check_mask(mask, batch)
         z = check_array("z", np.where(m[..., None], z, 0.0), (mdl.dim_z,))
-        if mdl.dim_aux:
-            if follower_pose is None:
-                raise ValueError("follower_pose (..., 3) is required by this model's update")
-            aux = check_array("follower_pose", follower_pose, (mdl.dim_aux,))
-        else:
-            aux = np.zeros((*batch, 0))
+        aux = follower_aux(mdl, follower_pose, batch)
         z = np.broadcast_to(z, (*batch, mdl.dim_z))
         aux = np.broadcast_to(aux, (*batch, mdl.dim_aux))
-        post, innov = self._commit(belief, z, aux, m)
-        return post, innov
+        return self._commit(b, z, aux, m)
 
     def _commit(
         self, b: ParticleBelief, z: NDArray, aux: NDArray, mask: NDArray

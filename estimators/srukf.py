@@ -14,15 +14,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators._base import KalmanFilterBase
+from estimators._base import CentralDifferenceStep, MerweScaling, SigmaPointFilter
 from estimators.cdkf import central_differences
 from estimators.gaussian import Gaussian
 from estimators.kernels import srukf_predict, srukf_update
 from estimators.linalg import cholupdate, tria
 from estimators.models import LeaderModel, LeaderNoise, StateSpaceModel
 from estimators.sigma_points import (
-    cdkf_set,
-    merwe_set,
     outer_sum,
     points,
     sqrt_moments,
@@ -43,7 +41,7 @@ def _with_cov(x: NDArray, S: NDArray) -> Gaussian:
 _DOWNDATE_FAILED = "cholupdate: the downdate would make the matrix not positive definite"
 
 
-class _SquareRootBase(KalmanFilterBase):
+class _SquareRootBase(SigmaPointFilter):
     keeps_chol = True
 
     def _finish_update(
@@ -62,7 +60,7 @@ class _SquareRootBase(KalmanFilterBase):
         return _with_cov(x, S), nu, Pzz
 
 
-class SRUKF(_SquareRootBase):
+class SRUKF(MerweScaling, _SquareRootBase):
     """Square-root unscented Kalman filter (additive noise).
 
     Predict: ``S⁻ = cholupdate(tria([√W^c_1 ΔY_{1:2n}, L_Q]), ΔY_0, W^c_0)``
@@ -94,13 +92,10 @@ class SRUKF(_SquareRootBase):
         model: StateSpaceModel,
         dt: float,
         *,
-        alpha: float = 1.0,
-        beta: float = 2.0,
-        kappa: float = 0.0,
         posterior: str = "downdate",
         kernel: str = "auto",
+        **scaling: float,
     ) -> None:
-        super().__init__(model, dt)
         if posterior not in ("downdate", "qr"):
             raise ValueError(f"posterior must be 'downdate' or 'qr', got {posterior!r}")
         if kernel not in ("auto", "numpy", "numba"):
@@ -110,10 +105,9 @@ class SRUKF(_SquareRootBase):
                 "kernel='numba' compiles the leader model of estimators.leader_model only; "
                 "use kernel='auto' or 'numpy' for another model"
             )
-        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
         self.posterior = posterior
         self.kernel = kernel
-        self.sigma = merwe_set(model.dim_x, self.alpha, self.beta, self.kappa)
+        super().__init__(model, dt, **scaling)  # alpha, beta, kappa: MerweScaling
         #: The leader model's noise when the compiled steps run it, else None (numpy).
         self._compiled: LeaderNoise | None = None
         if isinstance(model, LeaderModel) and kernel != "numpy":
@@ -211,7 +205,7 @@ class SRUKF(_SquareRootBase):
         return _with_cov(x, S), nu, Pzz
 
 
-class SRCDKF(_SquareRootBase):
+class SRCDKF(CentralDifferenceStep, _SquareRootBase):
     """Square-root central difference Kalman filter.
 
     Predict: ``S⁻ = tria([A, B, L_Q])`` with the divided differences of
@@ -227,16 +221,6 @@ class SRCDKF(_SquareRootBase):
     """
 
     name = "srcdkf"
-
-    def __init__(
-        self, model: StateSpaceModel, dt: float, *, h: float = float(np.sqrt(3.0))
-    ) -> None:
-        super().__init__(model, dt)
-        self.h = float(h)
-        self.sigma = cdkf_set(model.dim_x, self.h)
-
-    def _params_repr(self) -> str:
-        return f"h={self.h}"
 
     @staticmethod
     def _compound(A: NDArray, B: NDArray, noise_sqrt: NDArray) -> NDArray:

@@ -12,14 +12,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators._base import KalmanFilterBase
+from estimators._base import MerweScaling, SigmaPointFilter
 from estimators.gaussian import Gaussian
 from estimators.linalg import floor_eigenvalues, not_positive_definite, symmetrize
 from estimators.models import StateSpaceModel
 from estimators.sigma_points import (
     SigmaSet,
     cubature_set,
-    merwe_set,
     outer_sum,
     points,
     unscented_transform,
@@ -28,7 +27,7 @@ from estimators.sigma_points import (
 __all__ = ["CKF", "UKF"]
 
 
-class UKF(KalmanFilterBase):
+class UKF(MerweScaling, SigmaPointFilter):
     """Unscented Kalman filter with scaled sigma points (α, β, κ).
 
     Predict: ``Y_i = f(X_i)``, ``x⁻ = Σ W^m_i Y_i``, ``P⁻ = Σ W^c_i ΔY_i ΔY_iᵀ + Q(x)``.
@@ -46,25 +45,6 @@ class UKF(KalmanFilterBase):
     """
 
     name = "ukf"
-
-    def __init__(
-        self,
-        model: StateSpaceModel,
-        dt: float,
-        *,
-        alpha: float = 1.0,
-        beta: float = 2.0,
-        kappa: float = 0.0,
-    ) -> None:
-        super().__init__(model, dt)
-        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
-        self.sigma = self._make_set()
-
-    def _make_set(self) -> SigmaSet:
-        return merwe_set(self.model.dim_x, self.alpha, self.beta, self.kappa)
-
-    def _params_repr(self) -> str:
-        return f"alpha={self.alpha}, beta={self.beta}, kappa={self.kappa}"
 
     def _predict(self, b: Gaussian) -> Gaussian:
         mdl, sp = self.model, self.sigma

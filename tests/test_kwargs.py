@@ -149,6 +149,9 @@ CALLS: dict[str, Callable[[], Any]] = {
         "controllers.navigation.follower"
     ).des_expert(_env(), **{BAD: 1}),
     "estimators.factory.make_filter": lambda: estimators.make_filter("ukf", **{BAD: 1}),
+    "estimators.srukf.SRUKF.__init__": lambda: estimators.SRUKF(
+        estimators.leader_model("tuned"), 0.5, **{BAD: 1}
+    ),
     "estimators.models.StateSpaceModel.with_changes": lambda: (
         estimators.leader_model("tuned").with_changes(**{BAD: 1})
     ),
