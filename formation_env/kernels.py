@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_env.geometry import point_segment_sq, segment_offset
+from formation_env.geometry import _crosses, point_segment_sq, segment_offset
 from formation_env.jit import serial_and_parallel
 from formation_env.kinematics import arc_step, limit_step, scale_command, wrap_scalar
 
@@ -243,22 +243,6 @@ def _cast_sonar(
             out[b, i, k] = best
 
 
-@nb.njit(cache=True, inline="always")
-def _segments_cross(
-    ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float, dy: float
-) -> bool:
-    """True when segment AB properly intersects segment CD."""
-    rx, ry = bx - ax, by - ay
-    sx, sy = dx - cx, dy - cy
-    den = rx * sy - ry * sx
-    if abs(den) < _EPS:
-        return False
-    qx, qy = cx - ax, cy - ay
-    t = (qx * sy - qy * sx) / den
-    u = (qx * ry - qy * rx) / den
-    return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
-
-
 def _leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, out: NDArray) -> None:
     """Whether a wall cuts the line of sight from each follower to its leader.
 
@@ -279,7 +263,7 @@ def _leader_occluded(pose: NDArray, leader_index: NDArray, segments: NDArray, ou
         lx, ly = pose[b, li, 0], pose[b, li, 1]
         hit = False
         for q in range(S):
-            if _segments_cross(
+            if _crosses(
                 fx, fy, lx, ly, segments[q, 0], segments[q, 1], segments[q, 2], segments[q, 3]
             ):
                 hit = True

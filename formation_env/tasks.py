@@ -183,53 +183,60 @@ _KEEP = {
 }
 _TEAM = {"leader": "des", "leader_info": "communicated", "ego_obs": True}
 
+
+def _keep(name: str, description: str, leader_info: str, **fields: Any) -> Task:
+    """A Table 3.2 task: the five followers of table3_1 hold their slots from step 400."""
+    return Task(
+        name=name,
+        version=1,
+        description=description,
+        config={**_KEEP, "leader_info": leader_info},
+        success="hold",
+        score_from=400,
+        experts=FORMATION_EXPERTS,
+        **fields,
+    )
+
+
+def _team(name: str, description: str, scenario: str | None, formation: str, **fields: Any) -> Task:
+    """A Chapter 5 task: a team of 3 in ``formation`` behind the communicated des leader
+    arrives on map ``scenario`` (None: the task's ``procedural`` family)."""
+    at = {} if scenario is None else {"scenario": scenario}
+    config = {**_TEAM, **at, "formation": formation, "n_followers": 3}
+    return Task(name=name, version=1, description=description, config=config, **fields)
+
+
 #: Every task by name.
 TASKS: Mapping[str, Task] = MappingProxyType(
     {
         t.name: t
         for t in (
-            Task(
-                name="keep",
-                version=1,
-                description="Table 3.2: 5 followers hold table3_1, leader communicated",
-                config={**_KEEP, "leader_info": "communicated"},
-                success="hold",
-                score_from=400,
-                experts=FORMATION_EXPERTS,
+            _keep(
+                "keep", "Table 3.2: 5 followers hold table3_1, leader communicated", "communicated"
             ),
-            Task(
-                name="keep_measured",
-                version=1,
-                description="Table 3.2 with the leader measured only (estimators allowed)",
-                config={**_KEEP, "leader_info": "measured"},
-                success="hold",
-                score_from=400,
-                experts=FORMATION_EXPERTS,
+            _keep(
+                "keep_measured",
+                "Table 3.2 with the leader measured only (estimators allowed)",
+                "measured",
                 estimators=True,
             ),
-            Task(
-                name="navigate",
-                version=1,
-                description="office: a wedge of 3 arrives with the des leader",
-                config={**_TEAM, "scenario": "office", "formation": "wedge", "n_followers": 3},
+            _team(
+                "navigate", "office: a wedge of 3 arrives with the des leader", "office", "wedge"
             ),
-            Task(
-                name="corridor",
-                version=1,
-                description="corridor: a column of 3 along 21 m of corridor",
-                config={**_TEAM, "scenario": "corridor", "formation": "column", "n_followers": 3},
+            _team(
+                "corridor", "corridor: a column of 3 along 21 m of corridor", "corridor", "column"
             ),
-            Task(
-                name="obstacles",
-                version=1,
-                description="a wedge of 3 to the goal behind 16 seeded circles",
-                config={**_TEAM, "scenario": "obstacles", "formation": "wedge", "n_followers": 3},
+            _team(
+                "obstacles",
+                "a wedge of 3 to the goal behind 16 seeded circles",
+                "obstacles",
+                "wedge",
             ),
-            Task(
-                name="office_random",
-                version=1,
-                description="a procedural office per seed; disjoint train/test layouts",
-                config={**_TEAM, "formation": "wedge", "n_followers": 3},
+            _team(
+                "office_random",
+                "a procedural office per seed; disjoint train/test layouts",
+                None,
+                "wedge",
                 procedural="office_random",
             ),
         )
