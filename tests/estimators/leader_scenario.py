@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.models import leader_model
+import estimators
+from estimators.models import LeaderNoise, leader_model
 from formation_env.kinematics import unicycle_step
+from formation_env.leader_state import THETA
 
 DT = 0.5
 V, W = 0.3, 0.05
@@ -52,3 +54,23 @@ def run(f, truth, fp, z, mask=None):
         means.append(b.mean)
         beliefs.append(b)
     return np.stack(means, 1), beliefs
+
+
+def sharp_updates(name: str, sigma: float, steps: int = 3, **params):
+    """Filter ``name`` (``params``) at measurement noise ``sigma`` on every entry, from two
+    beliefs at [2, 1, 0.2, 0.3, 0.05], σ [0.3, 0.3, 0.2, 0.3, 0.2]: ``steps`` updates on
+    one measurement with a predict between, each posterior variance of θ checked against
+    the scalar Kalman posterior (θ is measured directly, Eq. 4.2). Yields
+    ``(posterior, exact θ variance)`` per update."""
+    sharp = LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
+    f = estimators.make_filter(name, noise=sharp, **params)
+    P0 = np.diag([0.3, 0.3, 0.2, 0.3, 0.2]) ** 2
+    b = f.initial_belief(np.array([[2.0, 1.0, 0.2, 0.3, 0.05]] * 2), P0)
+    for k in range(steps):
+        if k:
+            b = f.predict(b)
+        prior_var = b.cov[..., THETA, THETA]
+        b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
+        exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
+        np.testing.assert_allclose(b.cov[..., THETA, THETA], exact, rtol=1e-6)
+        yield b, exact

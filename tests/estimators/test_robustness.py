@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from leader_scenario import sharp_updates
 
 import estimators
 from estimators.models import leader_model
@@ -199,17 +200,7 @@ def test_ekf_joseph_form_keeps_a_posterior_below_rounding_of_p():
     """A measurement 1e8 times sharper than the prior: K H rounds to exactly I on θ,
     so (I − K H) P⁻ leaves a variance of 0 where the Joseph form
     (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ keeps the true σ² = 1e-18 (and P stays PD)."""
-    sigma = 1e-9
-    sharp = estimators.LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
-    f = estimators.make_filter("ekf", noise=sharp)
-    b = f.initial_belief(np.tile(M0, (2, 1)), P0)
-    for k in range(3):
-        if k:
-            b = f.predict(b)
-        prior_var = b.cov[..., THETA, THETA]
-        b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
-        exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
-        np.testing.assert_allclose(b.cov[..., THETA, THETA], exact, rtol=1e-6)
+    for b, _ in sharp_updates("ekf", 1e-9):
         _assert_pd(b.cov)
 
 

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from leader_scenario import run, simulate_vc_wc
+from leader_scenario import run, sharp_updates, simulate_vc_wc
 
 import estimators
 from estimators.linalg import cholupdate, tria
-from estimators.models import LeaderNoise
 from formation_env.leader_state import THETA
 
 
@@ -72,18 +71,7 @@ def test_square_root_update_keeps_a_posterior_below_rounding_of_p(name, params):
     0.04. A QR of the compound matrix keeps it; P⁻ − K P_zz Kᵀ loses it to rounding
     (0 or negative), so a Cholesky of P would fail or be wrong here. (The rank-1
     downdate form fails too, by design: it raises.)"""
-    sigma = 1e-9
-    sharp = LeaderNoise(range_std=sigma, bearing_std=sigma, orientation_std=sigma)
-    f = estimators.make_filter(name, noise=sharp, **params)
-    P0 = np.diag([0.3, 0.3, 0.2, 0.3, 0.2]) ** 2
-    b = f.initial_belief(np.array([[2.0, 1.0, 0.2, 0.3, 0.05]] * 2), P0)
-    for k in range(3):
-        if k:
-            b = f.predict(b)
-        prior_var = b.cov[..., THETA, THETA]
-        b = f.update(b, np.array([2.2, 0.45, 0.25]), np.zeros(3))
-        exact = prior_var * sigma**2 / (prior_var + sigma**2)  # scalar Kalman posterior of θ
-        np.testing.assert_allclose(b.cov[..., THETA, THETA], exact, rtol=1e-6)
+    for b, exact in sharp_updates(name, 1e-9, **params):
         np.testing.assert_allclose(b.chol[..., THETA, THETA] ** 2, exact, rtol=1e-6)
         assert np.all(np.diagonal(b.chol, axis1=-2, axis2=-1) > 0)
         assert np.allclose(np.triu(b.chol, 1), 0.0)
