@@ -51,14 +51,13 @@ _Z_ANGLE = np.array([False, True, True])
 
 
 @nb.njit(cache=True)
-def _outer(S: NDArray, out: NDArray) -> None:
-    """``out = S Sᵀ``."""
-    n = S.shape[0]
-    for i in range(n):
-        for j in range(n):
+def _matmul_into(A: NDArray, B: NDArray, out: NDArray) -> None:
+    """``out = A B``, written out: the matrices are at most 5 × 5."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
             acc = 0.0
-            for t in range(n):
-                acc += S[i, t] * S[j, t]
+            for t in range(A.shape[1]):
+                acc += A[i, t] * B[t, j]
             out[i, j] = acc
 
 
@@ -106,7 +105,7 @@ def srukf_predict(
             L[j, 0] *= accel_std
             L[j, 1] *= alpha_std
         ok &= unscented_transform_into(P, Wm, Wc, L, _X_ANGLE, True, x_out[b], D, S_out[b])
-        _outer(S_out[b], P_out[b])
+        _matmul_into(S_out[b], S_out[b].T, P_out[b])
     return x_out, S_out, P_out, ok
 
 
@@ -210,7 +209,7 @@ def srukf_update(
                     acc += Dx[i, j] * Wc[i] * Dz[i, t]
                 Pxz[j, t] = acc
         Pzz = Pzz_out[b]
-        _outer(Sz, Pzz)
+        _matmul_into(Sz, Sz.T, Pzz)
         _gain(Pxz, Pzz, K)
         nu = nu_out[b]
         for t in range(_M):
@@ -232,12 +231,7 @@ def srukf_update(
                     for t in range(_M):
                         acc += K[j, t] * Dz[i, t]
                     Dx[i, j] -= acc
-            for j in range(_N):
-                for t in range(_M):
-                    acc = 0.0
-                    for s in range(_M):
-                        acc += K[j, s] * R_sqrt[s, t]
-                    KL[j, t] = acc
+            _matmul_into(K, R_sqrt, KL)
             ok &= sqrt_moments_into(Dx, Wc, KL, Sb)
         else:  # S⁻ downdated by each column of U = K S_z
             Sb[:, :] = chol[b]
@@ -249,7 +243,7 @@ def srukf_update(
                     tmp[j] = acc
                 ok &= cholupdate_into(Sb, tmp, -1.0)
         if mask[b]:
-            _outer(Sb, P_out[b])
+            _matmul_into(Sb, Sb.T, P_out[b])
         else:  # not measured: the prior stays (its posterior was computed all the same)
             xb[:] = mb
             Sb[:, :] = chol[b]
