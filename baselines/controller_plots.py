@@ -25,6 +25,12 @@ if TYPE_CHECKING:
 __all__ = ["plot_all"]
 
 _SNAPSHOT = 20.0  # [s] between formation snapshots on the trajectory plots
+#: Figure margins of each kind of plot: left, right, bottom, top, wspace, hspace.
+_MARGINS = {
+    "errors": (0.07, 0.98, 0.08, 0.9, 0.22, 0.12),
+    "velocities": (0.06, 0.99, 0.1, 0.87, 0.08, 0.1),
+    "trajectories": (0.07, 0.98, 0.07, 0.91, 0.3, 0.3),
+}
 
 
 def plot_all(res: Results, out: Path) -> list[Path]:
@@ -42,7 +48,15 @@ def plot_all(res: Results, out: Path) -> list[Path]:
     return paths
 
 
-def _save(plt: Any, fig: Any, path: Path) -> Path:
+def _save(plt: Any, fig: Any, title: str, out: Path, kind: str, tag: str) -> Path:
+    """Title ``fig``, give it the margins of its ``kind``, write it to
+    ``out/<kind>_<tag>.png`` and close it; returns the path."""
+    fig.suptitle(title)
+    left, right, bottom, top, wspace, hspace = _MARGINS[kind]
+    fig.subplots_adjust(
+        left=left, right=right, bottom=bottom, top=top, wspace=wspace, hspace=hspace
+    )
+    path = out / f"{kind}_{tag}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
@@ -71,9 +85,8 @@ def _errors(plt: Any, res: Results, name: str, out: Path) -> Path:
         axes[0, p].set_title(f"profile {p + 1}: {prof}")
         axes[-1, p].set_xlabel("t [s] (shaded: warm-up)")
     axes[0, 0].legend(ncol=5, fontsize=7, loc="upper right")
-    fig.suptitle(f"{name}: formation errors at the origin (seed {cfg.base_seed + _world(res, 0)})")
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.9, wspace=0.22, hspace=0.12)
-    return _save(plt, fig, out / f"errors_{name}.png")
+    title = f"{name}: formation errors at the origin (seed {cfg.base_seed + _world(res, 0)})"
+    return _save(plt, fig, title, out, "errors", name)
 
 
 def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
@@ -97,9 +110,8 @@ def _velocities(plt: Any, res: Results, p: int, out: Path) -> Path:
         axes[0, c].set_title(name, fontsize=9)
         axes[1, c].set_xlabel("t [s]")
     axes[0, 0].legend(ncol=2, fontsize=7)
-    fig.suptitle(f"follower velocities, profile {p + 1}: {cfg.profiles[p]}")
-    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.1, top=0.87, wspace=0.08, hspace=0.1)
-    return _save(plt, fig, out / f"velocities_{cfg.profiles[p]}.png")
+    title = f"follower velocities, profile {p + 1}: {cfg.profiles[p]}"
+    return _save(plt, fig, title, out, "velocities", cfg.profiles[p])
 
 
 def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
@@ -128,9 +140,8 @@ def _trajectories(plt: Any, res: Results, p: int, out: Path) -> Path:
         ax.set_ylabel("y [m]")
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle(
+    title = (
         f"trajectories (warm-up and profile {p + 1}: {cfg.profiles[p]}), "
         f"formation every {_SNAPSHOT:.0f} s"
     )
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.91, wspace=0.3, hspace=0.3)
-    return _save(plt, fig, out / f"trajectories_{cfg.profiles[p]}.png")
+    return _save(plt, fig, title, out, "trajectories", cfg.profiles[p])
