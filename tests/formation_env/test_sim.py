@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from comm_channel import assert_sent_states_are_delayed, delayed_channel_env
 
 import formation_env
 from formation_env import CommConfig, MotionNoise, RobotConfig, kernels
@@ -384,25 +385,12 @@ def test_a_formation_that_fits_nowhere_still_raises():
 # ---------------------------------------------------------------- the channel
 def test_the_channel_delays_each_leader_of_a_hierarchy():
     delay = 7
-    env = formation_env.parallel_env(
-        leader_info="communicated",
-        formation="column",
-        n_followers=3,
-        leader_ids=[0, 1, 1],
-        motion_noise=False,
-        comm=CommConfig(delay=delay),
-    )
-    env.reset(seed=0)
+    env = delayed_channel_env(delay, formation="column", n_followers=3, leader_ids=[0, 1, 1])
     assert env.sim._hist.shape[1:3] == (delay + 1, 2)  # leaders 0 and 1 only
-    L = env.obs_layout["leader_state"]
-    truth = []
     rng = np.random.default_rng(0)
-    for _ in range(25):
-        obs, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
-        truth.append({a: infos[a]["leader_state"] for a in env.agents})
-        if len(truth) > delay:
-            for a in env.agents:
-                np.testing.assert_allclose(obs[a][L][:5], truth[-1 - delay][a], atol=1e-5)
+    assert_sent_states_are_delayed(
+        env, delay, 25, lambda agents: {a: rng.uniform(-1, 1, 2) for a in agents}
+    )
 
 
 def test_the_channel_step_cost_does_not_grow_with_the_delay():

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from comm_channel import assert_sent_states_are_delayed, delayed_channel_env
 
 import formation_env
 from formation_env import CommConfig, kernels
@@ -152,22 +153,9 @@ def test_user_callable_leader_and_warmup():
 
 
 def test_communication_delay_dropout_and_noise():
-    delay = 3
-    env = formation_env.parallel_env(
-        leader_info="communicated",
-        leader="vd_wd",
-        n_followers=1,
-        motion_noise=False,
-        comm=CommConfig(delay=delay),
-    )
-    env.reset(seed=0)
+    env = delayed_channel_env(3, leader="vd_wd", n_followers=1)
+    assert_sent_states_are_delayed(env, 3, 30, lambda agents: {"follower_0": np.zeros(2)})
     L = env.obs_layout["leader_state"]
-    truth = []
-    for _ in range(30):
-        obs, _, _, _, infos = env.step({"follower_0": np.zeros(2)})
-        truth.append(infos["follower_0"]["leader_state"])
-        if len(truth) > delay:
-            np.testing.assert_allclose(obs["follower_0"][L][:5], truth[-1 - delay], atol=1e-5)
     lossy = formation_env.parallel_env(
         leader_info="communicated", n_followers=1, comm=CommConfig(dropout=0.5, pos_std=0.1)
     )
