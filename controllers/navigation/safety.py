@@ -96,29 +96,36 @@ def _scan(
     turn: float,
     share: float,
     a_max: float,
-    best: NDArray,
-) -> None:
-    """Fold echoes (world frame) into ``best = [ahead, astern]`` usable travel [m]."""
-    for h in range(_HEADINGS):
-        delta = th + turn * h / (_HEADINGS - 1)
-        c, s = math.cos(delta), math.sin(delta)
-        for p in range(pts.shape[0]):
-            if not valid[p]:
-                continue
-            dx, dy = pts[p, 0] - x, pts[p, 1] - y
+    ahead: float,
+    astern: float,
+) -> tuple[float, float]:
+    """Fold echoes (world frame) into the usable travel ``(ahead, astern)`` [m]."""
+    # the headings from 0 to the turn (without a turn they coincide: one is enough)
+    headings = _HEADINGS if turn != 0.0 else 1
+    step = _HEADINGS - 1
+    d = (th + turn * 0 / step, th + turn * 1 / step, th + turn * 2 / step, th + turn * 3 / step)
+    cs = (math.cos(d[0]), math.cos(d[1]), math.cos(d[2]), math.cos(d[3]))
+    sn = (math.sin(d[0]), math.sin(d[1]), math.sin(d[2]), math.sin(d[3]))
+    for p in range(pts.shape[0]):
+        if not valid[p]:
+            continue
+        dx, dy = pts[p, 0] - x, pts[p, 1] - y
+        u = credit[p] if use_credit else 0.0
+        for h in range(headings):
+            c, s = cs[h], sn[h]
             ex = c * dx + s * dy  # the echo in the frame turned by δ
             ey = -s * dx + c * dy
             lat = max(abs(ey) - unc[p], 0.0)
             if lat >= reach:
                 continue
             depth = math.sqrt(reach * reach - lat * lat)
-            u = credit[p] if use_credit else 0.0
             if ex > 0.0:
                 eff = share * max(ex - depth, 0.0) + (u * u / (2.0 * a_max) if u > 0.0 else 0.0)
-                best[0] = min(best[0], eff)
+                ahead = min(ahead, eff)
             elif ex < 0.0:
                 eff = share * max(-ex - depth, 0.0) + (u * u / (2.0 * a_max) if u < 0.0 else 0.0)
-                best[1] = min(best[1], eff)
+                astern = min(astern, eff)
+    return ahead, astern
 
 
 def _govern(
@@ -156,17 +163,16 @@ def _govern(
     for m in nb.prange(v.shape[0]):
         vm = v[m]
         turn = max(min(w[m] * (abs(vm) / a_max + dt), math.pi / 2), -math.pi / 2)
-        best = np.full(2, np.inf)
         x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
-        _scan(x, y, th, mem_pts[m], mem_unc[m], mem_valid[m], mem_unc[m], False,
-              reach, turn, static_share, a_max, best)  # fmt: skip
-        hi = _stop_bound(best[0], a_max, dt, gain)
-        lo = _stop_bound(best[1], a_max, dt, gain)
+        ahead, astern = _scan(x, y, th, mem_pts[m], mem_unc[m], mem_valid[m], mem_unc[m],
+                              False, reach, turn, static_share, a_max, np.inf, np.inf)  # fmt: skip
+        hi = _stop_bound(ahead, a_max, dt, gain)
+        lo = _stop_bound(astern, a_max, dt, gain)
         static_out[m] = min(max(vm, -lo), hi)
-        _scan(x, y, th, cur_pts[m], cur_unc[m], cur_valid[m], cur_credit[m], True,
-              reach, turn, share, a_max, best)  # fmt: skip
-        hi = _stop_bound(best[0], a_max, dt, gain)
-        lo = _stop_bound(best[1], a_max, dt, gain)
+        ahead, astern = _scan(x, y, th, cur_pts[m], cur_unc[m], cur_valid[m], cur_credit[m],
+                              True, reach, turn, share, a_max, ahead, astern)  # fmt: skip
+        hi = _stop_bound(ahead, a_max, dt, gain)
+        lo = _stop_bound(astern, a_max, dt, gain)
         out[m] = min(max(vm, -lo), hi)
 
 
