@@ -72,7 +72,7 @@ from controllers.navigation.perception import (
     KIND_NONE,
     PerceptionConfig,
     perceive,
-    sonar_hits,
+    robot_echoes,
     track_wall,
 )
 from controllers.navigation.planner import world_walls
@@ -110,8 +110,6 @@ _TURN_GAIN = 1.5
 _SETTLE_SPEED = 0.3
 #: An echo this near the line of the wall alongside is on that wall [m].
 _ON_WALL = 0.2
-#: A robot's outline for the governor: 8 points on its circle (unit radius).
-_RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], -1)
 
 
 def _follower_perception() -> PerceptionConfig:
@@ -457,48 +455,18 @@ class DESFollowerExpert:
         """Echoes on the leader or a team mate: skipped by perception, not remembered.
 
         Returns the skip mask (B, N, 16) and the governor's moving echoes, each credited
-        with the speed along the follower's heading of the robot it lies on.
+        with the speed along the follower's heading of the robot it lies on
+        (:func:`~controllers.navigation.perception.robot_echoes`).
         """
-        cfg, r = self.config, self.robot.radius
-        pts, valid = sonar_hits(own, ranges, self.max_range)
-        B, N = own.shape[:2]
-        lp, lv = ps.leader_pose, ps.leader_vel
-        bodies = [lp[..., None, :2]]  # (B, N, 1, 2)
-        margins = [np.full((B, N, 1), r + cfg.leader_margin)]
-        vels = [
-            lv[..., None, 0:1]
-            * np.stack([np.cos(lp[..., 2]), np.sin(lp[..., 2])], -1)[..., None, :]
-        ]
+        cfg, N = self.config, self.N
         ch = self.channel
-        if ch is not None and N > 1:
-            mates = np.broadcast_to(ch.pose[:, None, :, :2], (B, N, N, 2))
-            heading = np.stack([np.cos(ch.pose[..., 2]), np.sin(ch.pose[..., 2])], -1)
-            mv = np.broadcast_to((ch.vel[..., 0:1] * heading)[:, None], (B, N, N, 2))
-            m = np.where(np.eye(N, dtype=bool)[None], -1.0, r + cfg.team_margin)  # not itself
-            bodies.append(mates)
-            margins.append(np.broadcast_to(m, (B, N, N)))
-            vels.append(mv)
-        body = np.concatenate(bodies, axis=2)  # (B, N, J, 2)
-        margin = np.concatenate(margins, axis=2)
-        bvel = np.concatenate(vels, axis=2)
-        d = np.linalg.norm(pts[:, :, :, None] - body[:, :, None], axis=-1)  # (B, N, 16, J)
-        inside = d < margin[:, :, None]
-        skip = valid & inside.any(-1)
-        which = np.argmin(np.where(inside, d, np.inf), axis=-1)  # (B, N, 16)
-        heading = np.stack([np.cos(own[..., 2]), np.sin(own[..., 2])], -1)
-        along = np.sum(bvel * heading[:, :, None], -1)  # (B, N, J)
-        credit = np.take_along_axis(along, which, axis=-1)
-        # the bodies themselves, as outlines at their known positions: they count in
-        # the blind sectors between the cones too
-        J = body.shape[2]
-        outline = body[:, :, :, None] + r * _RING[None, None, None]  # (B, N, J, 8, 2)
-        known = np.isfinite(margin) & (margin > 0.0)  # not the follower itself
-        known[:, :, 0] &= self.unseen < self.config.perception.lost_after
-        pts_all = np.concatenate([pts, outline.reshape(B, N, J * 8, 2)], axis=2)
-        valid_all = np.concatenate([skip, np.repeat(known, 8, axis=-1)], axis=2)
-        credit_all = np.concatenate([credit, np.repeat(along, 8, axis=-1)], axis=2)
-        unc = np.zeros(valid_all.shape)
-        return skip, (pts_all, unc, valid_all, credit_all)
+        mates = ch.pose if ch is not None and N > 1 else np.zeros((self.B, 0, 3))
+        mates_vel = ch.vel if ch is not None and N > 1 else np.zeros((self.B, 0, 2))
+        return robot_echoes(
+            own, ranges, self.max_range, ps.leader_pose, ps.leader_vel,
+            self.unseen < cfg.perception.lost_after, mates, mates_vel, self.robot.radius,
+            cfg.leader_margin, cfg.team_margin,
+        )  # fmt: skip
 
     def _mate_in_way(self, own: NDArray) -> tuple[NDArray, NDArray]:
         """The nearest team mate on the way to the reference within obstacle range.

@@ -54,6 +54,7 @@ __all__ = [
     "perceive",
     "perceive_obstacle",
     "perceive_wall",
+    "robot_echoes",
     "sonar_hits",
     "track_wall",
 ]
@@ -66,6 +67,11 @@ _LEFT = np.array([15, 0, 1], dtype=np.int64)  # 90° rear-left, 90° front-left,
 _RIGHT = np.array([8, 7, 6], dtype=np.int64)
 _MOUNT = np.ascontiguousarray(P3AT_SONARS)
 _SNAP = 0.15  # map mode: an echo within this of a map body lies on it [m]
+#: How far each sonar's axis is off the direction of travel: forward (row 0), backward
+#: (row 1) [rad].
+_OFF_TRAVEL = np.array(
+    [[abs(math.atan2(math.sin(a), math.cos(a))) for a in (h, h - math.pi)] for h in _MOUNT[:, 2]]
+).T.copy()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,6 +191,110 @@ def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[ND
     return pts, r < max_range - 1e-6
 
 
+#: A robot's outline for the governor: 8 points on its circle (unit radius).
+_RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], -1)
+
+
+def robot_echoes(
+    pose: NDArray, ranges: NDArray, max_range: float, leader: NDArray, leader_vel: NDArray,
+    leader_known: NDArray, mates: NDArray, mates_vel: NDArray, radius: float,
+    leader_margin: float, team_margin: float,
+) -> tuple[NDArray, tuple[NDArray, NDArray, NDArray, NDArray]]:  # fmt: skip
+    """Echoes on the leader and on team mates, whose positions a follower knows.
+
+    An echo within ``radius + leader_margin`` of the leader's (tracked) position, or
+    ``radius + team_margin`` of a team mate's (broadcast) one, lies on that robot
+    (:func:`sonar_hits` gives the echoes). Those are skipped by perception and not
+    remembered by the governor; it gets them, and each known robot's outline (8 points
+    on its circle: they count in the blind sectors between the cones too), as moving
+    echoes credited with the speed along the follower's heading of the robot each
+    lies on (the nearest robot whose margin it is within).
+
+    Args:
+        pose: Followers' measured poses, shape (B, N, 3). ranges: Their sonar ranges,
+            shape (B, N, 16) [m].
+        max_range: "No echo" range [m].
+        leader: Each follower's leader pose, shape (B, N, 3); ``leader_vel`` its
+            (v, ω), shape (B, N, 2); ``leader_known`` whether its outline counts, (B, N).
+        mates: Team mates' poses, shape (B, K, 3) (K = N, or 0 for none), and
+            ``mates_vel`` their (v, ω), shape (B, K, 2). A follower is not its own mate.
+        radius: Robot radius [m].
+        leader_margin, team_margin: The margins [m].
+
+    Returns:
+        ``(skip (B, N, 16), (points (B, N, Q, 2), uncertainty, valid, credit (B, N, Q)))``
+        with Q = 16 + 8 (1 + K): :meth:`~controllers.navigation.safety.EchoMemory.govern`'s
+        ``moving`` echoes.
+    """
+    B, N = pose.shape[:2]
+    K = mates.shape[1]
+    Q = 16 + 8 * (1 + K)
+    skip = np.empty((B, N, 16), dtype=bool)
+    pts = np.empty((B, N, Q, 2))
+    valid = np.empty((B, N, Q), dtype=bool)
+    credit = np.empty((B, N, Q))
+    _robot_echoes(
+        np.ascontiguousarray(pose, float), np.ascontiguousarray(ranges, float),
+        max_range - 1e-6, np.ascontiguousarray(leader, float),
+        np.ascontiguousarray(leader_vel, float), np.ascontiguousarray(leader_known, bool),
+        np.ascontiguousarray(mates, float), np.ascontiguousarray(mates_vel, float),
+        radius, radius + leader_margin, radius + team_margin, skip, pts, valid, credit,
+    )  # fmt: skip
+    return skip, (pts, np.zeros((B, N, Q)), valid, credit)
+
+
+@nb.njit(cache=True)
+def _robot_echoes(
+    pose: NDArray, ranges: NDArray, no_echo: float, leader: NDArray, leader_vel: NDArray,
+    leader_known: NDArray, mates: NDArray, mates_vel: NDArray, radius: float,
+    leader_reach: float, mate_reach: float, skip: NDArray, pts: NDArray, valid: NDArray,
+    credit: NDArray,
+) -> None:  # fmt: skip
+    """:func:`robot_echoes` of every follower, written into skip, pts, valid, credit."""
+    B, N, K = pose.shape[0], pose.shape[1], mates.shape[1]
+    J = 1 + K
+    bx, by = np.empty(J), np.empty(J)  # the known bodies: the leader, then the mates
+    reach = np.empty(J)
+    along = np.empty(J)
+    for b in range(B):
+        for n in range(N):
+            x, y, th = pose[b, n, 0], pose[b, n, 1], pose[b, n, 2]
+            c, s = math.cos(th), math.sin(th)
+            lth = leader[b, n, 2]
+            bx[0], by[0], reach[0] = leader[b, n, 0], leader[b, n, 1], leader_reach
+            u = leader_vel[b, n, 0]
+            along[0] = u * math.cos(lth) * c + u * math.sin(lth) * s
+            for j in range(K):
+                mth = mates[b, j, 2]
+                bx[1 + j], by[1 + j] = mates[b, j, 0], mates[b, j, 1]
+                reach[1 + j] = -1.0 if j == n else mate_reach
+                u = mates_vel[b, j, 0]
+                along[1 + j] = u * math.cos(mth) * c + u * math.sin(mth) * s
+            for i in range(16):
+                r = ranges[b, n, i]
+                mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
+                ang = th + mh
+                hx = x + c * mx - s * my + r * math.cos(ang)
+                hy = y + s * mx + c * my + r * math.sin(ang)
+                pts[b, n, i, 0], pts[b, n, i, 1] = hx, hy
+                near, best = 0, math.inf
+                for j in range(J):
+                    d = math.sqrt((hx - bx[j]) ** 2 + (hy - by[j]) ** 2)
+                    if d < reach[j] and d < best:
+                        near, best = j, d
+                skip[b, n, i] = r < no_echo and best < math.inf
+                valid[b, n, i] = skip[b, n, i]
+                credit[b, n, i] = along[near]
+            for j in range(J):
+                known = leader_known[b, n] if j == 0 else j - 1 != n
+                for k in range(8):
+                    q = 16 + 8 * j + k
+                    pts[b, n, q, 0] = bx[j] + radius * _RING[k, 0]
+                    pts[b, n, q, 1] = by[j] + radius * _RING[k, 1]
+                    valid[b, n, q] = known
+                    credit[b, n, q] = along[j]
+
+
 # ---------------------------------------------------------------------- compiled core
 @nb.njit(cache=True)
 def _kasa(px: NDArray, py: NDArray, n: int) -> tuple[float, float, float, float]:
@@ -275,8 +385,11 @@ def _obstacle(
     circles: NDArray,
     segments: NDArray,
     robot_radius: float,
+    work: NDArray,
 ) -> tuple[int, float, float, float]:
     """The nearest obstacle in the sector of travel within ``threshold``.
+
+    ``work`` is scratch space, shape (4, 16).
 
     Returns ``(kind, cx, cy, radius)``, kind :data:`KIND_NONE` when there is none.
     """
@@ -284,19 +397,16 @@ def _obstacle(
         prm[0], prm[1], prm[2], prm[3], prm[5], prm[6] > 0.5,
     )  # fmt: skip
     c, s = math.cos(th), math.sin(th)
-    hx = np.empty(16)
-    hy = np.empty(16)
-    valid = np.zeros(16, dtype=np.bool_)
+    hx, hy = work[0], work[1]
+    no_echo = max_range - 1e-6
     k, best = -1, threshold
     for i in range(16):
         r = ranges[i]
         mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
         hx[i] = x + c * mx - s * my + r * math.cos(th + mh)
         hy[i] = y + s * mx + c * my + r * math.sin(th + mh)
-        valid[i] = r < max_range - 1e-6 and not skip[i]
-        axis = mh if travel >= 0.0 else mh - math.pi  # the sector the robot drives toward
-        off = abs(math.atan2(math.sin(axis), math.cos(axis)))
-        if valid[i] and off <= half and r < best:
+        off = _OFF_TRAVEL[0 if travel >= 0.0 else 1, i]  # from the sector it drives toward
+        if r < no_echo and not skip[i] and off <= half and r < best:
             k, best = i, r
     if k < 0:
         return KIND_NONE, 0.0, 0.0, 0.0
@@ -316,15 +426,15 @@ def _obstacle(
                 kind, cx, cy, rad = KIND_CONTACT, fx, fy, 0.0
         return kind, cx, cy, rad
     # sonar mode: the cluster of neighbouring echoes around the nearest one
-    px = np.empty(7)
-    py = np.empty(7)
+    px, py = work[2], work[3]
     px[0], py[0] = hx[k], hy[k]
     n = 1
     for step in (1, -1):
         j = k
         for _ in range(3):  # at most 3 neighbours each way
             m = (j + step) % 16
-            if not valid[m] or math.sqrt((hx[m] - hx[j]) ** 2 + (hy[m] - hy[j]) ** 2) > gap:
+            valid = ranges[m] < no_echo and not skip[m]
+            if not valid or math.sqrt((hx[m] - hx[j]) ** 2 + (hy[m] - hy[j]) ** 2) > gap:
                 break
             px[n], py[n] = hx[m], hy[m]
             n += 1
@@ -350,8 +460,11 @@ def _wall(
     threshold: float,
     prm: NDArray,
     segments: NDArray,
+    work: NDArray,
 ) -> tuple[bool, float, float, float, float, int, float]:
     """The nearer wall at a side within ``threshold``.
+
+    ``work`` is scratch space, shape (4, 16).
 
     Returns ``(found, point x, point y, direction x, direction y, side, distance)``:
     the foot of the robot centre on the wall, the unit direction along the heading,
@@ -360,8 +473,7 @@ def _wall(
     line_tol, par_tol, max_range, use_map = prm[3], prm[4], prm[5], prm[6] > 0.5
     c, s = math.cos(th), math.sin(th)
     best = (False, 0.0, 0.0, 0.0, 0.0, 0, np.inf)
-    px = np.empty(3)
-    py = np.empty(3)
+    px, py = work[2], work[3]
     for g in range(2):
         side = 1 if g == 0 else -1
         grp = _LEFT if g == 0 else _RIGHT
@@ -433,17 +545,18 @@ def _perceive(
         wall: Written ``[px, py, dx, dy, distance]``, shape (M, 5); side (M,) int
             (0: no wall).
     """
+    work = np.empty((pose.shape[0], 4, 16))
     for m in nb.prange(pose.shape[0]):
         x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
         circ = circles[world[m]]
         k, cx, cy, rad = _obstacle(
             x, y, th, ranges[m], skip[m], obstacle_threshold[m], half_angle[m], travel[m],
-            prm, circ, segments, robot_radius,
+            prm, circ, segments, robot_radius, work[m],
         )  # fmt: skip
         kind[m] = k
         obstacle[m, 0], obstacle[m, 1], obstacle[m, 2] = cx, cy, rad
         ok, fx, fy, dx, dy, sd, dist = _wall(
-            x, y, th, ranges[m], skip[m], wall_threshold[m], prm, segments
+            x, y, th, ranges[m], skip[m], wall_threshold[m], prm, segments, work[m]
         )
         side[m] = sd if ok else 0
         wall[m, 0], wall[m, 1], wall[m, 2], wall[m, 3], wall[m, 4] = fx, fy, dx, dy, dist
@@ -566,6 +679,7 @@ def perceive_obstacle(
         np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3),
         np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
         float(robot_radius),
+        np.empty((4, 16)),
     )  # fmt: skip
     if kind == KIND_NONE:
         return None
@@ -598,6 +712,7 @@ def perceive_wall(
         float(threshold),
         cfg.fit_params(),
         np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
+        np.empty((4, 16)),
     )  # fmt: skip
     if not ok:
         return None
