@@ -98,8 +98,13 @@ def _scan(
     a_max: float,
     ahead: float,
     astern: float,
+    beyond: float,
 ) -> tuple[float, float]:
-    """Fold echoes (world frame) into the usable travel ``(ahead, astern)`` [m]."""
+    """Fold echoes (world frame) into the usable travel ``(ahead, astern)`` [m].
+
+    An echo whose usable travel is surely more than ``beyond`` is skipped (it cannot
+    bind the speed); the result is exact below ``beyond``.
+    """
     # the headings from 0 to the turn (without a turn they coincide: one is enough)
     headings = _HEADINGS if turn != 0.0 else 1
     step = _HEADINGS - 1
@@ -110,6 +115,11 @@ def _scan(
         if not valid[p]:
             continue
         dx, dy = pts[p, 0] - x, pts[p, 1] - y
+        # in the swept band at any heading, the echo lies at least √(ρ² − (reach + unc)²)
+        # ahead or astern: its travel is at least share · (that − reach)
+        rho2, band = dx * dx + dy * dy, reach + unc[p]
+        if rho2 > band * band and share * (math.sqrt(rho2 - band * band) - reach) > beyond:
+            continue
         u = credit[p] if use_credit else 0.0
         for h in range(headings):
             c, s = cs[h], sn[h]
@@ -164,13 +174,18 @@ def _govern(
         vm = v[m]
         turn = max(min(w[m] * (abs(vm) / a_max + dt), math.pi / 2), -math.pi / 2)
         x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
+        # a travel that bounds the speed above |v| leaves v as it is: echoes surely
+        # farther than that (with a margin for rounding) need not be scanned
+        av = abs(vm)
+        beyond = max(av * av / (2.0 * a_max) + av * dt, av / gain) + 1e-6 if gain > 0.0 else np.inf
         ahead, astern = _scan(x, y, th, mem_pts[m], mem_unc[m], mem_valid[m], mem_unc[m],
-                              False, reach, turn, static_share, a_max, np.inf, np.inf)  # fmt: skip
+                              False, reach, turn, static_share, a_max, np.inf, np.inf,
+                              beyond)  # fmt: skip
         hi = _stop_bound(ahead, a_max, dt, gain)
         lo = _stop_bound(astern, a_max, dt, gain)
         static_out[m] = min(max(vm, -lo), hi)
         ahead, astern = _scan(x, y, th, cur_pts[m], cur_unc[m], cur_valid[m], cur_credit[m],
-                              True, reach, turn, share, a_max, ahead, astern)  # fmt: skip
+                              True, reach, turn, share, a_max, ahead, astern, beyond)  # fmt: skip
         hi = _stop_bound(ahead, a_max, dt, gain)
         lo = _stop_bound(astern, a_max, dt, gain)
         out[m] = min(max(vm, -lo), hi)
