@@ -344,6 +344,12 @@ class SupervisedDES:
                     self._next[i, j] = self.states.index(nxt)
                 self._allowed[i, j] = supervisor.allows(q, e)
                 self._move[i, j] = e in plant.controllable and nxt == q and self._allowed[i, j]
+        # per event: the state each state moves to where the event occurs, else -1
+        self._occurs = [
+            np.ascontiguousarray(np.where(self._allowed[:, j], self._next[:, j], -1))
+            for j in range(E)
+        ]
+        self._event_codes = {e: j for j, e in enumerate(self.events)}
         self.behaviour_names: tuple[str, ...] = tuple(dict.fromkeys(behaviours.values()))
         self._behaviour = np.array(
             [self.behaviour_names.index(behaviours[q]) for q in self.states], dtype=np.int64
@@ -390,10 +396,13 @@ class SupervisedDES:
             where: Robots the event happens to, broadcastable to the batch shape.
             time: Time of the event [s], broadcastable to the batch shape.
         """
-        e = self.event_code(event)
-        want = np.broadcast_to(np.asarray(where, bool), self.shape)
-        nxt = self._next[self.state, e]
-        ok = want & (nxt >= 0) & self._allowed[self.state, e]
+        e = self._event_codes.get(event) if isinstance(event, str) else None
+        if e is None:
+            e = self.event_code(event)  # raises, naming the events
+        nxt = self._occurs[e][self.state]
+        ok = nxt >= 0
+        if where is not True:
+            ok &= np.broadcast_to(np.asarray(where, bool), self.shape)
         change = ok & (nxt != self.state)
         if change.any():
             t = np.broadcast_to(np.asarray(time, float), self.shape)
