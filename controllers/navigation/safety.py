@@ -75,6 +75,33 @@ def echoes(
 
 
 # ---------------------------------------------------------------------- compiled core
+_MOUNT_COS, _MOUNT_SIN = np.cos(P3AT_SONARS[:, 2]), np.sin(P3AT_SONARS[:, 2])
+_CONE_SIN = np.sin(_CONE_HALF_WIDTH)
+
+
+@nb.njit(cache=True)
+def _store(
+    pose: NDArray, c: NDArray, s: NDArray, ranges: NDArray, moving: NDArray, at_mount: float,
+    no_echo: float, k: int, points: NDArray, uncertainty: NDArray, valid: NDArray,
+) -> None:  # fmt: skip
+    """Write the echoes of M robots (:func:`echoes`, world frame) into slot k of the memory.
+
+    ``c``, ``s``: cos and sin of the headings (M,); readings at or below ``at_mount`` are
+    at the mount, none at or beyond ``no_echo``.
+    """
+    for m in range(pose.shape[0]):
+        x, y = pose[m, 0], pose[m, 1]
+        for i in range(16):
+            raw = ranges[m, i]
+            r = 0.0 if raw <= at_mount else raw
+            lx = P3AT_SONARS[i, 0] + r * _MOUNT_COS[i]
+            ly = P3AT_SONARS[i, 1] + r * _MOUNT_SIN[i]
+            points[m, k, i, 0] = x + c[m] * lx - s[m] * ly
+            points[m, k, i, 1] = y + s[m] * lx + c[m] * ly
+            uncertainty[m, k, i] = r * _CONE_SIN
+            valid[m, k, i] = raw < no_echo and not moving[m, i]
+
+
 @nb.njit(cache=True)
 def _stop_bound(free: float, a_max: float, dt: float, gain: float) -> float:
     """The largest v with ``v²/(2a) + v dt <= free``, and ``<= gain · free``."""
@@ -233,19 +260,24 @@ class EchoMemory:
     def update(self, pose: ArrayLike, ranges: ArrayLike, moving: ArrayLike | None = None) -> None:
         """Store the current readings: poses (*shape, 3), ranges (*shape, 16).
 
+        The echoes of :func:`echoes`, moved to the world frame (one compiled pass).
+
         Args:
             moving: Echoes on moving robots, (*shape, 16) bool: not remembered.
         """
-        p = np.asarray(pose, float)
-        local, unc, valid = echoes(ranges, self.max_range, self.min_range)
-        c, s = np.cos(p[..., 2:3]), np.sin(p[..., 2:3])
-        k = self._slot
-        pts = self.points[..., k, :, :]
-        pts[..., 0] = p[..., 0:1] + c * local[..., 0] - s * local[..., 1]
-        pts[..., 1] = p[..., 1:2] + s * local[..., 0] + c * local[..., 1]
-        self.uncertainty[..., k, :] = unc
-        self.valid[..., k, :] = valid if moving is None else valid & ~np.asarray(moving, bool)
-        self._slot = (k + 1) % self.valid.shape[-2]
+        M = int(np.prod(self.shape))
+        p = np.ascontiguousarray(pose, float).reshape(M, 3)
+        T = self.valid.shape[-2]
+        _store(
+            p, np.cos(p[:, 2]), np.sin(p[:, 2]),
+            np.ascontiguousarray(ranges, float).reshape(M, 16),
+            np.zeros((M, 16), bool) if moving is None
+            else np.ascontiguousarray(moving, bool).reshape(M, 16),
+            self.min_range + 1e-6, self.max_range - 1e-6, self._slot,
+            self.points.reshape(M, T, 16, 2), self.uncertainty.reshape(M, T, 16),
+            self.valid.reshape(M, T, 16),
+        )  # fmt: skip
+        self._slot = (self._slot + 1) % T
 
     def local(self, pose: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """Every remembered echo in the frame of ``pose``: points (*shape, P, 2), P = steps·16."""
