@@ -364,7 +364,7 @@ class DESFollowerExpert:
         self._broadcast(own, rows[..., self.layout["velocity"]])
         skip, moving = self._known_echoes(own, ranges, ps)
         self.memory.update(own, ranges, moving=skip)
-        self._events(own, ranges, skip, visible, ps)
+        self._events(own, ranges, skip, visible, ps, moving[0][..., :16, :])
         v, w = self._behave(ps, own, ranges)
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
@@ -498,9 +498,11 @@ class DESFollowerExpert:
         return np.where(np.isfinite(best), j, none), best
 
     def _events(
-        self, own: NDArray, ranges: NDArray, skip: NDArray, visible: NDArray, ps: Any
-    ) -> None:
-        """Events of every follower from its percepts, fired through its DES.
+        self, own: NDArray, ranges: NDArray, skip: NDArray, visible: NDArray, ps: Any,
+        hits: NDArray,
+    ) -> None:  # fmt: skip
+        """Events of every follower from its percepts (``hits``: its sonars' echo points,
+        (B, N, 16, 2)), fired through its DES.
 
         β1 fires when the follower is held back: the speed governor has cut its command
         by half for ``block_after`` because of a static echo it perceives as an obstacle
@@ -529,7 +531,7 @@ class DESFollowerExpert:
             (pc.ahead_angle + pc.release_angle * in_o3).reshape(M),
             np.where(self.xi >= 0.0, 1.0, -1.0).reshape(M),
             (pc.wall_range + pc.release_margin * in_o2).reshape(M),
-            pc, np.repeat(np.arange(B), N), circles, self.walls, r,
+            pc, np.repeat(np.arange(B), N), circles, self.walls, r, hits.reshape(M, 16, 2),
         )  # fmt: skip
         ob, kind = ob.reshape(B, N, 3), kind.reshape(B, N)
         wall, side = wall.reshape(B, N, 5), side.reshape(B, N)

@@ -350,7 +350,7 @@ class DESLeader:
         self.trail.update(pose[:, :2])
         wp, goal = self._advance(pose)
         skip, moving = self._team_echoes(pose, ranges)
-        events = self._events(pose, ranges, skip, wp, goal)
+        events = self._events(pose, ranges, skip, wp, goal, moving[0])
         self._fire(events)
         v, w = self._behave(pose, wp, ranges)
         v, w = self._pace(pose, v, w)
@@ -404,9 +404,11 @@ class DESLeader:
         return skip, (pts, unc, skip, credit)
 
     def _events(
-        self, pose: NDArray, ranges: NDArray, skip: NDArray, wp: NDArray, goal: NDArray
-    ) -> list[tuple[str, NDArray]]:
-        """Sensed events of every world, in firing order; updates the behaviour memories."""
+        self, pose: NDArray, ranges: NDArray, skip: NDArray, wp: NDArray, goal: NDArray,
+        hits: NDArray,
+    ) -> list[tuple[str, NDArray]]:  # fmt: skip
+        """Sensed events of every world (``hits``: the sonars' echo points, (B, 16, 2)),
+        in firing order; updates the behaviour memories."""
         cfg, pc, r = self.config, self.perception, self.robot.radius
         o_state, g_state = divmod(self.des.state, 2)  # LEADER_STATES: O1G1, O1G2, O2G1, ...
         in_o2, in_o3, in_g1 = o_state == 1, o_state == 2, g_state == 0
@@ -420,7 +422,7 @@ class DESLeader:
             np.full(B, pc.ahead_angle),
             np.ones(B),
             pc.wall_range + pc.release_margin * in_o2,
-            pc, np.arange(B), self.circles, self.walls, r,
+            pc, np.arange(B), self.circles, self.walls, r, hits,
         )  # fmt: skip
         seen = kind != KIND_NONE
         centre, radius = ob[:, :2], ob[:, 2]

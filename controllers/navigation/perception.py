@@ -182,13 +182,31 @@ def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[ND
     """
     p = np.asarray(pose, dtype=float)
     r = np.asarray(ranges, dtype=float)
-    c, s = np.cos(p[..., 2:3]), np.sin(p[..., 2:3])
-    mx, my, mh = _MOUNT[:, 0], _MOUNT[:, 1], _MOUNT[:, 2]
-    ox = p[..., 0:1] + c * mx - s * my
-    oy = p[..., 1:2] + s * mx + c * my
-    ang = p[..., 2:3] + mh
-    pts = np.stack([ox + r * np.cos(ang), oy + r * np.sin(ang)], -1)
-    return pts, r < max_range - 1e-6
+    lead = np.broadcast_shapes(p.shape[:-1], r.shape[:-1])
+    M = int(np.prod(lead))
+    p = np.ascontiguousarray(np.broadcast_to(p, (*lead, 3))).reshape(M, 3)
+    r = np.ascontiguousarray(np.broadcast_to(r, (*lead, 16))).reshape(M, 16)
+    pts = np.empty((M, 16, 2))
+    _sonar_points(p, r, pts)
+    return pts.reshape(*lead, 16, 2), (r < max_range - 1e-6).reshape(*lead, 16)
+
+
+@nb.njit(cache=True)
+def _hits(x: float, y: float, th: float, ranges: NDArray, out: NDArray) -> None:
+    """One robot's echo points (:func:`sonar_hits`) written into ``out`` (16, 2)."""
+    c, s = math.cos(th), math.sin(th)
+    for i in range(16):
+        r = ranges[i]
+        mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
+        out[i, 0] = x + c * mx - s * my + r * math.cos(th + mh)
+        out[i, 1] = y + s * mx + c * my + r * math.sin(th + mh)
+
+
+@nb.njit(cache=True)
+def _sonar_points(pose: NDArray, ranges: NDArray, out: NDArray) -> None:
+    """:func:`sonar_hits` of M robots: poses (M, 3), ranges (M, 16) → out (M, 16, 2)."""
+    for m in range(pose.shape[0]):
+        _hits(pose[m, 0], pose[m, 1], pose[m, 2], ranges[m], out[m])
 
 
 #: A robot's outline for the governor: 8 points on its circle (unit radius).
@@ -270,13 +288,10 @@ def _robot_echoes(
                 reach[1 + j] = -1.0 if j == n else mate_reach
                 u = mates_vel[b, j, 0]
                 along[1 + j] = u * math.cos(mth) * c + u * math.sin(mth) * s
+            _hits(x, y, th, ranges[b, n], pts[b, n])
             for i in range(16):
                 r = ranges[b, n, i]
-                mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
-                ang = th + mh
-                hx = x + c * mx - s * my + r * math.cos(ang)
-                hy = y + s * mx + c * my + r * math.sin(ang)
-                pts[b, n, i, 0], pts[b, n, i, 1] = hx, hy
+                hx, hy = pts[b, n, i, 0], pts[b, n, i, 1]
                 near, best = 0, math.inf
                 for j in range(J):
                     d = math.sqrt((hx - bx[j]) ** 2 + (hy - by[j]) ** 2)
@@ -385,26 +400,24 @@ def _obstacle(
     circles: NDArray,
     segments: NDArray,
     robot_radius: float,
+    hits: NDArray,
     work: NDArray,
 ) -> tuple[int, float, float, float]:
     """The nearest obstacle in the sector of travel within ``threshold``.
 
-    ``work`` is scratch space, shape (4, 16).
+    ``hits``: the echo points (:func:`_hits`), shape (16, 2); ``work``: scratch space,
+    shape (2, 7).
 
     Returns ``(kind, cx, cy, radius)``, kind :data:`KIND_NONE` when there is none.
     """
     gap, r_default, r_max, line_tol, max_range, use_map = (
         prm[0], prm[1], prm[2], prm[3], prm[5], prm[6] > 0.5,
     )  # fmt: skip
-    c, s = math.cos(th), math.sin(th)
-    hx, hy = work[0], work[1]
+    hx, hy = hits[:, 0], hits[:, 1]
     no_echo = max_range - 1e-6
     k, best = -1, threshold
     for i in range(16):
         r = ranges[i]
-        mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
-        hx[i] = x + c * mx - s * my + r * math.cos(th + mh)
-        hy[i] = y + s * mx + c * my + r * math.sin(th + mh)
         off = _OFF_TRAVEL[0 if travel >= 0.0 else 1, i]  # from the sector it drives toward
         if r < no_echo and not skip[i] and off <= half and r < best:
             k, best = i, r
@@ -426,7 +439,7 @@ def _obstacle(
                 kind, cx, cy, rad = KIND_CONTACT, fx, fy, 0.0
         return kind, cx, cy, rad
     # sonar mode: the cluster of neighbouring echoes around the nearest one
-    px, py = work[2], work[3]
+    px, py = work[0], work[1]
     px[0], py[0] = hx[k], hy[k]
     n = 1
     for step in (1, -1):
@@ -460,11 +473,13 @@ def _wall(
     threshold: float,
     prm: NDArray,
     segments: NDArray,
+    hits: NDArray,
     work: NDArray,
 ) -> tuple[bool, float, float, float, float, int, float]:
     """The nearer wall at a side within ``threshold``.
 
-    ``work`` is scratch space, shape (4, 16).
+    ``hits``: the echo points (:func:`_hits`), shape (16, 2); ``work``: scratch space,
+    shape (2, 7).
 
     Returns ``(found, point x, point y, direction x, direction y, side, distance)``:
     the foot of the robot centre on the wall, the unit direction along the heading,
@@ -473,7 +488,7 @@ def _wall(
     line_tol, par_tol, max_range, use_map = prm[3], prm[4], prm[5], prm[6] > 0.5
     c, s = math.cos(th), math.sin(th)
     best = (False, 0.0, 0.0, 0.0, 0.0, 0, np.inf)
-    px, py = work[2], work[3]
+    px, py = work[0], work[1]
     for g in range(2):
         side = 1 if g == 0 else -1
         grp = _LEFT if g == 0 else _RIGHT
@@ -486,9 +501,7 @@ def _wall(
         for i in grp:
             r = ranges[i]
             if r < threshold + 0.5 and r < max_range - 1e-6 and not skip[i]:
-                mx, my, mh = _MOUNT[i, 0], _MOUNT[i, 1], _MOUNT[i, 2]
-                px[n] = x + c * mx - s * my + r * math.cos(th + mh)
-                py[n] = y + s * mx + c * my + r * math.sin(th + mh)
+                px[n], py[n] = hits[i, 0], hits[i, 1]
                 n += 1
         if n < 2:
             continue
@@ -526,6 +539,7 @@ def _perceive(
     circles: NDArray,
     segments: NDArray,
     robot_radius: float,
+    hits: NDArray,
     obstacle: NDArray,
     kind: NDArray,
     wall: NDArray,
@@ -535,6 +549,7 @@ def _perceive(
 
     Args:
         pose: Measured poses, shape (M, 3). ranges: Sonar ranges, shape (M, 16).
+        hits: Their echo points (:func:`sonar_hits`), shape (M, 16, 2).
         skip: Echoes to ignore (leader, team mates), shape (M, 16).
         obstacle_threshold, half_angle, travel, wall_threshold: Per-robot range
             thresholds, "ahead" half-width and direction of travel (±1), shape (M,).
@@ -545,18 +560,18 @@ def _perceive(
         wall: Written ``[px, py, dx, dy, distance]``, shape (M, 5); side (M,) int
             (0: no wall).
     """
-    work = np.empty((pose.shape[0], 4, 16))
+    work = np.empty((pose.shape[0], 2, 7))
     for m in nb.prange(pose.shape[0]):
         x, y, th = pose[m, 0], pose[m, 1], pose[m, 2]
         circ = circles[world[m]]
         k, cx, cy, rad = _obstacle(
             x, y, th, ranges[m], skip[m], obstacle_threshold[m], half_angle[m], travel[m],
-            prm, circ, segments, robot_radius, work[m],
+            prm, circ, segments, robot_radius, hits[m], work[m],
         )  # fmt: skip
         kind[m] = k
         obstacle[m, 0], obstacle[m, 1], obstacle[m, 2] = cx, cy, rad
         ok, fx, fy, dx, dy, sd, dist = _wall(
-            x, y, th, ranges[m], skip[m], wall_threshold[m], prm, segments, work[m]
+            x, y, th, ranges[m], skip[m], wall_threshold[m], prm, segments, hits[m], work[m]
         )
         side[m] = sd if ok else 0
         wall[m, 0], wall[m, 1], wall[m, 2], wall[m, 3], wall[m, 4] = fx, fy, dx, dy, dist
@@ -578,13 +593,19 @@ def perceive(
     circles: NDArray,
     segments: NDArray,
     robot_radius: float,
+    hits: NDArray | None = None,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Batched percepts: see :func:`_perceive`. Inputs flattened to M robots.
+
+    ``hits``: the echo points if the caller has them (:func:`sonar_hits` of ``pose``
+    and ``ranges``, shape (M, 16, 2)); computed otherwise.
 
     Returns:
         ``(obstacle (M, 3), kind (M,), wall (M, 5), side (M,))``.
     """
     M = pose.shape[0]
+    if hits is None:
+        hits, _ = sonar_hits(pose, ranges, config.max_range)
     obstacle = np.zeros((M, 3))
     kind = np.zeros(M, dtype=np.int64)
     wall = np.zeros((M, 5))
@@ -603,6 +624,7 @@ def perceive(
         np.ascontiguousarray(circles, dtype=np.float64),
         np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4),
         float(robot_radius),
+        np.ascontiguousarray(hits, dtype=np.float64).reshape(M, 16, 2),
         obstacle,
         kind,
         wall,
@@ -668,9 +690,10 @@ def perceive_obstacle(
         travel: +1 driving forward, −1 backward (the sector flips to the rear).
     """
     p = np.asarray(pose, float)
+    r = np.ascontiguousarray(ranges, dtype=float)
     kind, cx, cy, rad = _obstacle(
         p[0], p[1], p[2],
-        np.ascontiguousarray(ranges, dtype=float),
+        r,
         np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
         float(threshold),
         float(cfg.ahead_angle if ahead_angle is None else ahead_angle),
@@ -679,7 +702,8 @@ def perceive_obstacle(
         np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3),
         np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
         float(robot_radius),
-        np.empty((4, 16)),
+        sonar_hits(p, r, cfg.max_range)[0],
+        np.empty((2, 7)),
     )  # fmt: skip
     if kind == KIND_NONE:
         return None
@@ -705,14 +729,16 @@ def perceive_wall(
         segments: Map walls, used with ``geometry="map"``.
     """
     p = np.asarray(pose, float)
+    r = np.ascontiguousarray(ranges, dtype=float)
     ok, fx, fy, dx, dy, side, dist = _wall(
         p[0], p[1], p[2],
-        np.ascontiguousarray(ranges, dtype=float),
+        r,
         np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
         float(threshold),
         cfg.fit_params(),
         np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
-        np.empty((4, 16)),
+        sonar_hits(p, r, cfg.max_range)[0],
+        np.empty((2, 7)),
     )  # fmt: skip
     if not ok:
         return None
