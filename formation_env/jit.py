@@ -10,7 +10,15 @@ import types
 
 import numba as nb
 
-__all__ = ["serial_and_parallel"]
+__all__ = ["CONTROLLER_PARALLEL_MIN", "serial_and_parallel"]
+
+#: The controllers' compiled kernels (the DES experts' percepts, speed governor and
+#: team layer) run thread-parallel from this many robots on. Each takes well under a
+#: millisecond serial at a few hundred robots, less than a parallel launch can cost:
+#: it wakes the worker threads and waits for them at a barrier, which on a machine
+#: whose cores are busy (OpenMP's spinning workers competing with other processes)
+#: takes up to tens of milliseconds.
+CONTROLLER_PARALLEL_MIN = 4096
 
 
 def serial_and_parallel(py_func):

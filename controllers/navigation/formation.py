@@ -56,7 +56,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_env.geometry import _OFFSETS, _crosses, _to_segment, feasible_slots, slot_position
-from formation_env.jit import serial_and_parallel
+from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 
 __all__ = [
     "MODE_QUEUED",
@@ -817,7 +817,7 @@ def team_references(
         np.broadcast_to(base[:, None, :2], nominal.shape), nominal, segments, circles,
         None, radius, rooms=rooms, doors=doors,
     )  # fmt: skip
-    kernel = _team_parallel if B * len(slots) >= 256 else _team_serial
+    kernel = _team_parallel if B * len(slots) >= CONTROLLER_PARALLEL_MIN else _team_serial
     kernel(
         np.ascontiguousarray(leader, float),
         np.ascontiguousarray(slots, float),

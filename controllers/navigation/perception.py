@@ -38,7 +38,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.jit import serial_and_parallel
+from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = [
@@ -610,7 +610,7 @@ def perceive(
     kind = np.zeros(M, dtype=np.int64)
     wall = np.zeros((M, 5))
     side = np.zeros(M, dtype=np.int64)
-    kernel = _perceive_parallel if M >= 256 else _perceive_serial
+    kernel = _perceive_parallel if M >= CONTROLLER_PARALLEL_MIN else _perceive_serial
     kernel(
         np.ascontiguousarray(pose, dtype=np.float64),
         np.ascontiguousarray(ranges, dtype=np.float64),

@@ -44,7 +44,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.jit import serial_and_parallel
+from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
 __all__ = ["EchoMemory", "echoes", "free_travel", "govern_speed"]
@@ -222,7 +222,7 @@ _govern_serial, _govern_parallel = serial_and_parallel(_govern)
 
 
 def _kernel(m: int) -> Any:
-    return _govern_parallel if m >= 256 else _govern_serial
+    return _govern_parallel if m >= CONTROLLER_PARALLEL_MIN else _govern_serial
 
 
 class EchoMemory:
