@@ -306,6 +306,24 @@ def _errors(z_d: NDArray, z: NDArray, angle_rows: tuple[int, ...]) -> NDArray:
     return e
 
 
+def _solve(
+    G: NDArray, drift: NDArray, z_dot: NDArray | None, z: NDArray, z_d: ArrayLike,
+    angle_rows: tuple[int, ...], gains: ExtendedGains,
+) -> NDArray:  # fmt: skip
+    """The command ``u = G⁻¹ (law − drift)``, d13 the secondary task (prioritized).
+
+    The law is ``c (z^d − z)`` for the static forms (``z_dot`` None, Eq. 5.6, 5.8) and
+    ``−k_d ż + k_p (z^d − z)`` for the dynamic ones (Eq. 5.10, 5.12); ``angle_rows``
+    of the error are wrapped.
+    """
+    e = _errors(np.asarray(z_d, float) + 0 * z, z, angle_rows)
+    if z_dot is None:
+        rhs = gains.c * e - drift  # Eq. (5.6), (5.8)
+    else:
+        rhs = -gains.k_d * z_dot + gains.k_p * e - drift  # Eq. (5.10), (5.12)
+    return prioritized_solve(G, rhs, 1, gains.damping)
+
+
 def obstacle_static_command(
     p1: ArrayLike,
     u1: ArrayLike,
@@ -322,9 +340,7 @@ def obstacle_static_command(
         (others as :func:`obstacle_static_model`.)
     """
     G, drift, g = obstacle_static_model(p1, u1, p2, u2, p3, gains.offset)
-    z = np.stack([g.d13, g.d23], -1)
-    rhs = gains.c * _errors(np.asarray(z_d, float) + 0 * z, z, ()) - drift  # Eq. (5.6)
-    u = prioritized_solve(G, rhs, 1, gains.damping)
+    u = _solve(G, drift, None, np.stack([g.d13, g.d23], -1), z_d, (), gains)  # Eq. (5.6)
     return u[..., 0], u[..., 1]
 
 
@@ -344,8 +360,7 @@ def wall_static_command(
     """
     G, drift, g = wall_static_model(p1, u1, p2, p3, gains.offset)
     z = np.stack([g.d13, g.d23, g.beta23], -1)
-    rhs = gains.c * _errors(np.asarray(z_d, float) + 0 * z, z, (2,)) - drift  # Eq. (5.8)
-    u = prioritized_solve(G, rhs, 1, gains.damping)
+    u = _solve(G, drift, None, z, z_d, (2,), gains)  # Eq. (5.8)
     return u[..., 0], u[..., 1], u[..., 2]
 
 
@@ -366,10 +381,7 @@ def obstacle_dynamic_command(
     ``û3 = G3⁻¹ (−k_d ż + k_p (z^d − z) − F4 û1 − F5 û2 − P)``; needs |ξ| > 0.
     """
     G, drift, z_dot, g = obstacle_dynamic_model(p1, u1, acc1, p2, u2, acc2, p3, xi)
-    z = np.stack([g.d13, g.d23], -1)
-    e = _errors(np.asarray(z_d, float) + 0 * z, z, ())
-    rhs = -gains.k_d * z_dot + gains.k_p * e - drift  # Eq. (5.10)
-    u = prioritized_solve(G, rhs, 1, gains.damping)
+    u = _solve(G, drift, z_dot, np.stack([g.d13, g.d23], -1), z_d, (), gains)  # Eq. (5.10)
     return u[..., 0], u[..., 1]
 
 
@@ -390,7 +402,5 @@ def wall_dynamic_command(
     """
     G, drift, z_dot, g = wall_dynamic_model(p1, u1, acc1, p2, v2, p3, xi)
     z = np.stack([g.d13, g.d23, g.beta23], -1)
-    e = _errors(np.asarray(z_d, float) + 0 * z, z, (2,))
-    rhs = -gains.k_d * z_dot + gains.k_p * e - drift  # Eq. (5.12)
-    u = prioritized_solve(G, rhs, 1, gains.damping)
+    u = _solve(G, drift, z_dot, z, z_d, (2,), gains)  # Eq. (5.12)
     return u[..., 0], u[..., 1], u[..., 2]
