@@ -73,10 +73,11 @@ from controllers.navigation.perception import (
     PerceptionConfig,
     perceive,
     robot_echoes,
+    segment_distance_to,
     track_wall,
 )
 from controllers.navigation.planner import world_walls
-from controllers.navigation.safety import EchoMemory
+from controllers.navigation.safety import EchoMemory, check_memory_steps
 from controllers.state import pair_state
 from formation_env.kinematics import scale_velocity, wrap_angle
 
@@ -210,25 +211,11 @@ class FollowerConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
-        if (
-            not isinstance(self.echo_memory, int)
-            or isinstance(self.echo_memory, bool)
-            or self.echo_memory < 1
-        ):
-            raise ValueError(
-                f"FollowerConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
-            )
+        check_memory_steps(self.echo_memory, "FollowerConfig.echo_memory")
         if not 0.0 <= self.wall_smoothing < 1.0:
             raise ValueError(
                 f"FollowerConfig.wall_smoothing must be in [0, 1), got {self.wall_smoothing!r}"
             )
-
-
-def _segment_distance(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
-    """Distance from points c to segments a→b, batched (..., 2) → (...)."""
-    e = b - a
-    u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(a + u[..., None] * e - c, axis=-1)
 
 
 class DESFollowerExpert:
@@ -483,7 +470,7 @@ class DESFollowerExpert:
         t = self.target[..., None, :]
         rel = mates - p
         dist = np.linalg.norm(rel, axis=-1)  # (B, N, N)
-        on_path = _segment_distance(mates, p, t) < 2 * r + self.config.block_margin
+        on_path = segment_distance_to(mates, p, t) < 2 * r + self.config.block_margin
         ahead = np.sum(rel * (t - p), -1) > 0.0
         close = dist - 2 * r < self.config.mate_gap
         # only a team mate coming closer: one driving ahead in the same lane is the

@@ -58,11 +58,12 @@ from controllers.navigation.perception import (
     KIND_NONE,
     PerceptionConfig,
     perceive,
+    segment_distance_to,
     sonar_hits,
     track_wall,
 )
 from controllers.navigation.planner import PlannerConfig, VoronoiPlanner, world_walls
-from controllers.navigation.safety import EchoMemory
+from controllers.navigation.safety import EchoMemory, check_memory_steps
 from formation_env.geometry import feasible_slots, segment_distance, slot_position
 from formation_env.kinematics import scale_velocity, wrap_angle
 
@@ -163,21 +164,7 @@ class LeaderConfig:
                     )
             elif isinstance(value, float) and not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"LeaderConfig.{f.name} must be finite and > 0, got {value!r}")
-        if (
-            not isinstance(self.echo_memory, int)
-            or isinstance(self.echo_memory, bool)
-            or self.echo_memory < 1
-        ):
-            raise ValueError(
-                f"LeaderConfig.echo_memory must be an int >= 1, got {self.echo_memory!r}"
-            )
-
-
-def _segment_distance(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
-    """Distance from points c to segments a→b, batched (..., 2) → (...)."""
-    e = b - a
-    u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(a + u[..., None] * e - c, axis=-1)
+        check_memory_steps(self.echo_memory, "LeaderConfig.echo_memory")
 
 
 class DESLeader:
@@ -427,7 +414,7 @@ class DESLeader:
         seen = kind != KIND_NONE
         centre, radius = ob[:, :2], ob[:, 2]
         reach = radius + r + cfg.block_margin
-        blocking = seen & (_segment_distance(centre, pose[:, :2], wp) < reach)
+        blocking = seen & (segment_distance_to(centre, pose[:, :2], wp) < reach)
         ctrl = pose[:, :2] + cfg.offset * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], -1)
         beta1 = np.zeros(B, bool)
         beta2 = np.zeros(B, bool)
@@ -445,7 +432,7 @@ class DESLeader:
             self.av_centre[hand], self.av_radius[hand] = centre[hand], radius[hand]
             self.av_heading[hand], self.av_beta[hand] = theta_h, beta_d
             self.av_direction[hand], self.av_cluster[hand] = travel, True
-        av_block = _segment_distance(self.av_centre, pose[:, :2], wp) < (
+        av_block = segment_distance_to(self.av_centre, pose[:, :2], wp) < (
             self.av_radius + r + cfg.block_margin
         )
         clear = ~seen | ~av_block

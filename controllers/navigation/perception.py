@@ -55,6 +55,7 @@ __all__ = [
     "perceive_obstacle",
     "perceive_wall",
     "robot_echoes",
+    "segment_distance_to",
     "sonar_hits",
     "track_wall",
 ]
@@ -167,6 +168,13 @@ class Wall(NamedTuple):
     direction: NDArray
     side: int
     distance: float
+
+
+def segment_distance_to(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
+    """Distance from points c to segments a→b, each its own, batched (..., 2) → (...) [m]."""
+    e = b - a
+    u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(a + u[..., None] * e - c, axis=-1)
 
 
 def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[NDArray, NDArray]:

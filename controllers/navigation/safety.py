@@ -38,7 +38,6 @@ call (:meth:`EchoMemory.govern`).
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numba as nb
 import numpy as np
@@ -47,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
-__all__ = ["EchoMemory", "echoes", "free_travel", "govern_speed"]
+__all__ = ["EchoMemory", "check_memory_steps", "echoes", "free_travel", "govern_speed"]
 
 _CONE_HALF_WIDTH = np.radians(7.5)
 _HEADINGS = 4  # directions sampled between 0 and the turn expected while braking
@@ -221,8 +220,35 @@ def _govern(
 _govern_serial, _govern_parallel = serial_and_parallel(_govern)
 
 
-def _kernel(m: int) -> Any:
-    return _govern_parallel if m >= CONTROLLER_PARALLEL_MIN else _govern_serial
+def _run_governor(
+    v: ArrayLike, omega: ArrayLike, shape: tuple[int, ...], pose: ArrayLike,
+    mem: tuple[NDArray, NDArray, NDArray], cur: tuple[NDArray, ...] | None,
+    prm: tuple[float, ...],
+) -> tuple[NDArray, NDArray]:  # fmt: skip
+    """:func:`_govern` of the M robots of ``shape``: ``(governed v, v by mem alone)`` (M,).
+
+    ``mem``: the static echoes (M, P, ...); ``cur``: the moving ones (M, Q, ...), or
+    None; ``prm``: ``[radius, a_max, dt, gain, gap, share, static_share]``.
+    """
+    M = int(np.prod(shape))
+    if cur is None:
+        cur = (np.zeros((M, 0, 2)), np.zeros((M, 0)), np.zeros((M, 0), bool), np.zeros((M, 0)))
+    out, static = np.empty(M), np.empty(M)
+    kernel = _govern_parallel if M >= CONTROLLER_PARALLEL_MIN else _govern_serial
+    kernel(
+        np.ascontiguousarray(np.broadcast_to(v, shape), float).reshape(M),
+        np.ascontiguousarray(np.broadcast_to(omega, shape), float).reshape(M),
+        np.ascontiguousarray(pose, float).reshape(M, 3),
+        *mem, *cur, np.array(prm, float), out, static,
+    )  # fmt: skip
+    return out, static
+
+
+def check_memory_steps(steps: object, name: str) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``steps`` (an echo memory's length in
+    control steps) is an int >= 1."""
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {steps!r}")
 
 
 class EchoMemory:
@@ -239,8 +265,7 @@ class EchoMemory:
     def __init__(
         self, shape: tuple[int, ...], steps: int, max_range: float, min_range: float
     ) -> None:
-        if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-            raise ValueError(f"EchoMemory.steps must be an int >= 1, got {steps!r}")
+        check_memory_steps(steps, "EchoMemory.steps")
         self.max_range, self.min_range = max_range, min_range
         self.shape = tuple(shape)
         self.points = np.zeros((*shape, steps, 16, 2))
@@ -321,9 +346,8 @@ class EchoMemory:
             furniture allow).
         """
         M = int(np.prod(self.shape))
-        if moving is None:
-            cur = (np.zeros((M, 0, 2)), np.zeros((M, 0)), np.zeros((M, 0), bool), np.zeros((M, 0)))
-        else:
+        cur = None
+        if moving is not None:
             q = moving[1].shape[-1]
             cur = (
                 np.ascontiguousarray(moving[0], float).reshape(M, q, 2),
@@ -331,31 +355,10 @@ class EchoMemory:
                 np.ascontiguousarray(moving[2], bool).reshape(M, q),
                 np.ascontiguousarray(moving[3], float).reshape(M, q),
             )
-        out = np.empty(M)
-        static = np.empty(M)
-        _kernel(M)(
-            np.ascontiguousarray(np.broadcast_to(v, self.shape), float).reshape(M),
-            np.ascontiguousarray(np.broadcast_to(omega, self.shape), float).reshape(M),
-            np.ascontiguousarray(pose, float).reshape(M, 3),
-            self.points.reshape(M, -1, 2),
-            self.uncertainty.reshape(M, -1),
-            self.valid.reshape(M, -1),
-            *cur,
-            np.array(
-                [
-                    radius,
-                    a_max,
-                    dt,
-                    gain,
-                    gap,
-                    share,
-                    share if static_share is None else static_share,
-                ],
-                float,
-            ),
-            out,
-            static,
-        )
+        mem = (self.points.reshape(M, -1, 2), self.uncertainty.reshape(M, -1),
+               self.valid.reshape(M, -1))  # fmt: skip
+        prm = (radius, a_max, dt, gain, gap, share, share if static_share is None else static_share)
+        out, static = _run_governor(v, omega, self.shape, pose, mem, cur, prm)
         self.static_bound = static.reshape(self.shape)
         return out.reshape(self.shape)
 
@@ -438,20 +441,11 @@ def govern_speed(
     shape = np.broadcast_shapes(np.shape(v), np.shape(omega), pts.shape[:-2])
     P = pts.shape[-2]
     M = int(np.prod(shape))
-    out = np.empty(M)
-    _kernel(M)(
-        np.ascontiguousarray(np.broadcast_to(v, shape), float).reshape(M),
-        np.ascontiguousarray(np.broadcast_to(omega, shape), float).reshape(M),
-        np.zeros((M, 3)),
+    mem = (
         np.ascontiguousarray(np.broadcast_to(pts, (*shape, P, 2)), float).reshape(M, P, 2),
         np.ascontiguousarray(np.broadcast_to(unc, (*shape, P)), float).reshape(M, P),
         np.ascontiguousarray(np.broadcast_to(valid, (*shape, P)), bool).reshape(M, P),
-        np.zeros((M, 0, 2)),
-        np.zeros((M, 0)),
-        np.zeros((M, 0), bool),
-        np.zeros((M, 0)),
-        np.array([radius, a_max, dt, gain, gap, share, share], float),
-        out,
-        np.empty(M),
     )
+    prm = (radius, a_max, dt, gain, gap, share, share)
+    out, _ = _run_governor(v, omega, shape, np.zeros((M, 3)), mem, None, prm)
     return out.reshape(shape) if shape else out[0]
