@@ -44,6 +44,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from controllers.state import check_positive
 from formation_env.geometry import formation_geometry
 from formation_env.kinematics import wrap_angle
 
@@ -82,10 +83,7 @@ class ExtendedGains:
     damping: float = 0.1  # [-]
 
     def __post_init__(self) -> None:
-        for name in ("c", "k_d", "k_p", "offset", "damping"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f"ExtendedGains.{name} must be finite and > 0, got {value!r}")
+        check_positive(self, "c", "k_d", "k_p", "offset", "damping")
 
 
 class ThreeRobot(NamedTuple):

@@ -38,6 +38,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from controllers.state import check_positive
 from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
@@ -114,20 +115,10 @@ class PerceptionConfig:
     geometry: str = "sonar"
 
     def __post_init__(self) -> None:
-        for name in (
-            "obstacle_range",
-            "wall_range",
-            "ahead_angle",
-            "cluster_gap",
-            "default_radius",
-            "max_radius",
-            "line_tol",
-            "parallel_tol",
-            "max_range",
-        ):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f"PerceptionConfig.{name} must be finite and > 0, got {value!r}")
+        check_positive(
+            self, "obstacle_range", "wall_range", "ahead_angle", "cluster_gap",
+            "default_radius", "max_radius", "line_tol", "parallel_tol", "max_range",
+        )  # fmt: skip
         for name in ("release_margin", "release_angle", "release_after", "lost_after"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -672,6 +663,18 @@ def fit_line(points: ArrayLike) -> tuple[NDArray, NDArray, float]:
     return np.array([mx, my]), np.array([dx, dy]), float(rms)
 
 
+def _one_robot(
+    pose: ArrayLike, ranges: ArrayLike, skip: ArrayLike | None, segments: ArrayLike | None,
+    cfg: PerceptionConfig,
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:  # fmt: skip
+    """One robot's inputs of the compiled percepts: pose, ranges, skip, segments, hits."""
+    p = np.asarray(pose, float)
+    r = np.ascontiguousarray(ranges, dtype=float)
+    sk = np.zeros(16, bool) if skip is None else np.asarray(skip, bool)
+    segs = np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4)
+    return p, r, sk, segs, sonar_hits(p, r, cfg.max_range)[0]
+
+
 def perceive_obstacle(
     pose: ArrayLike,
     ranges: ArrayLike,
@@ -697,21 +700,13 @@ def perceive_obstacle(
         ahead_angle: Half-width of the "ahead" sector (default ``cfg.ahead_angle``) [rad].
         travel: +1 driving forward, −1 backward (the sector flips to the rear).
     """
-    p = np.asarray(pose, float)
-    r = np.ascontiguousarray(ranges, dtype=float)
+    p, r, sk, segs, hits = _one_robot(pose, ranges, skip, segments, cfg)
     kind, cx, cy, rad = _obstacle(
-        p[0], p[1], p[2],
-        r,
-        np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
-        float(threshold),
-        float(cfg.ahead_angle if ahead_angle is None else ahead_angle),
-        float(travel),
+        p[0], p[1], p[2], r, sk, float(threshold),
+        float(cfg.ahead_angle if ahead_angle is None else ahead_angle), float(travel),
         cfg.fit_params(),
         np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3),
-        np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
-        float(robot_radius),
-        sonar_hits(p, r, cfg.max_range)[0],
-        np.empty((2, 7)),
+        segs, float(robot_radius), hits, np.empty((2, 7)),
     )  # fmt: skip
     if kind == KIND_NONE:
         return None
@@ -736,16 +731,9 @@ def perceive_wall(
         skip: Echoes to ignore (16,) bool.
         segments: Map walls, used with ``geometry="map"``.
     """
-    p = np.asarray(pose, float)
-    r = np.ascontiguousarray(ranges, dtype=float)
+    p, r, sk, segs, hits = _one_robot(pose, ranges, skip, segments, cfg)
     ok, fx, fy, dx, dy, side, dist = _wall(
-        p[0], p[1], p[2],
-        r,
-        np.zeros(16, bool) if skip is None else np.asarray(skip, bool),
-        float(threshold),
-        cfg.fit_params(),
-        np.zeros((0, 4)) if segments is None else np.asarray(segments, float).reshape(-1, 4),
-        sonar_hits(p, r, cfg.max_range)[0],
+        p[0], p[1], p[2], r, sk, float(threshold), cfg.fit_params(), segs, hits,
         np.empty((2, 7)),
     )  # fmt: skip
     if not ok:
