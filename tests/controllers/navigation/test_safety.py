@@ -124,3 +124,31 @@ def test_governed_reckless_driver_rarely_touches_the_office():
     reckless = int(sim.collisions[:, 1].sum())
     assert governed <= 2
     assert reckless >= 20 * max(governed, 1)
+
+
+@pytest.mark.parametrize("gain", [1.0, 1e6])
+def test_governed_speed_is_the_stop_bound_of_the_free_travel(gain):
+    # the compiled governor skips echoes too far to bound |v|; it must still clip v to
+    # exactly the braking bound of the least free travel (numpy free_travel, no skipping)
+    rng = np.random.default_rng(3)
+    M, P, share = 600, 48, 0.5
+    v = rng.uniform(-0.7, 0.7, M)
+    v[::5] = 0.0
+    w = rng.choice([0.0, 0.6, -1.2], M)
+    for scale in (0.6, 2.0, 6.0):  # echoes near (bounds bind) to far (most skipped)
+        pts = rng.uniform(-scale, scale, (M, P, 2))
+        unc = rng.uniform(0.0, 0.1, (M, P))
+        valid = rng.uniform(size=(M, P)) < 0.7
+        got = govern_speed(v, w, (pts, unc, valid), radius=R, a_max=A_MAX, dt=DT, gain=gain,
+                           share=share)  # fmt: skip
+        turn = np.clip(w * (np.abs(v) / A_MAX + DT), -np.pi / 2, np.pi / 2)
+        ahead, astern = free_travel(pts, unc, valid, R, gap=0.05, turn=turn)
+
+        def bound(free):
+            f = share * free
+            stop = -A_MAX * DT + np.sqrt((A_MAX * DT) ** 2 + 2 * A_MAX * f)
+            return np.minimum(stop, gain * f)
+
+        want = np.clip(v, -bound(astern), bound(ahead))
+        assert np.mean(np.abs(want - v) > 1e-9) > (0.2 if scale < 1 else 0.0)  # bounds bind
+        np.testing.assert_allclose(got, want, atol=1e-9)
