@@ -97,11 +97,13 @@ FOLLOWER_STATES = ("O1F1", "O1F2", "O2F1", "O2F2", "O3F1", "O3F2")
 #: Below this |ξ| the dynamic form hands over to the static one: Eq. 5.10 and 5.12 are
 #: singular at ξ = 0 (the hybrid of Ch. 3 switches the same way) [m/s].
 _XI_SWITCH = 0.1
+#: Below this governed speed a follower held back counts as stuck [m/s].
+_CRAWL = 0.1
 #: Per-world arrays of :class:`DESFollowerExpert` that one episode changes.
 _EPISODE_STATE = (
     "time", "unseen", "free_for", "xi", "v2", "ob", "ob_mate", "ob_dir", "ob_round",
     "blocked_for", "stuck_for", "backing", "wall_point", "wall_dir", "wall_side",
-    "last_seen", "seen", "target", "reference",
+    "last_seen", "seen", "target", "target_vel", "reference",
 )  # fmt: skip
 #: A follower this near a reference standing still has reached it [m].
 _ARRIVED = 0.08
@@ -154,6 +156,8 @@ class FollowerConfig:
         track_gain: Gain of the tracking of the team channel's reference point in
             formation keeping (O1F2) [1/s].
         track_offset: Offset of the point that tracks it [m].
+        feed_forward_tau: Time constant of the low-pass on the reference's velocity,
+            the tracking's feed-forward [s].
         stop_distance: The speed governor keeps the body this far from every echo in
             its way [m].
         brake_gain: Governor bound v ≤ brake_gain · free travel near contact [1/s].
@@ -180,6 +184,7 @@ class FollowerConfig:
     recovery_speed: float = 0.3  # [m/s]
     track_gain: float = 0.8  # [1/s]
     track_offset: float = 0.15  # [m]
+    feed_forward_tau: float = 0.6  # [s]
     stop_distance: float = 0.05  # [m]
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
@@ -212,6 +217,11 @@ class FollowerConfig:
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
         check_memory_steps(self.echo_memory, "FollowerConfig.echo_memory")
+        tau = self.feed_forward_tau
+        if isinstance(tau, bool) or not (isinstance(tau, (int, float)) and 0.0 <= tau < np.inf):
+            raise ValueError(
+                f"FollowerConfig.feed_forward_tau must be finite and >= 0, got {tau!r}"
+            )
         if not 0.0 <= self.wall_smoothing < 1.0:
             raise ValueError(
                 f"FollowerConfig.wall_smoothing must be in [0, 1), got {self.wall_smoothing!r}"
@@ -279,6 +289,7 @@ class DESFollowerExpert:
         self.last_seen = np.zeros((B, N, 2))
         self.seen = np.zeros((B, N), dtype=bool)
         self.target = np.zeros((B, N, 2))  # this step's reference point [m]
+        self.target_vel = np.zeros((B, N, 2))  # its velocity, low-passed [m/s]
         self.reference = np.zeros((B, N, 3))  # this step's reference slot (d*, β*, θ*)
         # a world's episode state as built: reset restores it (nothing carries over)
         self._fresh = {name: getattr(self, name).copy() for name in _EPISODE_STATE}
@@ -366,7 +377,8 @@ class DESFollowerExpert:
             np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
         )  # the walls and furniture hold it back
         self.blocked_for = np.where(held, self.blocked_for + self.dt, 0.0)
-        stuck = (np.abs(wanted) > 0.05) & (np.abs(v) < 0.5 * np.abs(wanted))
+        # held back to a crawl: a follower slowed behind a mate that drives on is not
+        stuck = (np.abs(wanted) > 0.05) & (np.abs(v) < np.minimum(0.5 * np.abs(wanted), _CRAWL))
         self.stuck_for = np.where(stuck, self.stuck_for + self.dt, 0.0)
         v, w = self._yield(own, v, w)
         back = self.backing > 0.0
@@ -420,11 +432,17 @@ class DESFollowerExpert:
         target = lp[..., :2] + nominal[..., 0:1] * np.stack([np.cos(ang), np.sin(ang)], -1)
         ref = nominal.copy()
         ch = self.channel
-        self.target_vel = np.zeros_like(target)
+        vel = np.zeros_like(target)
         if ch is not None:
             sent = ch.sent[:, None, None]
             target = np.where(sent, ch.target, target)
-            self.target_vel = np.where(sent, ch.target_vel, 0.0)
+            vel = np.where(sent, ch.target_vel, 0.0)
+        # the feed-forward low-passed: a reference laid from the leader's measured pose
+        # jitters by centimetres a step, and the offset point turns that into ω beyond
+        # w_max, which the curvature-keeping scaling pays for with speed
+        a = self.dt / (self.config.feed_forward_tau + self.dt)
+        self.target_vel = self.target_vel + a * (vel - self.target_vel)
+        if ch is not None:
             rel = target - lp[..., :2]
             ref[..., 0] = np.linalg.norm(rel, axis=-1)
             ref[..., 1] = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - lp[..., 2])

@@ -144,6 +144,30 @@ def test_follower_config_errors_name_the_field():
         expert_policy("des", env, d_wall=-1.0)
     with pytest.raises(ValueError, match=r"FollowerConfig\.echo_memory must be an int >= 1"):
         expert_policy("des", env, echo_memory=0)
+    with pytest.raises(ValueError, match=r"FollowerConfig\.feed_forward_tau must be finite"):
+        expert_policy("des", env, feed_forward_tau=-0.1)
+
+
+def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor():
+    """Four followers in a column behind the DES leader, which lays their references
+    from its own noisy measured pose: every follower holds its slot within 0.2 m at
+    the median over the whole run, and the last one is no farther back than the first
+    by more than 0.1 m (the reference's jitter once cost each 0.2-0.4 m of lag, growing
+    down the column)."""
+    env = FormationVectorEnv(
+        2, scenario="corridor", leader="des", formation="column", n_followers=4,
+        terminate_on_arrival=False,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    ex = expert_policy("des", env)
+    sim, err = env.sim, []
+    for _ in range(500):  # bounded: 50 s of the ~60 s run down the corridor
+        obs = sim.step(ex.act_batch(obs)).obs
+        err.append(sim.slot_error.copy())
+        assert sim.collisions.sum() == 0
+    median = np.median(np.stack(err)[100:], axis=(0, 1))  # after the first 10 s
+    assert np.all(median < 0.2), median
+    assert median[-1] - median[0] < 0.1, median
 
 
 @pytest.mark.parametrize(("formation", "seed"), [("wedge", 5), ("diamond", 0), ("triangle", 3)])
