@@ -102,7 +102,7 @@ _CRAWL = 0.1
 #: Per-world arrays of :class:`DESFollowerExpert` that one episode changes.
 _EPISODE_STATE = (
     "time", "unseen", "free_for", "xi", "v2", "ob", "ob_mate", "ob_dir", "ob_round",
-    "blocked_for", "stuck_for", "backing", "wall_point", "wall_dir", "wall_side",
+    "blocked_for", "stuck_for", "backing", "back_blocked", "wall_point", "wall_dir", "wall_side",
     "last_seen", "seen", "target", "target_vel", "reference",
 )  # fmt: skip
 #: A follower this near a reference standing still has reached it [m].
@@ -184,7 +184,7 @@ class FollowerConfig:
     recovery_speed: float = 0.3  # [m/s]
     track_gain: float = 0.8  # [1/s]
     track_offset: float = 0.15  # [m]
-    feed_forward_tau: float = 0.6  # [s]
+    feed_forward_tau: float = 0.3  # [s]
     stop_distance: float = 0.05  # [m]
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
@@ -283,6 +283,7 @@ class DESFollowerExpert:
         self.blocked_for = np.zeros((B, N))  # time the governor has held it back [s]
         self.stuck_for = np.zeros((B, N))  # time held back by anything [s]
         self.backing = np.zeros((B, N))  # time left backing off for a team mate [s]
+        self.back_blocked = np.zeros((B, N))  # time backing off without moving [s]
         self.wall_point = np.zeros((B, N, 2))
         self.wall_dir = np.zeros((B, N, 2))
         self.wall_side = np.zeros((B, N))
@@ -384,6 +385,8 @@ class DESFollowerExpert:
         back = self.backing > 0.0
         if back.any():  # backing off for a mate is governed too (by the echoes behind)
             v = np.where(back, self.memory.govern(v, w, own, **governed), v)
+        shut = back & (np.abs(v) < 0.02)  # backing off, but held where it is
+        self.back_blocked = np.where(shut, self.back_blocked + self.dt, 0.0)
         self.xi = v.copy()  # the dynamic forms continue from the command
         act = np.zeros((self.B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
@@ -841,7 +844,9 @@ class DESFollowerExpert:
 
         Within a metre of each other, the one of higher index gives way: it reverses
         slowly, straight, when it has been held back for ``yield_after`` itself, or when
-        the other one has (it may be parked on its slot in the other's way).
+        the other one has (it may be parked on its slot in the other's way). One whose
+        way back is shut (it has backed off ``yield_after`` without moving) hands the
+        turn to the other.
         """
         cfg, ch, N = self.config, self.channel, self.N
         if ch is not None and N > 1:
@@ -850,6 +855,10 @@ class DESFollowerExpert:
             near = (d < 1.0) & earlier
             stuck = self.stuck_for >= cfg.yield_after
             jam = (stuck & np.any(near, axis=-1)) | np.any(near & stuck[:, None, :], axis=-1)
+            # one that cannot back off (its way back is shut) hands the turn to the other
+            cannot = self.back_blocked >= cfg.yield_after
+            later = (d < 1.0) & ~earlier & ~np.eye(N, dtype=bool)[None]  # mates j > k
+            jam = (jam & ~cannot) | np.any(later & cannot[:, None, :], axis=-1)
             self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
         back = self.backing > 0.0
         v = np.where(back, -0.15, v)

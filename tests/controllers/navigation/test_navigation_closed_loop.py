@@ -148,6 +148,31 @@ def test_follower_config_errors_name_the_field():
         expert_policy("des", env, feed_forward_tau=-0.1)
 
 
+def test_a_follower_that_cannot_back_off_hands_the_turn_to_its_mate():
+    """Two followers jammed 0.7 m apart: the later one (follower_2) backs off; once
+    it has tried for ``yield_after`` without moving, follower_0 backs off instead."""
+    env = FormationVectorEnv(1, scenario="office", leader="des", formation="line", n_followers=4)
+    obs, _ = env.reset(seed=0)
+    ex = expert_policy("des", env)
+    ex.act_batch(obs)  # the followers broadcast: the channel knows them
+    ch, cfg = env.scripted_leader.channel, ex.config
+    own = ch.pose.copy()
+    own[0, 0, :2], own[0, 2, :2] = (3.0, 8.0), (3.7, 8.0)
+    own[0, 1, :2], own[0, 3, :2] = (10.0, 8.0), (12.0, 8.0)  # the others far off
+    ch.pose[:] = own
+    v, w = np.full((1, 4), 0.3), np.zeros((1, 4))
+    ex.stuck_for[:] = 0.0
+    ex.stuck_for[0, 0] = cfg.yield_after  # follower_0 held back by follower_2
+    ex.backing[:] = 0.0
+    v1, _ = ex._yield(own, v, w)
+    assert v1[0, 2] < 0.0 and v1[0, 0] > 0.0  # the later one reverses
+    ex.back_blocked[0, 2] = cfg.yield_after  # ... but its way back is shut
+    ex.stuck_for[0, 0] = cfg.yield_after
+    v2, _ = ex._yield(own, v, w)
+    assert v2[0, 0] < 0.0, v2  # now follower_0 gives way
+    assert v2[0, 1] == 0.3 and v2[0, 3] == 0.3  # the ones far off drive on
+
+
 def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor():
     """Four followers in a column behind the DES leader, which lays their references
     from its own noisy measured pose: every follower holds its slot within 0.2 m at
@@ -170,7 +195,9 @@ def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor()
     assert median[-1] - median[0] < 0.1, median
 
 
-@pytest.mark.parametrize(("formation", "seed"), [("wedge", 5), ("diamond", 0), ("triangle", 3)])
+@pytest.mark.parametrize(
+    ("formation", "seed"), [("wedge", 5), ("diamond", 0), ("triangle", 3), ("line", 14)]
+)
 def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     """Four followers behind the DES leader through the office: every one ends within
     the arrival tolerance of its feasible slot, in the goal room, inside 120 s, and no
