@@ -285,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "leader communicated\n\n"
         "Ours: mean ± std over seeds of the follower-averaged RMS, over the profile phase, at "
         "the robot's origin (`static_fl @ offset`: at its offset point). Thesis values from "
-        "SPEC §8 (only the average and profile 1 are known).\n"
+        "its Table 3.2 (only the average and profile 1 survive in its text).\n"
     )
     report.publish(
         args,

@@ -504,7 +504,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"leader measurement σ × {cfg.sensor_scale:g} (filters: the thesis's R), "
         f"SPPF {cfg.particles} particles\n\n"
         "Ours: mean ± std over seeds of the follower-averaged RMS over the profile phase; "
-        "ω in rad/s. d, β: range and formation bearing (SPEC §3) of the estimated leader pose "
+        "ω in rad/s. d, β: range and formation bearing of the estimated leader pose "
         "from the true follower position, minus the true ones; pos: ‖p̂ − p‖. Thesis: Tables "
         "4.1–4.4 (EKF, UKF, CDKF, SPPF; each profile, and the average of its five). NEES: "
         f"mean, and fraction of follower-steps in the χ²₅ 95 % interval; cost: batched over "
