@@ -58,6 +58,7 @@ def make_model(
     *,
     seed: int,
     features: str = "tracking",
+    fields: list[str] | None = None,
     estimator: str | None = None,
     num_worlds: int = 32,
     n_steps: int = 128,
@@ -66,15 +67,18 @@ def make_model(
     learning_rate: float = 3e-4,
     gamma: float = 0.98,
     log_std_init: float = -1.0,
+    net: tuple[int, ...] = (64, 64),
     tensorboard: str | None = None,
 ) -> Any:
-    """A PPO model on the native SB3 VecEnv (``num_worlds`` × followers sub-envs)."""
+    """A PPO model on the native SB3 VecEnv (``num_worlds`` × followers sub-envs);
+    ``net`` is the hidden layers of both the policy's and the value's tanh MLP."""
     import torch
     from stable_baselines3 import PPO
 
     from formation_env.integrations.sb3 import sb3_vec_env
 
-    venv = sb3_vec_env(num_worlds, features=features, estimator=estimator, **kwargs)
+    venv = sb3_vec_env(num_worlds, features=features, fields=fields, estimator=estimator,
+                       **kwargs)
     return PPO(
         "MlpPolicy",
         venv,
@@ -87,7 +91,7 @@ def make_model(
         clip_range=0.2,
         ent_coef=0.0,
         policy_kwargs={
-            "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+            "net_arch": {"pi": list(net), "vf": list(net)},
             "activation_fn": torch.nn.Tanh,
             "log_std_init": log_std_init,
         },
@@ -177,6 +181,9 @@ def add_ppo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-epochs", type=int, default=5)
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--log-std-init", type=float, default=-1.0)
+    p.add_argument("--gamma", type=float, default=0.98)
+    p.add_argument("--net", type=int, nargs="+", default=[64, 64],
+                   help="hidden layer sizes of the policy and value MLPs")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -225,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     model = make_model(
         kwargs, seed=args.seed, features=args.features, estimator=args.estimator,
         num_worlds=args.num_worlds, n_steps=args.n_steps, batch_size=args.batch_size,
-        n_epochs=args.n_epochs, learning_rate=args.lr, log_std_init=args.log_std_init,
-        tensorboard=args.tensorboard,
+        n_epochs=args.n_epochs, learning_rate=args.lr, gamma=args.gamma,
+        log_std_init=args.log_std_init, net=tuple(args.net), tensorboard=args.tensorboard,
     )
     if args.init is not None:
         model.set_parameters(str(args.init), exact_match=True, device="cpu")

@@ -2,18 +2,24 @@
 
 The env is the task's (:mod:`formation_env.tasks`: ``keep``, ``keep_measured`` …) on its
 training seeds, every follower of every world one SB3 sub-env with one shared policy
-(:mod:`formation_env.integrations.sb3`), features ``"raw"`` (the env's own fields, the task's
-``ego_obs`` included), observations normalised by SB3's ``VecNormalize`` (its running
-mean and variance are saved in the model's ``.json`` as ``obs_norm`` and applied by
-:class:`formation_env.integrations.sb3.SB3Policy`). ``--estimator ekf`` wraps the env in
-``estimators.VectorLeaderStateEstimator`` (``keep_measured``). The formation reward is
-reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``) as in
-``examples/train_sb3_ppo.py``, whose PPO settings this script shares.
+(:mod:`formation_env.integrations.sb3`), features ``"raw"``: the env's own fields (the
+task's ``ego_obs`` included), all of them or the ones ``--fields`` names
+(:class:`formation_env.integrations.sb3.FieldSelection`, e.g. ``--fields slot_ego
+leader_ego velocity slot``; saved in the model's ``.json`` as ``fields``). Rewards are
+scaled by SB3's ``VecNormalize``, and so are the observations unless ``--no-norm-obs``
+(their running mean and variance are then saved in the ``.json`` as ``obs_norm``);
+:class:`formation_env.integrations.sb3.SB3Policy` applies both. ``--estimator ekf``
+wraps the env in ``estimators.VectorLeaderStateEstimator`` (``keep_measured``). The
+formation reward is reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``) as in
+``examples/train_sb3_ppo.py``, whose PPO settings this script shares. ``--max-cycles``
+and ``--warmup-steps`` shorten the *training* episodes (more resets, fewer steps spent
+metres from the slot); the learning curve and the benchmark score the task's own.
 
 ::
 
     python examples/train_task_ppo.py --task keep --seed 0 --total-timesteps 4000000 \\
-        --max-minutes 12 --output runs/bench/ppo_keep_s0.zip
+        --fields slot_ego leader_ego velocity slot --max-minutes 12 \\
+        --output runs/bench/ppo_keep_s0.zip
 
 Writes ``--output`` (SB3 zip), its ``.json`` (task, features, estimator, obs_norm,
 reward, timesteps, wall and CPU seconds, the command) and ``<output>.curve.csv``: every
@@ -40,16 +46,19 @@ from train_sb3_ppo import add_ppo_arguments, make_model
 CURVE_SEED = 900_000
 
 
-def _normalizer(venv: Any, gamma: float) -> tuple[Any, dict[str, Any]]:
-    """``VecNormalize`` of observations and rewards (returns scaled to unit variance)."""
+def _normalizer(venv: Any, gamma: float, norm_obs: bool) -> tuple[Any, dict[str, Any]]:
+    """``VecNormalize`` of rewards (returns scaled to unit variance) and, if ``norm_obs``,
+    of observations."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
+    norm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=True, clip_obs=10.0, gamma=gamma)
     return norm, {"clip": 10.0, "epsilon": float(norm.epsilon)}
 
 
-def obs_norm(norm: Any, settings: dict[str, Any]) -> dict[str, Any]:
-    """The JSON form of a VecNormalize's observation statistics."""
+def obs_norm(norm: Any, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """The JSON form of a VecNormalize's observation statistics (None: not normalised)."""
+    if not norm.norm_obs:
+        return None
     rms = norm.obs_rms
     return {
         "mean": [float(x) for x in rms.mean],
@@ -69,7 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--num-worlds", type=int, default=32)
     p.add_argument("--max-cycles", type=int, default=None,
                    help="training episode length (default: the task's)")
+    p.add_argument("--warmup-steps", type=int, default=None,
+                   help="training episodes' leader warm-up (default: the task's)")
+    p.add_argument("--fields", nargs="+", default=None, metavar="FIELD",
+                   help="the observation fields the policy sees, obs_layout names "
+                        "('name' or 'name[i:j]'; default: all)")
     add_ppo_arguments(p)
+    p.add_argument("--no-norm-obs", action="store_true",
+                   help="feed the observation as it is (VecNormalize scales rewards only)")
     p.add_argument("--curve-every", type=int, default=100_000, help="env-steps; 0: no curve")
     p.add_argument("--curve-episodes", type=int, default=6)
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
@@ -102,16 +118,21 @@ def main(argv: list[str] | None = None) -> int:
     env_cfg = task.env_config()
     if args.max_cycles is not None:
         env_cfg["max_cycles"] = args.max_cycles
+    if args.warmup_steps is not None:
+        env_cfg["warmup_steps"] = args.warmup_steps
     reward = RewardConfig(w_d=args.w_d, w_beta=args.w_beta, w_theta=args.w_theta,
                           w_rate=args.w_rate)
-    model = make_model(
-        {**env_cfg, "reward": reward}, seed=args.seed, features="raw",
-        estimator=args.estimator, num_worlds=args.num_worlds, n_steps=args.n_steps,
-        batch_size=args.batch_size, n_epochs=args.n_epochs, learning_rate=args.lr,
-        log_std_init=args.log_std_init,
-    )
+    try:
+        model = make_model(
+            {**env_cfg, "reward": reward}, seed=args.seed, features="raw", fields=args.fields,
+            estimator=args.estimator, num_worlds=args.num_worlds, n_steps=args.n_steps,
+            batch_size=args.batch_size, n_epochs=args.n_epochs, learning_rate=args.lr,
+            gamma=args.gamma, log_std_init=args.log_std_init, net=tuple(args.net),
+        )
+    except ValueError as exc:
+        p.error(str(exc))
     raw_env = model.get_env()
-    norm, norm_settings = _normalizer(raw_env, model.gamma)
+    norm, norm_settings = _normalizer(raw_env, model.gamma, not args.no_norm_obs)
     model.set_env(norm)
     model.env.seed(args.seed * 1000)  # training worlds: seeds seed·1000 + b
     A = raw_env.A
@@ -129,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
                 from estimators.wrappers import VectorLeaderStateEstimator
 
                 env = VectorLeaderStateEstimator(env, filter=args.estimator)
-            pol = SB3Policy(model, policy_transform("raw", env, frozen))
+            pol = SB3Policy(model, policy_transform("raw", env, frozen, args.fields))
             return env, Policy("ppo", pol.act_batch)
 
         return evaluate(task, make, args.curve_episodes, CURVE_SEED, split="train",
@@ -184,10 +205,15 @@ def main(argv: list[str] | None = None) -> int:
         "algo": "PPO",
         "task": task.id,
         "features": "raw",
+        "fields": args.fields,
         "estimator": args.estimator,
         "obs_norm": obs_norm(norm, norm_settings),
         "env": {k: v for k, v in env_cfg.items()},
         "reward": reward.__dict__,
+        "ppo": {"n_steps": args.n_steps, "batch_size": args.batch_size,
+                "n_epochs": args.n_epochs, "lr": args.lr, "gamma": args.gamma,
+                "log_std_init": args.log_std_init, "net": list(args.net),
+                "num_worlds": args.num_worlds},
         "timesteps": int(model.num_timesteps),
         "env_steps": int(model.num_timesteps // A),
         "seconds": round(minutes * 60, 1),

@@ -34,6 +34,7 @@ What SB3 needs and gets:
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -54,9 +55,11 @@ from formation_env.integrations._vec_common import EpisodeStats, base_seed, sub_
 from formation_env.integrations.features import ObsTransform
 
 __all__ = [
+    "FieldSelection",
     "FormationSB3VecEnv",
     "NormalizedTransform",
     "SB3Policy",
+    "input_transform",
     "load_metadata",
     "policy_transform",
     "save_metadata",
@@ -64,6 +67,101 @@ __all__ = [
 ]
 
 _ESTIMATOR_FIELDS = ("leader_estimate", "leader_estimate_var")
+
+
+_FIELD = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)(?::(\d+))?\])?$")
+
+
+class FieldSelection:
+    """The raw observation cut to some of the env's own fields (``obs_layout`` names).
+
+    A field is named ``"name"`` (all its elements) or ``"name[i]"`` / ``"name[i:j]"``
+    (elements i, or i … j−1, of it, e.g. ``"leader_estimate[3:5]"`` for the estimate's
+    v, ω). The inputs are the named elements in the order given, with the bounds of the
+    env's observation ``Box``. Nothing is computed from them: the selection is still the
+    raw observation, only shorter.
+
+    Args:
+        fields: Field names, in input order (at least one, no element twice).
+        obs_layout: The env's field → slice map.
+        observation_space: The env's single-agent observation Box.
+
+    Raises:
+        ValueError: An empty selection, a name that is not in ``obs_layout`` (the message
+            lists the known fields and their sizes), elements outside a field, or an
+            element selected twice.
+    """
+
+    name = "raw"
+
+    def __init__(
+        self,
+        fields: Sequence[str],
+        obs_layout: dict[str, slice],
+        observation_space: gymnasium.spaces.Box,
+    ) -> None:
+        if isinstance(fields, str) or not fields:
+            raise ValueError(f"fields must be a non-empty list of field names, got {fields!r}")
+        layout = dict(obs_layout)
+        known = ", ".join(f"{k} ({v.stop - v.start})" for k, v in layout.items())
+        parts: list[NDArray[np.intp]] = []
+        for spec in fields:
+            m = _FIELD.match(str(spec))
+            if m is None or m.group(1) not in layout:
+                raise ValueError(
+                    f"unknown observation field {spec!r}: this env's fields (sizes) are "
+                    f"{known}; select elements with 'name[i]' or 'name[i:j]'"
+                )
+            sl = layout[m.group(1)]
+            size = sl.stop - sl.start
+            lo = 0 if m.group(2) is None else int(m.group(2))
+            hi = size if m.group(2) is None else (lo + 1 if m.group(3) is None else int(m.group(3)))
+            if not 0 <= lo < hi <= size:
+                raise ValueError(
+                    f"observation field {spec!r}: {m.group(1)!r} has {size} elements "
+                    f"(0 … {size - 1}), got elements [{lo}:{hi}]"
+                )
+            parts.append(np.arange(sl.start + lo, sl.start + hi))
+        index = np.concatenate(parts)
+        if len(np.unique(index)) != len(index):
+            raise ValueError(f"fields select an element twice: {list(fields)}")
+        self.fields = [str(f) for f in fields]
+        self.layout = layout
+        self.index = index
+        low = np.asarray(observation_space.low, np.float32)[index]
+        high = np.asarray(observation_space.high, np.float32)[index]
+        self.space = gymnasium.spaces.Box(low, high, (len(index),), np.float32)
+
+    @classmethod
+    def for_env(cls, fields: Sequence[str], env: Any) -> FieldSelection:
+        """The selection for a FormationEnv, FormationVectorEnv or estimator wrapper."""
+        space = (
+            env.single_observation_space
+            if hasattr(env, "single_observation_space")
+            else env.observation_space(env.possible_agents[0])
+        )
+        return cls(fields, env.obs_layout, space)
+
+    def __call__(self, obs: NDArray) -> NDArray[np.float32]:
+        """Observation rows (..., D) → the selected elements (..., F), float32."""
+        return np.asarray(obs)[..., self.index].astype(np.float32, copy=False)
+
+
+def input_transform(
+    features: str, env: Any, fields: Sequence[str] | None = None
+) -> ObsTransform | FieldSelection:
+    """``features`` of ``env``'s observation, cut to ``fields`` when given (``"raw"`` only).
+
+    Raises:
+        ValueError: ``fields`` with features other than ``"raw"``, or a bad selection.
+    """
+    if fields is None:
+        return ObsTransform.for_env(features, env)
+    if features != "raw":
+        raise ValueError(
+            f"fields select raw observation fields; features must be 'raw', got {features!r}"
+        )
+    return FieldSelection.for_env(fields, env)
 
 
 class FormationSB3VecEnv(VecEnv):
@@ -74,13 +172,17 @@ class FormationSB3VecEnv(VecEnv):
             ``estimators.VectorLeaderStateEstimator`` around one.
         features: Observation transform, ``"raw"`` or ``"tracking"``
             (see :mod:`formation_env.integrations.features`).
+        fields: With ``"raw"``, the observation fields the policy sees
+            (:class:`FieldSelection`); None for all of them.
 
     Raises:
-        ValueError: ``venv`` is not a vector env (no ``num_envs``/``num_agents``), or an
-            unknown ``features``.
+        ValueError: ``venv`` is not a vector env (no ``num_envs``/``num_agents``), an
+            unknown ``features``, or a bad ``fields`` selection.
     """
 
-    def __init__(self, venv: Any, features: str = "raw") -> None:
+    def __init__(
+        self, venv: Any, features: str = "raw", fields: Sequence[str] | None = None
+    ) -> None:
         for attr in ("num_envs", "num_agents", "obs_layout", "step", "reset"):
             if not hasattr(venv, attr):
                 raise ValueError(
@@ -89,8 +191,9 @@ class FormationSB3VecEnv(VecEnv):
                 )
         self.venv = venv
         self.B, self.A = int(venv.num_envs), int(venv.num_agents)
-        self.transform = ObsTransform.for_env(features, venv)
+        self.transform = input_transform(features, venv, fields)
         self.features = features
+        self.fields = None if fields is None else list(fields)
         self.render_mode = getattr(venv, "render_mode", None)
         super().__init__(self.B * self.A, self.transform.space, venv.single_action_space)
         self._actions: NDArray | None = None
@@ -221,6 +324,7 @@ def sb3_vec_env(
     config: FormationConfig | None = None,
     *,
     features: str = "raw",
+    fields: Sequence[str] | None = None,
     estimator: str | None = None,
     render_mode: str | None = None,
     **overrides: Any,
@@ -231,6 +335,8 @@ def sb3_vec_env(
         num_worlds: B, worlds stepped together (SB3 sees ``B × A`` sub-envs).
         config: Base scenario; ``overrides`` (FormationConfig fields) apply on top.
         features: ``"raw"`` or ``"tracking"`` (see :mod:`formation_env.integrations.features`).
+        fields: With ``"raw"``, the observation fields to keep (:class:`FieldSelection`;
+            the estimator's fields included); None for all.
         estimator: A filter name (e.g. ``"srukf"``) to add ``leader_estimate`` through
             ``estimators.VectorLeaderStateEstimator``; None for none.
         render_mode: ``"rgb_array"`` or None.
@@ -248,7 +354,7 @@ def sb3_vec_env(
         from estimators.wrappers import VectorLeaderStateEstimator
 
         venv = VectorLeaderStateEstimator(venv, filter=estimator)
-    return FormationSB3VecEnv(venv, features=features)
+    return FormationSB3VecEnv(venv, features=features, fields=fields)
 
 
 #: Suffix of the JSON file saved beside a model: the env settings it was trained on.
@@ -308,7 +414,12 @@ class NormalizedTransform:
     """
 
     def __init__(
-        self, base: ObsTransform, mean: Any, var: Any, clip: float = 10.0, epsilon: float = 1e-8
+        self,
+        base: ObsTransform | FieldSelection,
+        mean: Any,
+        var: Any,
+        clip: float = 10.0,
+        epsilon: float = 1e-8,
     ) -> None:
         F = base.space.shape[0]
         self.mean = np.asarray(mean, dtype=np.float64)
@@ -329,11 +440,15 @@ class NormalizedTransform:
 
 
 def policy_transform(
-    features: str, env: Any, obs_norm: dict[str, Any] | None = None
-) -> ObsTransform | NormalizedTransform:
-    """The input transform of a policy: ``features``, then ``obs_norm`` if given (the
+    features: str,
+    env: Any,
+    obs_norm: dict[str, Any] | None = None,
+    fields: Sequence[str] | None = None,
+) -> ObsTransform | FieldSelection | NormalizedTransform:
+    """The input transform of a policy: ``features`` (cut to ``fields`` when given, see
+    :class:`FieldSelection`), then ``obs_norm`` if given (the
     ``{"mean", "var", "clip", "epsilon"}`` a model's ``.json`` holds)."""
-    base = ObsTransform.for_env(features, env)
+    base = input_transform(features, env, fields)
     return base if not obs_norm else NormalizedTransform(base, **obs_norm)
 
 
@@ -351,7 +466,7 @@ class SB3Policy:
     def __init__(
         self,
         model: Any,
-        transform: ObsTransform | NormalizedTransform,
+        transform: ObsTransform | FieldSelection | NormalizedTransform,
         *,
         deterministic: bool = True,
     ) -> None:
@@ -363,8 +478,9 @@ class SB3Policy:
     def load(cls, path: str | Path, env: Any, *, deterministic: bool = True) -> SB3Policy:
         """Load ``path`` (a PPO ``.zip`` with its ``.json``) for ``env``'s observation layout.
 
-        The ``.json``'s ``features`` and, when present, ``obs_norm`` (the ``VecNormalize``
-        statistics of training) make the input transform (:func:`policy_transform`).
+        The ``.json``'s ``features`` and, when present, ``fields`` (the observation fields
+        it saw) and ``obs_norm`` (the ``VecNormalize`` statistics of training) make the
+        input transform (:func:`policy_transform`).
 
         Raises:
             FileNotFoundError: The model or its metadata is missing.
@@ -377,7 +493,9 @@ class SB3Policy:
         if algo not in ("PPO", "SAC", "TD3", "A2C"):
             raise ValueError(f"metadata algo must be PPO, SAC, TD3 or A2C, got {algo!r}")
         model = getattr(sb3, algo).load(str(path), device="cpu")
-        transform = policy_transform(meta["features"], env, meta.get("obs_norm"))
+        transform = policy_transform(
+            meta["features"], env, meta.get("obs_norm"), meta.get("fields")
+        )
         return cls(model, transform, deterministic=deterministic)
 
     def reset(self) -> None:

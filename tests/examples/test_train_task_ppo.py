@@ -30,6 +30,7 @@ def test_a_short_run_writes_model_metadata_and_curve(tmp_path, capsys):
     assert train_task_ppo.main(argv) == 0
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["task"] == "keep-v1" and meta["features"] == "raw" and meta["estimator"] is None
+    assert meta["fields"] is None
     env = FormationVectorEnv(2, **{**get_task("keep").env_config(), "max_cycles": 40})
     F = ObsTransform.for_env("raw", env).space.shape[0]
     assert len(meta["obs_norm"]["mean"]) == len(meta["obs_norm"]["var"]) == F
@@ -41,6 +42,40 @@ def test_a_short_run_writes_model_metadata_and_curve(tmp_path, capsys):
     assert isinstance(SB3Policy.load(out, env).transform, NormalizedTransform)
     obs, _ = env.reset(seed=1_000_000)
     assert make_policy(f"sb3:{out}", env)[1].act(obs, None).shape == (2, 5, 2)
+
+
+def test_a_field_selection_is_trained_saved_and_applied_on_evaluation(tmp_path, capsys):
+    from baselines.policies import make_policy
+    from formation_env.integrations.sb3 import FieldSelection, SB3Policy
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    out = tmp_path / "f.zip"
+    fields = ["slot_ego", "leader_ego", "velocity", "slot"]
+    argv = ["--task", "keep", "--total-timesteps", "500", "--num-worlds", "2",
+            "--max-cycles", "30", "--warmup-steps", "10", "--n-steps", "50",
+            "--batch-size", "100", "--n-epochs", "1", "--net", "32", "--gamma", "0.95",
+            "--curve-every", "0", "--curve-episodes", "1", "--fields", *fields,
+            "--no-norm-obs", "--output", str(out), "--no-progress"]
+    assert train_task_ppo.main(argv) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["fields"] == fields and meta["obs_norm"] is None
+    assert meta["env"]["warmup_steps"] == 10 and meta["ppo"]["net"] == [32]
+    assert meta["ppo"]["gamma"] == 0.95
+    env = FormationVectorEnv(2, **get_task("keep").env_config())
+    pol = SB3Policy.load(out, env)
+    assert isinstance(pol.transform, FieldSelection) and pol.transform.fields == fields
+    assert pol.model.observation_space.shape == (12,)
+    obs, _ = env.reset(seed=1_000_000)
+    assert make_policy(f"sb3:{out}", env)[1].act(obs, None).shape == (2, 5, 2)
+
+
+def test_an_unknown_field_is_refused_with_the_known_ones(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        train_task_ppo.main(["--task", "keep", "--total-timesteps", "10", "--num-worlds", "1",
+                             "--fields", "slot_ego", "lidar", "--output", str(tmp_path / "m")])
+    err = capsys.readouterr().err
+    assert "unknown observation field 'lidar'" in err and "leader_ego (5)" in err
 
 
 @pytest.mark.parametrize(

@@ -207,3 +207,69 @@ def test_vec_env_checker_passes_on_native():
     obs, rew, dones, infos = venv.step(np.zeros((venv.num_envs, 2), np.float32))
     assert obs.shape == (12, 15) and rew.shape == (12,) and len(infos) == 12
     assert venv.get_attr("num_agents") == [3] * 12
+
+
+# ------------------------------------------------------------------ field selection
+def test_field_selection_picks_named_elements_in_order():
+    from formation_env.integrations.sb3 import FieldSelection
+    from formation_env.vector import FormationVectorEnv
+
+    env = FormationVectorEnv(2, ego_obs=True, max_cycles=20, **KW)
+    sel = FieldSelection.for_env(["leader_ego[3:5]", "slot_ego", "velocity[1]"], env)
+    obs, _ = env.reset(seed=3)
+    L = env.obs_layout
+    want = np.concatenate(
+        [obs[..., L["leader_ego"]][..., 3:5], obs[..., L["slot_ego"]],
+         obs[..., L["velocity"]][..., 1:2]], axis=-1,
+    )
+    np.testing.assert_array_equal(sel(obs), want)
+    assert sel.space.shape == (5,)
+    np.testing.assert_array_equal(sel.space.low[2:4], env.single_observation_space.low[L["slot_ego"]])
+    venv = sb3_vec_env(2, fields=["slot_ego", "leader_ego"], ego_obs=True, max_cycles=20, **KW)
+    assert venv.observation_space.shape == (7,) and venv.reset().shape == (6, 7)
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        (["slot_ego", "nope"], r"unknown observation field 'nope'.*sonar \(16\).*slot_ego \(2\)"),
+        (["slot_ego[2]"], r"'slot_ego' has 2 elements"),
+        (["velocity", "velocity[1]"], "select an element twice"),
+        ([], "non-empty list"),
+    ],
+)
+def test_field_selection_errors(fields, message):
+    with pytest.raises(ValueError, match=message):
+        sb3_vec_env(1, fields=fields, ego_obs=True, **KW)
+
+
+def test_fields_need_raw_features():
+    with pytest.raises(ValueError, match="features must be 'raw', got 'tracking'"):
+        sb3_vec_env(1, features="tracking", fields=["slot"], **KW)
+
+
+def test_saved_model_round_trips_its_field_selection(tmp_path):
+    from formation_env.integrations.sb3 import (
+        FieldSelection,
+        NormalizedTransform,
+        SB3Policy,
+        save_metadata,
+    )
+    from formation_env.vector import FormationVectorEnv
+
+    fields = ["slot_ego", "leader_ego[3:5]", "velocity"]
+    venv = sb3_vec_env(2, fields=fields, ego_obs=True, max_cycles=20, **KW)
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=24, seed=0, device="cpu")
+    path = tmp_path / "m.zip"
+    model.save(str(path))
+    norm = {"mean": [0.5] * 6, "var": [4.0] * 6, "clip": 10.0, "epsilon": 1e-8}
+    save_metadata(path, {"features": "raw", "fields": fields, "obs_norm": norm})
+    env = FormationVectorEnv(2, ego_obs=True, max_cycles=20, **KW)
+    pol = SB3Policy.load(path, env)
+    assert isinstance(pol.transform, NormalizedTransform)
+    assert isinstance(pol.transform.base, FieldSelection) and pol.transform.base.fields == fields
+    obs, _ = env.reset(seed=5)
+    x = pol.transform(obs)
+    np.testing.assert_allclose(x, (venv.transform(obs) - 0.5) / 2.0, rtol=1e-6)
+    want, _ = model.predict(x.reshape(-1, 6), deterministic=True)
+    np.testing.assert_allclose(pol.act_batch(obs).reshape(-1, 2), np.clip(want, -1, 1))
