@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                            for j in (1, 2))])
     for label, value in refs:
         axes[1].axhline(value, ls="--", lw=1, color="k", alpha=0.6)
-        axes[1].annotate(label, (0.01, value), xycoords=("axes fraction", "data"),
+        axes[1].annotate(label, (0.99, value), xycoords=("axes fraction", "data"), ha="right",
                          fontsize=7, va="bottom")
     axes[0].set_ylabel("success rate (training seeds)")
     axes[0].set_ylim(-0.05, 1.05)

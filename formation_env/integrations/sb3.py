@@ -14,6 +14,10 @@ per-agent Python envs, no SuperSuit). Sub-env ``i`` is agent ``i % A`` of world
 >>> model.num_timesteps  # one rollout of 125 steps x 80 sub-envs
 10000
 
+``features="raw"`` with ``fields=[...]`` gives the policy only some of the env's own
+observation fields (:class:`FieldSelection`, by ``obs_layout`` name); a model's ``.json``
+records them as ``fields`` and :meth:`SB3Policy.load` applies the same selection.
+
 (SB3 collects whole rollouts of ``n_steps × num_envs`` steps: with PPO's default
 ``n_steps=2048`` one rollout here is 163,840 steps, whatever ``learn`` was asked for.)
 
