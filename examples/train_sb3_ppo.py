@@ -59,6 +59,7 @@ def make_model(
     seed: int,
     features: str = "tracking",
     fields: list[str] | None = None,
+    obs_norm: dict[str, Any] | None = None,
     estimator: str | None = None,
     num_worlds: int = 32,
     n_steps: int = 128,
@@ -77,8 +78,8 @@ def make_model(
 
     from formation_env.integrations.sb3 import sb3_vec_env
 
-    venv = sb3_vec_env(num_worlds, features=features, fields=fields, estimator=estimator,
-                       **kwargs)
+    venv = sb3_vec_env(num_worlds, features=features, fields=fields, obs_norm=obs_norm,
+                       estimator=estimator, **kwargs)
     return PPO(
         "MlpPolicy",
         venv,

@@ -67,6 +67,39 @@ def obs_norm(norm: Any, settings: dict[str, Any]) -> dict[str, Any] | None:
     }
 
 
+def scale_norm(
+    scales: list[str], fields: list[str], sizes: list[int]
+) -> dict[str, Any]:
+    """The fixed ``obs_norm`` (mean 0, std = scale) of ``--obs-scale FIELD=S[,S…]``: each
+    FIELD one of ``fields`` (``sizes`` elements), S one scale for all its elements or one
+    per element; elements of fields not named keep scale 1.
+
+    Raises:
+        ValueError: a FIELD not in ``fields``, a scale that is not a number > 0, or a
+            count of scales that is neither 1 nor the field's size.
+    """
+    per = dict(zip(fields, sizes))
+    start = dict(zip(fields, [sum(sizes[:i]) for i in range(len(sizes))]))
+    std = [1.0] * sum(sizes)
+    for item in scales:
+        name, _, vals = item.partition("=")
+        if name not in per:
+            raise ValueError(f"--obs-scale {item!r}: {name!r} is not one of --fields {fields}")
+        try:
+            s = [float(v) for v in vals.split(",")]
+        except ValueError:
+            s = []
+        if not s or not all(x > 0 for x in s) or len(s) not in (1, per[name]):
+            raise ValueError(
+                f"--obs-scale {item!r}: give one scale > 0, or {per[name]} (one per "
+                f"element of {name!r}), after '='"
+            )
+        for i in range(per[name]):
+            std[start[name] + i] = s[i] if len(s) > 1 else s[0]
+    return {"mean": [0.0] * len(std), "var": [x * x for x in std], "clip": 10.0,
+            "epsilon": 0.0}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     p = argparse.ArgumentParser(description="PPO (SB3) on a benchmark task, raw observation.")
@@ -86,6 +119,9 @@ def main(argv: list[str] | None = None) -> int:
     add_ppo_arguments(p)
     p.add_argument("--no-norm-obs", action="store_true",
                    help="feed the observation as it is (VecNormalize scales rewards only)")
+    p.add_argument("--obs-scale", nargs="+", default=None, metavar="FIELD=S",
+                   help="with --no-norm-obs: divide a --fields entry by S (one, or one per "
+                        "element, comma-separated), clip to ±10")
     p.add_argument("--curve-every", type=int, default=100_000, help="env-steps; 0: no curve")
     p.add_argument("--curve-episodes", type=int, default=6)
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
@@ -103,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"task {task.name!r} does not allow estimator wrappers")
     if args.total_timesteps < 1:
         p.error(f"--total-timesteps must be >= 1, got {args.total_timesteps}")
+    if args.obs_scale and not (args.fields and args.no_norm_obs):
+        p.error("--obs-scale needs --fields and --no-norm-obs (a fixed scale, not VecNormalize's)")
 
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -122,9 +160,22 @@ def main(argv: list[str] | None = None) -> int:
         env_cfg["warmup_steps"] = args.warmup_steps
     reward = RewardConfig(w_d=args.w_d, w_beta=args.w_beta, w_theta=args.w_theta,
                           w_rate=args.w_rate)
+    fixed = None
     try:
+        if args.obs_scale:
+            from formation_env.integrations.sb3 import FieldSelection
+            from formation_env.vector import FormationVectorEnv
+
+            probe: Any = FormationVectorEnv(1, **env_cfg)
+            if args.estimator:
+                from estimators.wrappers import VectorLeaderStateEstimator
+
+                probe = VectorLeaderStateEstimator(probe, filter=args.estimator)
+            sel = FieldSelection.for_env(args.fields, probe)
+            fixed = scale_norm(args.obs_scale, sel.fields, sel.sizes)
         model = make_model(
             {**env_cfg, "reward": reward}, seed=args.seed, features="raw", fields=args.fields,
+            obs_norm=fixed,
             estimator=args.estimator, num_worlds=args.num_worlds, n_steps=args.n_steps,
             batch_size=args.batch_size, n_epochs=args.n_epochs, learning_rate=args.lr,
             gamma=args.gamma, log_std_init=args.log_std_init, net=tuple(args.net),
@@ -143,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         csv.writer(fh).writerow(header)
 
     def score() -> dict[str, Any]:
-        frozen = obs_norm(norm, norm_settings)
+        frozen = obs_norm(norm, norm_settings) or fixed
 
         def make(env: Any, seed: int) -> tuple[Any, Policy]:
             if args.estimator:
@@ -207,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         "features": "raw",
         "fields": args.fields,
         "estimator": args.estimator,
-        "obs_norm": obs_norm(norm, norm_settings),
+        "obs_norm": obs_norm(norm, norm_settings) or fixed,
         "env": {k: v for k, v in env_cfg.items()},
         "reward": reward.__dict__,
         "ppo": {"n_steps": args.n_steps, "batch_size": args.batch_size,

@@ -130,6 +130,7 @@ class FieldSelection:
         if len(np.unique(index)) != len(index):
             raise ValueError(f"fields select an element twice: {list(fields)}")
         self.fields = [str(f) for f in fields]
+        self.sizes = [len(x) for x in parts]
         self.layout = layout
         self.index = index
         low = np.asarray(observation_space.low, np.float32)[index]
@@ -178,14 +179,21 @@ class FormationSB3VecEnv(VecEnv):
             (see :mod:`formation_env.integrations.features`).
         fields: With ``"raw"``, the observation fields the policy sees
             (:class:`FieldSelection`); None for all of them.
+        obs_norm: A fixed normalisation of the inputs (``{"mean", "var", "clip",
+            "epsilon"}``, :class:`NormalizedTransform`); None for none.
 
     Raises:
         ValueError: ``venv`` is not a vector env (no ``num_envs``/``num_agents``), an
-            unknown ``features``, or a bad ``fields`` selection.
+            unknown ``features``, a bad ``fields`` selection, or ``obs_norm`` of another
+            size.
     """
 
     def __init__(
-        self, venv: Any, features: str = "raw", fields: Sequence[str] | None = None
+        self,
+        venv: Any,
+        features: str = "raw",
+        fields: Sequence[str] | None = None,
+        obs_norm: dict[str, Any] | None = None,
     ) -> None:
         for attr in ("num_envs", "num_agents", "obs_layout", "step", "reset"):
             if not hasattr(venv, attr):
@@ -195,7 +203,7 @@ class FormationSB3VecEnv(VecEnv):
                 )
         self.venv = venv
         self.B, self.A = int(venv.num_envs), int(venv.num_agents)
-        self.transform = input_transform(features, venv, fields)
+        self.transform = policy_transform(features, venv, obs_norm, fields)
         self.features = features
         self.fields = None if fields is None else list(fields)
         self.render_mode = getattr(venv, "render_mode", None)
@@ -329,6 +337,7 @@ def sb3_vec_env(
     *,
     features: str = "raw",
     fields: Sequence[str] | None = None,
+    obs_norm: dict[str, Any] | None = None,
     estimator: str | None = None,
     render_mode: str | None = None,
     **overrides: Any,
@@ -341,6 +350,7 @@ def sb3_vec_env(
         features: ``"raw"`` or ``"tracking"`` (see :mod:`formation_env.integrations.features`).
         fields: With ``"raw"``, the observation fields to keep (:class:`FieldSelection`;
             the estimator's fields included); None for all.
+        obs_norm: A fixed input normalisation (:class:`NormalizedTransform`); None for none.
         estimator: A filter name (e.g. ``"srukf"``) to add ``leader_estimate`` through
             ``estimators.VectorLeaderStateEstimator``; None for none.
         render_mode: ``"rgb_array"`` or None.
@@ -358,7 +368,7 @@ def sb3_vec_env(
         from estimators.wrappers import VectorLeaderStateEstimator
 
         venv = VectorLeaderStateEstimator(venv, filter=estimator)
-    return FormationSB3VecEnv(venv, features=features, fields=fields)
+    return FormationSB3VecEnv(venv, features=features, fields=fields, obs_norm=obs_norm)
 
 
 #: Suffix of the JSON file saved beside a model: the env settings it was trained on.

@@ -90,3 +90,16 @@ def test_bad_tasks_are_refused(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit):
         train_task_ppo.main([*argv, "--total-timesteps", "10", "--output", str(tmp_path / "m")])
     assert message in capsys.readouterr().err
+
+
+def test_obs_scale_makes_a_fixed_normalisation_per_field_element():
+    norm = train_task_ppo.scale_norm(["slot_ego=0.2", "leader_ego=1,1,1,0.3,0.1"],
+                                     ["slot_ego", "leader_ego", "velocity"], [2, 5, 2])
+    assert norm["mean"] == [0.0] * 9 and norm["clip"] == 10.0 and norm["epsilon"] == 0.0
+    assert norm["var"] == pytest.approx([0.04, 0.04, 1, 1, 1, 0.09, 0.01, 1, 1])
+    for bad, message in [(["pose=1"], "'pose' is not one of --fields"),
+                         (["slot_ego=1,2,3"], "give one scale > 0, or 2"),
+                         (["slot_ego=-1"], "give one scale > 0"),
+                         (["slot_ego=x"], "give one scale > 0")]:
+        with pytest.raises(ValueError, match=message):
+            train_task_ppo.scale_norm(bad, ["slot_ego", "leader_ego"], [2, 5])

@@ -273,3 +273,17 @@ def test_saved_model_round_trips_its_field_selection(tmp_path):
     np.testing.assert_allclose(x, (venv.transform(obs) - 0.5) / 2.0, rtol=1e-6)
     want, _ = model.predict(x.reshape(-1, 6), deterministic=True)
     np.testing.assert_allclose(pol.act_batch(obs).reshape(-1, 2), np.clip(want, -1, 1))
+
+
+def test_a_fixed_obs_norm_scales_the_selected_fields_in_the_vec_env():
+    fields = ["slot_ego", "velocity"]
+    norm = {"mean": [0.0] * 4, "var": [0.04, 0.04, 0.09, 0.01], "clip": 10.0, "epsilon": 0.0}
+    plain = sb3_vec_env(2, fields=fields, ego_obs=True, max_cycles=20, **KW)
+    scaled = sb3_vec_env(2, fields=fields, obs_norm=norm, ego_obs=True, max_cycles=20, **KW)
+    plain.seed(4)
+    scaled.seed(4)
+    a, b = plain.reset(), scaled.reset()
+    np.testing.assert_allclose(b, np.clip(a / [0.2, 0.2, 0.3, 0.1], -10, 10), rtol=1e-5)
+    assert scaled.observation_space.high.tolist() == [10.0] * 4
+    with pytest.raises(ValueError, match=r"obs_norm mean and var must have shape \(4,\)"):
+        sb3_vec_env(1, fields=fields, obs_norm={"mean": [0.0], "var": [1.0]}, ego_obs=True, **KW)
