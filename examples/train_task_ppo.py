@@ -8,7 +8,10 @@ task's ``ego_obs`` included), all of them or the ones ``--fields`` names
 leader_ego velocity slot``; saved in the model's ``.json`` as ``fields``). Rewards are
 scaled by SB3's ``VecNormalize``, and so are the observations unless ``--no-norm-obs``
 (their running mean and variance are then saved in the ``.json`` as ``obs_norm``);
-:class:`formation_env.integrations.sb3.SB3Policy` applies both. ``--estimator ekf``
+:class:`formation_env.integrations.sb3.SB3Policy` applies both. With
+``--no-norm-obs``, ``--obs-scale slot_ego=0.2 velocity=0.3,0.1`` divides selected fields
+by fixed physical scales instead (one per field or per element, clipped to ±10; saved as
+``obs_norm`` with mean 0). ``--estimator ekf``
 wraps the env in ``estimators.VectorLeaderStateEstimator`` (``keep_measured``). The
 formation reward is reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``) as in
 ``examples/train_sb3_ppo.py``, whose PPO settings this script shares. ``--max-cycles``
@@ -17,9 +20,11 @@ metres from the slot); the learning curve and the benchmark score the task's own
 
 ::
 
-    python examples/train_task_ppo.py --task keep --seed 0 --total-timesteps 4000000 \\
-        --fields slot_ego leader_ego velocity slot --max-minutes 12 \\
-        --output runs/bench/ppo_keep_s0.zip
+    python examples/train_task_ppo.py --task keep --seed 0 --total-timesteps 50000000 \\
+        --max-cycles 300 --warmup-steps 50 --no-norm-obs --lr 1e-3 \\
+        --fields slot_ego leader_ego velocity slot \\
+        --obs-scale slot_ego=0.2 leader_ego=1,1,1,0.3,0.1 velocity=0.3,0.1 \\
+        --max-minutes 17 --output runs/bench/ppo_keep_s0.zip
 
 Writes ``--output`` (SB3 zip), its ``.json`` (task, features, estimator, obs_norm,
 reward, timesteps, wall and CPU seconds, the command) and ``<output>.curve.csv``: every
