@@ -78,8 +78,9 @@ def make_model(
 
     from formation_env.integrations.sb3 import sb3_vec_env
 
-    venv = sb3_vec_env(num_worlds, features=features, fields=fields, obs_norm=obs_norm,
-                       estimator=estimator, **kwargs)
+    selection = {"fields": fields, "obs_norm": obs_norm}  # raw-field selection, if any
+    venv = sb3_vec_env(num_worlds, features=features, estimator=estimator,
+                       **{k: v for k, v in selection.items() if v is not None}, **kwargs)
     return PPO(
         "MlpPolicy",
         venv,
