@@ -50,14 +50,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--iterations must be >= 1, got {args.iterations}")
     if args.env_runners < 0:
         p.error(f"--env-runners must be >= 0, got {args.env_runners}")
-    from formation_env.tasks import get_task
+    from formation_env.tasks import training_task
 
     try:
-        task = get_task(args.task)
+        task = training_task(args.task)
     except ValueError as exc:
         p.error(str(exc))
-    if task.procedural:
-        p.error(f"task {task.name!r} draws a map per episode; train on a fixed-map task")
 
     import ray
 

@@ -132,14 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    from formation_env.tasks import get_task
+    from formation_env.tasks import training_task
 
     try:
-        task = get_task(args.task)
+        task = training_task(args.task)
     except ValueError as exc:
         p.error(str(exc))
-    if task.procedural:
-        p.error(f"task {task.name!r} draws a map per episode; train on a fixed-map task")
     if args.estimator and not task.estimators:
         p.error(f"task {task.name!r} does not allow estimator wrappers")
     if args.total_timesteps < 1:

@@ -60,6 +60,7 @@ __all__ = [
     "Task",
     "get_task",
     "task_names",
+    "training_task",
 ]
 
 #: Seeds of training episodes (and of ``office_random``'s training layouts).
@@ -260,4 +261,17 @@ def get_task(name: str) -> Task:
     if task is None or (sep and ver != str(task.version)):
         known = ", ".join(t.id for t in TASKS.values())
         raise ValueError(f"unknown task {name!r}; known tasks: {known}")
+    return task
+
+
+def training_task(name: str) -> Task:
+    """:func:`get_task`, for a training script: a task with one fixed map.
+
+    Raises:
+        ValueError: an unknown task (listing the known ones), or one that draws a map
+            per episode (``office_random``).
+    """
+    task = get_task(name)
+    if task.procedural:
+        raise ValueError(f"task {task.name!r} draws a map per episode; train on a fixed-map task")
     return task

@@ -20,12 +20,7 @@ SHIPPED = MODELS / "ppo_follower.zip"
 SHIPPED_ALL = (SHIPPED, MODELS / "ppo_follower_random.zip", MODELS / "bc_follower.zip")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.parametrize("path", SHIPPED_ALL, ids=lambda p: p.stem)

@@ -78,3 +78,13 @@ def test_task_configs_are_read_only() -> None:
     cfg = TASKS["keep"].env_config()
     cfg["leader"] = "stop"
     assert TASKS["keep"].config["leader"] == "table3_2"
+
+
+def test_a_training_script_gets_only_fixed_map_tasks() -> None:
+    from formation_env.tasks import training_task
+
+    assert training_task("keep").name == "keep"
+    with pytest.raises(ValueError, match="draws a map per episode"):
+        training_task("office_random")
+    with pytest.raises(ValueError, match="known tasks: keep-v1"):
+        training_task("kept")

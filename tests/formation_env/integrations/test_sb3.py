@@ -18,12 +18,7 @@ from formation_env.integrations.supersuit import SuperSuitVecEnv, supersuit_vec_
 KW = {"formation": "table3_1", "n_followers": 3, "leader": "vc_wc", "leader_info": "communicated"}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _params(model: PPO) -> np.ndarray:
