@@ -852,12 +852,13 @@ class DESFollowerExpert:
         if ch is not None and N > 1:
             d = np.linalg.norm(own[:, :, None, :2] - ch.pose[:, None, :, :2], axis=-1)
             earlier = np.tril(np.ones((N, N), bool), k=-1)[None]  # mates j < k
-            near = (d < 1.0) & earlier
+            close = d < 1.0
+            near = close & earlier
             stuck = self.stuck_for >= cfg.yield_after
             jam = (stuck & np.any(near, axis=-1)) | np.any(near & stuck[:, None, :], axis=-1)
             # one that cannot back off (its way back is shut) hands the turn to the other
             cannot = self.back_blocked >= cfg.yield_after
-            later = (d < 1.0) & ~earlier & ~np.eye(N, dtype=bool)[None]  # mates j > k
+            later = close & ~earlier & ~np.eye(N, dtype=bool)[None]  # mates j > k
             jam = (jam & ~cannot) | np.any(later & cannot[:, None, :], axis=-1)
             self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
         back = self.backing > 0.0
