@@ -8,8 +8,9 @@
 The shipped PPO follower was trained in the empty ``open`` world. Here it drives four
 followers through the ``office`` behind the DES leader, once bare and once wrapped in
 :class:`controllers.navigation.follower.ShieldedPolicy`: in the obstacle and wall
-states of the follower's DES the expert's action replaces the policy's, and the policy's
-speed always passes the braking-distance governor. Prints a Markdown table (follower
+states of the follower's DES the expert's action replaces the policy's, the policy's
+speed always passes the braking-distance governor, and the policy sees the team's
+reference as its slot. Prints a Markdown table (follower
 collisions, collision-free worlds, goals, how often the shield overrode the policy) and,
 with ``--gif``, records world ``--seed`` shielded.
 """

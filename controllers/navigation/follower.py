@@ -45,7 +45,8 @@ Each follower broadcasts its measured pose and speed on the team channel; that i
 only thing it sends, and the channel's reference slots the only thing it receives.
 
 :class:`ShieldedPolicy` wraps any batched policy (a learned one) with this expert as a
-safety shield: in obstacle and wall states the expert's action replaces the policy's.
+safety shield: in obstacle and wall states the expert's action replaces the policy's,
+and (beyond the thesis) the policy sees the team's reference in place of its nominal slot.
 """
 
 from __future__ import annotations
@@ -292,6 +293,7 @@ class DESFollowerExpert:
         self.target = np.zeros((B, N, 2))  # this step's reference point [m]
         self.target_vel = np.zeros((B, N, 2))  # its velocity, low-passed [m/s]
         self.reference = np.zeros((B, N, 3))  # this step's reference slot (d*, β*, θ*)
+        self._governed: dict[str, Any] | None = None  # this step's governor settings
         # a world's episode state as built: reset restores it (nothing carries over)
         self._fresh = {name: getattr(self, name).copy() for name in _EPISODE_STATE}
 
@@ -373,6 +375,7 @@ class DESFollowerExpert:
             gap=self.config.stop_distance, moving=moving,
             static_share=1.0 if self.channel is not None else None,
         )
+        self._governed = governed  # this step's governor, for the shielded policy's speeds
         v = self.memory.govern(v, w, own, **governed)
         held = (np.abs(wanted) > 0.05) & (
             np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
@@ -395,19 +398,57 @@ class DESFollowerExpert:
     def govern(self, obs: NDArray, actions: NDArray) -> NDArray[np.float32]:
         """Any followers' actions (B, A, 2) through this step's speed governor.
 
-        Call after :meth:`act_batch` of the same step (it stores the echoes).
+        The governor the expert's own speeds passed this step: the remembered static
+        echoes and this step's echoes on the leader and team mates, each credited with
+        that robot's speed. Call after :meth:`act_batch` of the same step (it stores
+        the echoes).
+
+        Raises:
+            RuntimeError: :meth:`act_batch` has not run yet.
         """
+        if self._governed is None:
+            raise RuntimeError("govern needs this step's echoes: call act_batch first")
         rob = self.robot
         act = np.asarray(actions, dtype=np.float32).copy()
         own = np.asarray(obs, dtype=float)[:, self.rows][..., self.layout["pose"]]
         v = act[:, self.rows, 0] * rob.v_max
         w = act[:, self.rows, 1] * rob.w_max
-        gv = self.memory.govern(
-            v, w, own, radius=rob.radius, a_max=rob.a_max, dt=self.dt,
-            gain=self.config.brake_gain, gap=self.config.stop_distance,
-        )  # fmt: skip
+        gv = self.memory.govern(v, w, own, **self._governed)
         act[:, self.rows, 0] = np.clip(gv / rob.v_max, -1.0, 1.0)
         return act
+
+    def with_reference(self, obs: NDArray) -> NDArray:
+        """``obs`` (B, A, D) with each follower's slot fields holding this step's reference.
+
+        The reference is the one the expert tracks in formation keeping (O1F2), from the
+        DES leader's team channel: ``slot`` becomes ``(d*, β*, θ^d)`` (the reference point
+        seen from the expert's estimate of the leader) and ``slot_ego``, when the layout
+        has it, that point in the follower's own frame from its measured ``pose`` (still
+        zeros while a measured leader is not visible, as the env writes it). Worlds whose
+        leader sent no reference (or an env without a DES leader) keep their rows as
+        given. Nothing is recomputed: call after :meth:`act_batch` of the same step.
+
+        Returns:
+            A copy of ``obs``, its dtype kept.
+        """
+        out = np.array(obs, copy=True)
+        ch = self.channel
+        if ch is None or not ch.sent.any():
+            return out
+        L, sent = self.layout, ch.sent
+        rows = out[:, self.rows].astype(float)
+        rows[..., L["slot"]] = np.where(sent[:, None, None], self.reference, rows[..., L["slot"]])
+        if "slot_ego" in L:
+            own = rows[..., L["pose"]]
+            rel = self.target - own[..., :2]
+            c, s = np.cos(own[..., 2]), np.sin(own[..., 2])
+            ego = np.stack(
+                [c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1
+            )
+            ego = np.where(self._visible(rows)[..., None], ego, 0.0)
+            rows[..., L["slot_ego"]] = np.where(sent[:, None, None], ego, rows[..., L["slot_ego"]])
+        out[:, self.rows] = rows
+        return out
 
     def states(self, world: int = 0) -> list[str]:
         """DES state name of every follower of one world."""
@@ -879,40 +920,99 @@ class ShieldedPolicy:
     The expert runs alongside the policy every step (its automata and echo memory stay
     current). In the obstacle and wall states (where the supervisor enables β4/β5) the
     expert's action replaces the policy's; in every state the policy's speed passes
-    through the expert's braking-distance governor.
+    through the braking-distance governor the expert's own speed passed that step
+    (:meth:`DESFollowerExpert.govern`: the walls and furniture remembered, the leader
+    and team mates credited with their speeds).
+
+    With ``team_reference`` (the default) the policy also sees the team's reference in
+    place of its nominal slot: its observation rows are
+    :meth:`DESFollowerExpert.with_reference` of the step's observation, the ``slot`` and
+    ``slot_ego`` fields holding the reference point the expert tracks (the team layer's
+    trail slot, queue place or feasible slot at the goal), so a policy that tracks its
+    slot fields (its own ones or the ``"tracking"`` features made from them) follows
+    the team instead of a rigid slot through walls. This goes beyond the thesis's shield
+    (Sec. 5.4.2, which hands the policy the observation as is). The expert itself always
+    acts on the observation as given.
+
+    With ``take_over_held`` (the default; it needs ``govern``) the expert also takes over
+    a follower whose policy drives into what the governor stops: once the governor has
+    held the policy's own command below half of it and below 0.1 m/s for the expert's
+    ``block_after`` (as long as its own β1 waits), until that has been over for its
+    ``dwell`` (as its β3). The policy's command is tested every step, also while the
+    expert drives. The DES events follow the expert's own command, so a policy pressing
+    against a wall the expert would not drive at never triggers them; without this the
+    follower stays where the governor stopped it. This too goes beyond the thesis's
+    shield.
 
     Args:
         policy: ``act_batch(obs (B, A, D)) -> actions (B, A, 2)`` or a callable of the same.
         expert: The :class:`DESFollowerExpert` of the same env.
         enabled: Override in obstacle and wall states (False: the policy's actions).
         govern: Also govern the policy's speed in the other states.
+        team_reference: Hand the policy the team's reference in its slot fields (False:
+            the observation as given, the nominal slot).
+        take_over_held: Let the expert take over a follower whose policy the governor
+            holds back (False: only in the obstacle and wall states).
 
     Attributes:
         overrides: Follower-steps whose action the expert replaced, so far.
+        replaced: Followers whose action the expert gave this step, shape (B, N).
+        held_for: Time the governor has held each follower's policy back [s], (B, N).
     """
 
     def __init__(
-        self, policy: Any, expert: DESFollowerExpert, enabled: bool = True, govern: bool = True
+        self,
+        policy: Any,
+        expert: DESFollowerExpert,
+        enabled: bool = True,
+        govern: bool = True,
+        *,
+        team_reference: bool = True,
+        take_over_held: bool = True,
     ) -> None:
         self.policy = getattr(policy, "act_batch", policy)
         self.expert = expert
         self.enabled = enabled
         self.govern = govern
+        self.team_reference = team_reference
+        self.take_over_held = take_over_held
         self.overrides = 0
+        shape = (expert.B, expert.N)
+        self.held_for = np.zeros(shape)  # time the governor has held the policy back [s]
+        self.free_for = np.full(shape, np.inf)  # time since it last did so long [s]
+        self.replaced = np.zeros(shape, dtype=bool)
 
     def act_batch(self, obs: NDArray, done: NDArray | None = None) -> NDArray[np.float32]:
         """The policy's actions, shielded."""
-        expert_act = self.expert.act_batch(obs, done)
-        act = np.asarray(self.policy(obs), dtype=np.float32).copy()
+        ex = self.expert
+        expert_act = ex.act_batch(obs, done)
+        if done is not None and np.any(done):
+            self.held_for[np.asarray(done, bool)] = 0.0
+            self.free_for[np.asarray(done, bool)] = np.inf
+        seen = ex.with_reference(obs) if self.team_reference else obs
+        act = np.asarray(self.policy(seen), dtype=np.float32).copy()
         if not self.enabled:
+            self.replaced = np.zeros_like(self.replaced)
             return act
-        rows = self.expert.rows
-        shield = self.expert.des.shield_mask()  # (B, N)
+        rows = ex.rows
+        shield = ex.des.shield_mask()  # (B, N)
         mine = act[:, rows]
         theirs = expert_act[:, rows]
+        if self.take_over_held and self.govern:
+            # the policy's own command held back to a crawl by the governor (the
+            # expert's own stuck test): the expert takes over until that has been over
+            # for dwell
+            wanted = np.abs(mine[..., 0]) * ex.robot.v_max
+            got = np.abs(ex.govern(obs, act)[:, rows, 0]) * ex.robot.v_max
+            held = (wanted > 0.05) & (got < np.minimum(0.5 * wanted, _CRAWL))
+            self.held_for = np.where(held, self.held_for + ex.dt, 0.0)
+            blocked = self.held_for >= ex.config.block_after
+            self.free_for = np.where(blocked, 0.0, self.free_for + ex.dt)
+            shield = shield | (self.free_for < ex.config.dwell)
+        self.replaced = shield
         self.overrides += int(np.sum(shield & np.any(mine != theirs, -1)))
         act[:, rows] = np.where(shield[..., None], theirs, mine)
-        return self.expert.govern(obs, act) if self.govern else act
+        return ex.govern(obs, act) if self.govern else act
 
 
 def des_expert(env: Any, **settings: Any) -> DESFollowerExpert:
