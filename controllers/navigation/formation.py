@@ -27,9 +27,13 @@ its followers over a team channel (:class:`TeamChannel`):
     back along the trail until it is clear: through a door the formation queues into a
     column, in the order the followers arrive, and re-forms behind it.
   - **stopped at the goal:** the feasible slot (:func:`formation_env.geometry.feasible_slots`:
-    the rigid slot moved out of walls and obstacles into the leader's room), once the
-    reference can move to it in a straight line; until then it moves up the trail
-    toward the leader (into the goal room).
+    the rigid slot moved out of walls and obstacles into the leader's room), straight
+    when the way is free, else by the farthest point of a grid search's shortest way
+    round walls, furniture, the leader and the team mates where they stand that the
+    follower sees straight (:func:`_via`). When the mates shut every way (one still
+    filing into the room through the door), the way round the map alone, and the
+    reference queues behind them: it comes no nearer than ``2 r + spacing_margin`` to
+    a mate it is closing on.
 
   Each reference is pushed out of walls and obstacles (to ``r + ref_margin``) after
   every move, so it never passes through one. The trail leads through free space
@@ -63,6 +67,7 @@ __all__ = [
     "MODE_SETTLING",
     "MODE_SLOT",
     "MODE_WAITING",
+    "REACH_MARGIN",
     "TeamChannel",
     "TeamConfig",
     "Trail",
@@ -92,6 +97,11 @@ _GRID_PAD = 2.0
 #: farther out than the slot's own.
 _LANE_STEP = 0.1
 _LANE_WIDEN = 5
+#: A follower's way to its slot at the goal counts as comfortably open where a disc
+#: this much wider than its body passes (:func:`slots_reachable`): a gap a few
+#: centimetres wider than the body is open on the map, but not to a robot that tracks
+#: a noisy measured pose behind a braking-distance governor [m].
+REACH_MARGIN = 0.15
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -469,14 +479,14 @@ def _clashes(x: float, y: float, placed: NDArray, n: int, apart: float) -> bool:
 @nb.njit(cache=True)
 def _via(
     qx: float, qy: float, cx: float, cy: float, ax: float, ay: float, segments: NDArray,
-    circles: NDArray, radius: float,
+    circles: NDArray, radius: float, margin: float = 0.05,
 ) -> tuple[float, float, bool]:  # fmt: skip
     """The farthest point, on a shortest grid path from q to c round walls and circles,
     that a robot of ``radius`` can drive to straight from q.
 
     Breadth-first search over a grid of ``_GRID`` metres about q, c and a (the leader:
     the way may lead round it; ``_GRID_PAD`` metres of margin), 8-connected, over the
-    cells a disc of ``radius + 0.05`` fits in.
+    cells a disc of ``radius + margin`` fits in.
 
     Returns:
         ``(x, y, found)``: q itself and False when c cannot be reached.
@@ -485,7 +495,7 @@ def _via(
     y0 = min(qy, cy, ay) - _GRID_PAD
     nx = int((max(qx, cx, ax) + _GRID_PAD - x0) / _GRID) + 1
     ny = int((max(qy, cy, ay) + _GRID_PAD - y0) / _GRID) + 1
-    clear = radius + 0.05
+    clear = radius + margin
     free = np.zeros((nx, ny), dtype=np.bool_)
     for i in range(nx):
         for j in range(ny):
@@ -534,12 +544,13 @@ def _via(
 
 def slots_reachable(
     team: NDArray, heard: NDArray, rank: NDArray, leader: NDArray, slots: NDArray,
-    segments: NDArray, circles: NDArray, radius: float,
+    segments: NDArray, circles: NDArray, radius: float, margin: float = REACH_MARGIN,
 ) -> bool:  # fmt: skip
     """Whether the heard followers (positions ``team`` (N, 2)), settling in their queue
     order (``rank``, the channel's), can each reach its slot (``slots`` (N, 2)) round
     walls, circles (K, 3), the leader at ``leader`` and the followers settled before
-    it: no slot boxes a later one in. One grid search (:func:`_via`) per follower."""
+    it: no slot boxes a later one in. One grid search (:func:`_via`) per follower, over
+    the cells a disc of ``radius + margin`` fits in."""
     segs = np.ascontiguousarray(segments, float).reshape(-1, 4)
     circ = np.asarray(circles, float).reshape(-1, 3)
     order = [k for k in np.argsort(rank, kind="stable") if heard[k]]
@@ -551,7 +562,7 @@ def slots_reachable(
         others[:, 2] = np.maximum(np.minimum(radius + _MATE_MARGIN, gap), 0.0)
         _, _, found = _via(
             team[k, 0], team[k, 1], slots[k, 0], slots[k, 1], leader[0], leader[1], segs,
-            np.concatenate([circ, others]), radius,
+            np.concatenate([circ, others]), radius, margin,
         )  # fmt: skip
         if not found:
             return False
@@ -684,6 +695,7 @@ def _team_references(
                 sx, sy = fpose[b, k, 0], fpose[b, k, 1]
                 if not heard[b, k]:
                     sx, sy = _rigid(lx, ly, lth, ox, oy)
+            queued = False
             if stopped[b]:
                 cx, cy = feasible[b, k, 0], feasible[b, k, 1]
                 mode[b, k] = MODE_SETTLING
@@ -713,7 +725,12 @@ def _team_references(
                         _passable(qx, qy, vx, vy, segments, around, radius)
                         and _passable(vx, vy, cx, cy, segments, around, radius)
                     ):
-                        vx, vy, _ = _via(qx, qy, cx, cy, lx, ly, segments, around, radius)
+                        vx, vy, open_ = _via(qx, qy, cx, cy, lx, ly, segments, around, radius)
+                        if not open_:  # mates in the way: the way round the map only,
+                            for j in range(N):  # queued behind them (below)
+                                around[K + j, 2] = 0.0
+                            vx, vy, _ = _via(qx, qy, cx, cy, lx, ly, segments, around, radius)
+                            queued = True
                         via[b, k, 0], via[b, k, 1] = vx, vy
                     cx, cy = vx, vy
             else:
@@ -744,6 +761,13 @@ def _team_references(
                                                         radius)  # fmt: skip
                     if not (closer or within):
                         nx_, ny_ = rx, ry
+                if queued:  # no nearer than ``apart`` to a mate in the way
+                    for j in range(N):
+                        if j != k and heard[b, j]:
+                            mx, my = fpose[b, j, 0], fpose[b, j, 1]
+                            near = math.hypot(nx_ - mx, ny_ - my)
+                            if near < apart and near < math.hypot(rx - mx, ry - my):
+                                nx_, ny_ = rx, ry
             target_vel[b, k, 0] = 0.0 if fresh[b] else (nx_ - rx) / dt
             target_vel[b, k, 1] = 0.0 if fresh[b] else (ny_ - ry) / dt
             target[b, k, 0], target[b, k, 1] = nx_, ny_

@@ -47,6 +47,7 @@ from controllers.navigation.behaviours import (
 )
 from controllers.navigation.des import LEADER_BEHAVIOURS, SupervisedDES, leader_des
 from controllers.navigation.formation import (
+    REACH_MARGIN,
     TeamChannel,
     TeamConfig,
     Trail,
@@ -678,21 +679,26 @@ class DESLeader:
         feasible = feasible.reshape(k, P * H, -1, 2)
         best = np.argmin(score, axis=1)
         for q, b in enumerate(worlds):  # once per arrival, not every step
-            for c in np.argsort(score[q], kind="stable")[:_BOX_CHECKS]:
-                if self._unboxed(b, cand[q, c], feasible[q, c]):
-                    best[q] = c
-                    break
+            best[q] = self._first_unboxed(b, cand[q], feasible[q], score[q], best[q])
         return cand[np.arange(k), best]
 
-    def _unboxed(self, b: int, pose: NDArray, slots: NDArray) -> bool:
-        """Whether every heard follower of world b can reach its slot (slots (N, 2)) on
-        the map with the leader at ``pose`` and the followers before it in the queue
-        order standing at their slots (:func:`.formation.slots_reachable`)."""
+    def _first_unboxed(
+        self, b: int, cand: NDArray, slots: NDArray, score: NDArray, fallback: int
+    ) -> int:
+        """The best-scored of the ``_BOX_CHECKS`` best candidate poses (cand (C, 3),
+        their slots (C, N, 2)) of world b that boxes no follower in: whose ways are
+        comfortably open (:data:`.formation.REACH_MARGIN`), else open at all (a disc
+        5 cm wider than the body passes), else ``fallback``."""
         ch = self.channel
-        return slots_reachable(
-            ch.pose[b, :, :2], ch.heard[b], ch.rank[b], pose[:2], slots, self.walls,
-            self.circles[b], self.robot.radius,
-        )  # fmt: skip
+        order = np.argsort(score, kind="stable")[:_BOX_CHECKS]
+        for margin in (REACH_MARGIN, 0.05):
+            for c in order:
+                if slots_reachable(
+                    ch.pose[b, :, :2], ch.heard[b], ch.rank[b], cand[c, :2], slots[c],
+                    self.walls, self.circles[b], self.robot.radius, margin,
+                ):  # fmt: skip
+                    return int(c)
+        return fallback
 
     # ------------------------------------------------------------------ views
     def waypoints_of(self, b: int = 0) -> NDArray:

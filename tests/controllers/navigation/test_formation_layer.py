@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.navigation.formation import TeamConfig, _via, slots_reachable
+from controllers.navigation.formation import REACH_MARGIN, TeamConfig, _via, slots_reachable
 
 R = 0.3
 # a corridor 1.2 m wide along x (walls at y = ±0.6), closed at x = -5 and x = 5
@@ -26,6 +26,20 @@ def test_a_follower_behind_an_earlier_slot_in_a_narrow_corridor_is_boxed_in():
     assert slots_reachable(team, heard, np.array([1, 0]), *args)  # the deeper one first
     # a follower not heard is not checked
     assert slots_reachable(team, np.array([True, False]), np.array([0, 1]), *args)
+
+
+def test_a_gap_a_few_centimetres_wider_than_the_body_is_not_a_way_to_a_slot():
+    """A 0.76 m slot between two walls (0.08 m wider than the body's 0.6 m and its
+    5 cm margins): open on the map, but not comfortably (REACH_MARGIN), so the leader
+    does not choose an arrival pose that sends a follower through it."""
+    slit = np.array([[-5.0, -0.38, 5.0, -0.38], [-5.0, 0.38, 5.0, 0.38]])
+    team, slots = np.array([[-3.0, 0.0]]), np.array([[1.0, 0.0]])
+    args = (np.array([True]), np.array([0]), np.array([3.0, 0.0]), slots, slit, NO_CIRCLES, R)
+    assert slots_reachable(team, *args, margin=0.05)
+    assert not slots_reachable(team, *args)
+    assert REACH_MARGIN > 0.08  # the default is the comfortable one
+    wide = slit * [1.0, 1.3, 1.0, 1.3]  # a 0.99 m slot is open either way
+    assert slots_reachable(team, *args[:4], wide, NO_CIRCLES, R)
 
 
 def test_a_follower_standing_in_a_mates_margin_is_not_locked_in_by_it():

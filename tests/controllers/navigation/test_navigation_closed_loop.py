@@ -196,14 +196,16 @@ def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor()
 
 
 @pytest.mark.parametrize(
-    ("formation", "seed"), [("wedge", 5), ("diamond", 0), ("triangle", 3), ("line", 14)]
+    ("formation", "seed"),
+    [("wedge", 5), ("diamond", 0), ("triangle", 3), ("triangle", 1), ("line", 14)],
 )
 def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     """Four followers behind the DES leader through the office: every one ends within
     the arrival tolerance of its feasible slot, in the goal room, inside 120 s, and no
     robot touches anything. (Cases that once deadlocked: three followers locking each
     other in the goal door (wedge 5); a settle pose whose first slots box the last
-    follower in (diamond 0).)"""
+    follower in (diamond 0); one whose way in was a gap 1 cm wider than the body
+    (triangle 1).)"""
     env = FormationVectorEnv(
         1, scenario="office", leader="des", formation=formation, n_followers=4,
         max_cycles=1200,
@@ -221,3 +223,27 @@ def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     x0, x1, y0, y1 = sim.world.rooms["upper_right"]
     pose = infos["pose"][0]
     assert np.all((x0 < pose[:, 0]) & (pose[:, 0] < x1) & (y0 < pose[:, 1]) & (pose[:, 1] < y1))
+
+
+def test_the_last_follower_settles_soon_after_the_leader_arrives():
+    """Triangle, office seed 0: the followers come through the goal door one behind the
+    other, each reference queued behind the mate in its way instead of waiting where it
+    is until the way is clear, so the team arrives within 14 s of its leader (it took
+    20 s while each waited for the one before to settle)."""
+    env = FormationVectorEnv(
+        1, scenario="office", leader="des", formation="triangle", n_followers=4,
+        max_cycles=1200,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    ex = expert_policy("des", env)
+    leader_at = team_at = None
+    for k in range(1200):  # bounded: the episode ends at team arrival
+        obs, _, terminated, truncated, infos = env.step(ex.act_batch(obs))
+        if leader_at is None and infos["goal_reached"][0]:
+            leader_at = k
+        if infos["team_arrived"][0]:
+            team_at = k
+        if terminated[0].any() or truncated[0].any():
+            break
+    assert leader_at is not None and team_at is not None
+    assert (team_at - leader_at) * env.config.dt <= 14.0, (leader_at, team_at)
