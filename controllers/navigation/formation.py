@@ -725,11 +725,18 @@ def _team_references(
                         _passable(qx, qy, vx, vy, segments, around, radius)
                         and _passable(vx, vy, cx, cy, segments, around, radius)
                     ):
+                        kx, ky = vx, vy
                         vx, vy, open_ = _via(qx, qy, cx, cy, lx, ly, segments, around, radius)
                         if not open_:  # mates in the way: the way round the map only,
-                            for j in range(N):  # queued behind them (below)
-                                around[K + j, 2] = 0.0
-                            vx, vy, _ = _via(qx, qy, cx, cy, lx, ly, segments, around, radius)
+                            for j in range(N):  # queued behind them (below), kept
+                                around[K + j, 2] = 0.0  # while it serves
+                            vx, vy = kx, ky
+                            if not (
+                                _passable(qx, qy, vx, vy, segments, around, radius)
+                                and _passable(vx, vy, cx, cy, segments, around, radius)
+                            ):
+                                vx, vy, _ = _via(qx, qy, cx, cy, lx, ly, segments, around,
+                                                 radius)  # fmt: skip
                             queued = True
                         via[b, k, 0], via[b, k, 1] = vx, vy
                     cx, cy = vx, vy

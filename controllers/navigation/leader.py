@@ -620,6 +620,9 @@ class DESLeader:
             team.min_pace,
             1.0,
         )
+        # at the goal the references are laid from the settle pose, not from the
+        # leader: it settles at its own pace (its slow turn swept the slots round)
+        pace = np.where(stopped, 1.0, pace)
         return v * pace / lam, w * pace / lam
 
     def _arrival_pose(self, pose: NDArray, worlds: NDArray) -> NDArray:

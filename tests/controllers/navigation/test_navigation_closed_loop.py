@@ -197,7 +197,7 @@ def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor()
 
 @pytest.mark.parametrize(
     ("formation", "seed"),
-    [("wedge", 5), ("diamond", 0), ("triangle", 3), ("triangle", 1), ("line", 14)],
+    [("wedge", 5), ("diamond", 0), ("triangle", 3), ("triangle", 1), ("line", 14), ("line", 1000)],
 )
 def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     """Four followers behind the DES leader through the office: every one ends within
@@ -205,7 +205,8 @@ def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     robot touches anything. (Cases that once deadlocked: three followers locking each
     other in the goal door (wedge 5); a settle pose whose first slots box the last
     follower in (diamond 0); one whose way in was a gap 1 cm wider than the body
-    (triangle 1).)"""
+    (triangle 1); a leader that turned to its settle heading at its lagging team's
+    pace, sweeping the slots round for 30 s (line 1000).)"""
     env = FormationVectorEnv(
         1, scenario="office", leader="des", formation=formation, n_followers=4,
         max_cycles=1200,
