@@ -311,7 +311,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", nargs="+", required=True, metavar="TASK",
                    help=f"task names ({', '.join(TASKS)})")
     p.add_argument("--policies", nargs="+", required=True, metavar="SPEC",
-                   help="random | expert:NAME[@FILTER] | sb3:PATH | "
+                   help="random | expert:NAME[@FILTER] | sb3:PATH | torchrl:PATH | "
                    "shielded:SPEC | MODULE:CALLABLE")
     p.add_argument("--episodes", type=int, default=20, help="episodes per task and policy")
     p.add_argument("--seed-base", type=int, default=None,

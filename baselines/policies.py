@@ -12,6 +12,9 @@ spec                        policy
 ``sb3:PATH``                a Stable-Baselines3 model and its ``.json``
                             (:class:`formation_env.integrations.sb3.SB3Policy`; the
                             estimator named in the ``.json``, if any, wraps the env)
+``torchrl:PATH``            a TorchRL actor checkpoint (``.pt`` of
+                            ``examples/train_torchrl.py``,
+                            :class:`formation_env.integrations.torchrl.TorchRLPolicy`)
 ``shielded:SPEC``           policy SPEC behind the DES shield
                             (``controllers.navigation.follower.ShieldedPolicy``)
 ``MODULE:CALLABLE``         ``CALLABLE(env)`` from an importable module, returning an
@@ -42,6 +45,7 @@ KINDS: dict[str, str] = {
     "random": "uniform random actions (no argument)",
     "expert": "NAME or NAME@FILTER (controllers.expert_policy; estimators.make_filter names)",
     "sb3": "PATH of an SB3 .zip with its .json",
+    "torchrl": "PATH of a TorchRL actor checkpoint (.pt of examples/train_torchrl.py)",
     "shielded": "SPEC of another policy, run behind the DES shield",
 }
 
@@ -77,7 +81,7 @@ def _unknown(spec: object) -> str:
     kinds = "; ".join(f"{k}: {v}" for k, v in KINDS.items())
     return (
         f"unknown policy {spec!r}; known policies: 'random', 'expert:NAME', "
-        f"'expert:NAME@FILTER', 'sb3:PATH', 'shielded:SPEC' and "
+        f"'expert:NAME@FILTER', 'sb3:PATH', 'torchrl:PATH', 'shielded:SPEC' and "
         f"'MODULE:CALLABLE' ({kinds})"
     )
 
@@ -109,6 +113,8 @@ def make_policy(spec: str, env: Any, *, seed: int = 0) -> tuple[Any, Policy]:
         return _expert(spec, arg, env)
     if kind == "sb3":
         return _sb3(spec, arg, env)
+    if kind == "torchrl":
+        return _torchrl(spec, arg, env)
     if kind == "shielded":
         from controllers.navigation.follower import ShieldedPolicy, des_expert
 
@@ -164,6 +170,19 @@ def _sb3(spec: str, arg: str, env: Any) -> tuple[Any, Policy]:
     if meta.get("estimator"):
         env = _estimated(env, meta["estimator"], spec)
     return env, _wrap(spec, SB3Policy.load(path, env))
+
+
+def _torchrl(spec: str, arg: str, env: Any) -> tuple[Any, Policy]:
+    from formation_env.integrations.torchrl import TorchRLPolicy, load_checkpoint
+
+    path = _existing(arg, spec)
+    try:
+        _, meta = load_checkpoint(path)
+    except ValueError as exc:
+        raise ValueError(f"policy {spec!r}: {exc}") from None
+    if meta.get("estimator"):
+        env = _estimated(env, meta["estimator"], spec)
+    return env, _wrap(spec, TorchRLPolicy.load(path, env))
 
 
 def _callable(spec: str, env: Any) -> Policy:

@@ -29,7 +29,7 @@ def test_specs_parse_into_kind_and_argument(spec, parsed):
 @pytest.mark.parametrize("spec", ["", "expert", "expert:", "sb3", "1a:b", "a-b:c", "a:b/c"])
 def test_malformed_specs_list_the_known_kinds(spec):
     with pytest.raises(ValueError, match=r"unknown policy .*known policies: 'random', "
-                       r"'expert:NAME', 'expert:NAME@FILTER', 'sb3:PATH', 'shielded:SPEC' and "
+                       r"'expert:NAME', 'expert:NAME@FILTER', 'sb3:PATH', 'torchrl:PATH', 'shielded:SPEC' and "
                        r"'MODULE:CALLABLE'"):
         parse_spec(spec)
 
