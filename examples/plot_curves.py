@@ -8,7 +8,8 @@ success rate and RMS e_d against env-steps, the mean ± std over the seeds of a 
 
 Seeds of a group are put on the env-steps of its shortest run (linear interpolation).
 ``--summary CSV`` also writes those means and stds (one row per group and env-step);
-``--ref LABEL E_D`` draws a reference e_d (e.g. the best expert's) as a dashed line.
+``--ref LABEL E_D`` draws a reference e_d (e.g. the best expert's) as a dashed line;
+``--seeds`` names the episodes the curves score (the axis label; default training seeds).
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--summary", type=Path, default=None, help="CSV of the means and stds")
     p.add_argument("--ref", nargs=2, action="append", default=[], metavar=("LABEL", "E_D"),
                    help="a reference RMS e_d [m], drawn dashed")
+    p.add_argument("--seeds", default="training seeds",
+                   help="which episodes the curves score, for the axis label")
     args = p.parse_args(argv)
     for g in args.group:
         if len(g) < 2:
@@ -81,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         axes[1].axhline(value, ls="--", lw=1, color="k", alpha=0.6)
         axes[1].annotate(label, (0.99, value), xycoords=("axes fraction", "data"), ha="right",
                          fontsize=7, va="bottom")
-    axes[0].set_ylabel("success rate (training seeds)")
+    axes[0].set_ylabel(f"success rate ({args.seeds})")
     axes[0].set_ylim(-0.05, 1.05)
     axes[1].set_ylabel("RMS e_d [m]")
     axes[1].set_yscale("log")

@@ -18,11 +18,15 @@ module                                     what
                                            made correct
 :mod:`formation_env.integrations.rllib`     RLlib's ``ParallelPettingZooEnv`` around the env,
                                            a shared-policy PPO config
+:mod:`formation_env.integrations.torchrl`   a batched TorchRL env over ``vector_env`` (group
+                                           ``"followers"``, the global ``state``),
+                                           ``TorchRLPolicy``, actor checkpoints
 =========================================  ==============================================
 
-TorchRL needs no adapter: ``torchrl.envs.PettingZooWrapper(env=formation_env.parallel_env())``
+TorchRL's own ``torchrl.envs.PettingZooWrapper(env=formation_env.parallel_env())`` also
 wraps the env as it is (every agent shares one space and no agent leaves mid-episode;
-``tests/formation_env/integrations/test_torchrl.py`` runs it).
+``tests/formation_env/integrations/test_torchrl.py`` runs it), one world per wrapper;
+:mod:`formation_env.integrations.torchrl` steps B worlds in one call.
 """
 
 from __future__ import annotations

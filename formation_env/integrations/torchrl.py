@@ -30,16 +30,18 @@ world b gets ``s + b``, as :meth:`FormationVectorEnv.reset` does; later full res
 continue from ``s + B``.
 
 >>> from formation_env.integrations.torchrl import torchrl_env
->>> env = torchrl_env(4, n_followers=3, leader="vc_wc", fields=["slot_ego", "velocity"])
+>>> from formation_env.tasks import get_task
+>>> env = torchrl_env(4, fields=["slot_ego", "velocity"], **get_task("keep").env_config())
 >>> env.batch_size, env.observation_spec["followers", "observation"].shape
-(torch.Size([4]), torch.Size([4, 3, 4]))
+(torch.Size([4]), torch.Size([4, 5, 4]))
 >>> td = env.rollout(5)
 >>> tuple(td["next", "followers", "reward"].shape), tuple(td["state"].shape)
-((4, 5, 3, 1), (4, 5, 20))
+((4, 5, 5, 1), (4, 5, 30))
 
-TorchRL's own ``PettingZooWrapper`` also runs the env unchanged (one world per wrapper;
-``tests/formation_env/integrations/test_torchrl.py``); this env exists because it
-steps B worlds in one call (the module's README entry gives the env-steps/s of both).
+TorchRL's own ``PettingZooWrapper`` also runs the env unchanged, one world per wrapper
+(``tests/formation_env/integrations/test_torchrl.py``). This env exists because it
+steps B worlds in one numpy call: on ``keep``, 32 worlds give about 60× the env-steps
+per second of one wrapped world (README, Benchmark).
 
 ``torchrl`` and ``tensordict`` are optional dependencies: ``pip install "formation-env[rl]"``.
 """
