@@ -91,6 +91,13 @@ def _sb3(name: str) -> Callable[[], Any]:
     return call
 
 
+def _torchrl() -> Any:
+    pytest.importorskip("torchrl")
+    from formation_env.integrations.torchrl import torchrl_env
+
+    return torchrl_env(1, n_followers=1, **{BAD: 1})
+
+
 def _env_method(name: str) -> Callable[[], Any]:
     def call() -> Any:
         pytest.importorskip("stable_baselines3")
@@ -137,6 +144,7 @@ CALLS: dict[str, Callable[[], Any]] = {
     ),
     "formation_env.integrations.sb3.sb3_vec_env": _sb3("sb3"),
     "formation_env.integrations.supersuit.supersuit_vec_env": _sb3("supersuit"),
+    "formation_env.integrations.torchrl.torchrl_env": _torchrl,
     "formation_env.integrations.sb3.FormationSB3VecEnv.env_method": _env_method("sb3"),
     "formation_env.integrations.supersuit.SuperSuitVecEnv.env_method": _env_method("supersuit"),
     "controllers.expert.expert_policy": lambda: controllers.expert_policy(
