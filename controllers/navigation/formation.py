@@ -67,6 +67,7 @@ __all__ = [
     "MODE_SETTLING",
     "MODE_SLOT",
     "MODE_WAITING",
+    "OPEN_MARGIN",
     "REACH_MARGIN",
     "TeamChannel",
     "TeamConfig",
@@ -97,6 +98,8 @@ _GRID_PAD = 2.0
 #: farther out than the slot's own.
 _LANE_STEP = 0.1
 _LANE_WIDEN = 5
+#: A way is open where a disc this much wider than a robot's body passes [m].
+OPEN_MARGIN = 0.05
 #: A follower's way to its slot at the goal counts as comfortably open where a disc
 #: this much wider than its body passes (:func:`slots_reachable`): a gap a few
 #: centimetres wider than the body is open on the map, but not to a robot that tracks
@@ -440,7 +443,7 @@ def _passable(
     radius: float,
 ) -> bool:  # fmt: skip
     """Whether a disc of ``radius`` can drive straight from a to b past walls and circles."""
-    clear = radius + 0.05
+    clear = radius + OPEN_MARGIN
     for j in range(segments.shape[0]):
         if _segment_gap(ax, ay, bx, by, segments[j]) < clear:
             return False
@@ -479,7 +482,7 @@ def _clashes(x: float, y: float, placed: NDArray, n: int, apart: float) -> bool:
 @nb.njit(cache=True)
 def _via(
     qx: float, qy: float, cx: float, cy: float, ax: float, ay: float, segments: NDArray,
-    circles: NDArray, radius: float, margin: float = 0.05,
+    circles: NDArray, radius: float, margin: float = OPEN_MARGIN,
 ) -> tuple[float, float, bool]:  # fmt: skip
     """The farthest point, on a shortest grid path from q to c round walls and circles,
     that a robot of ``radius`` can drive to straight from q.
@@ -768,7 +771,7 @@ def _team_references(
                                                         radius)  # fmt: skip
                     if not (closer or within):
                         nx_, ny_ = rx, ry
-                if queued:  # no nearer than ``apart`` to a mate in the way
+                if queued:  # no nearer than ``apart`` to a mate it closes on
                     for j in range(N):
                         if j != k and heard[b, j]:
                             mx, my = fpose[b, j, 0], fpose[b, j, 1]

@@ -47,6 +47,7 @@ from controllers.navigation.behaviours import (
 )
 from controllers.navigation.des import LEADER_BEHAVIOURS, SupervisedDES, leader_des
 from controllers.navigation.formation import (
+    OPEN_MARGIN,
     REACH_MARGIN,
     TeamChannel,
     TeamConfig,
@@ -690,11 +691,11 @@ class DESLeader:
     ) -> int:
         """The best-scored of the ``_BOX_CHECKS`` best candidate poses (cand (C, 3),
         their slots (C, N, 2)) of world b that boxes no follower in: whose ways are
-        comfortably open (:data:`.formation.REACH_MARGIN`), else open at all (a disc
-        5 cm wider than the body passes), else ``fallback``."""
+        comfortably open (:data:`.formation.REACH_MARGIN`), else open at all
+        (:data:`.formation.OPEN_MARGIN`), else ``fallback``."""
         ch = self.channel
         order = np.argsort(score, kind="stable")[:_BOX_CHECKS]
-        for margin in (REACH_MARGIN, 0.05):
+        for margin in (REACH_MARGIN, OPEN_MARGIN):
             for c in order:
                 if slots_reachable(
                     ch.pose[b, :, :2], ch.heard[b], ch.rank[b], cand[c, :2], slots[c],
