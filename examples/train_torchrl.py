@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _transform_for(venv: Any, fields: list[str] | None, obs_norm: dict[str, Any] | None) -> Any:
     """The policy's input transform for an evaluation env (the training env's settings)."""
-    from formation_env.integrations.sb3 import policy_transform
+    from formation_env.integrations.features import policy_transform
 
     return policy_transform("raw", venv, obs_norm, fields)
 

@@ -28,7 +28,6 @@ __all__ = [
     "compiled",
     "leader_occluded",
     "move",
-    "resolve_collisions",
     "sonar_rays",
     "write_observations",
 ]
@@ -282,7 +281,26 @@ def _resolve_world(
     iterations: int,
     contact: NDArray,
 ) -> None:
-    """:func:`resolve_collisions` of world b; ``prev`` holds its poses before the move (R, ≥2)."""
+    """Push the robots (discs) of world b out of obstacles, walls and each other, in place.
+
+    Each pass moves a penetrating robot along the contact normal to touching distance
+    (shared half-and-half between two robots). A robot still penetrating after the
+    passes (jammed between others and a wall) goes back to its previous, penetration-
+    free position, as does anything it then overlaps: no robot ever ends a step inside
+    another body. The push along the normal is right only for a small move: a robot
+    that starts clear of a wall cannot cross it while it moves less than its radius,
+    which :func:`move` ensures by sub-stepping.
+
+    Args:
+        pose: Robot poses, shape (B, R, 3); world b's positions corrected in place.
+        b: The world.
+        prev: World b's poses before the move (penetration-free), shape (R, ≥2).
+        circles: Obstacles per world, shape (B, K, 3) [m].
+        segments: Walls, shape (S, 4) [m].
+        radius: Robot collision radius [m].
+        iterations: Resolution passes.
+        contact: Set True where a robot penetrated anything, shape (B, R).
+    """
     R = pose.shape[1]
     K = circles.shape[1]
     S = segments.shape[0]
@@ -357,41 +375,6 @@ def _fall_back(
                 stuck = True
         if not stuck:
             break
-
-
-def _resolve_collisions(
-    pose: NDArray,
-    prev: NDArray,
-    circles: NDArray,
-    segments: NDArray,
-    radius: float,
-    iterations: int,
-    contact: NDArray,
-) -> None:
-    """Push robots (discs) out of obstacles, walls and each other, in place.
-
-    Each pass moves a penetrating robot along the contact normal to touching distance
-    (shared half-and-half between two robots). A robot still penetrating after the
-    passes (jammed between others and a wall) goes back to its previous, penetration-
-    free position, as does anything it then overlaps: no robot ever ends a step inside
-    another body. The push along the normal is right only for a small move: a robot
-    that starts clear of a wall cannot cross it while it moves less than its radius,
-    which :func:`move` ensures by sub-stepping.
-
-    Args:
-        pose: Robot poses, shape (B, R, 3), positions corrected in place.
-        prev: Poses before the move (penetration-free), shape (B, R, 3).
-        circles: Obstacles per world, shape (B, K, 3) [m].
-        segments: Walls, shape (S, 4) [m].
-        radius: Robot collision radius [m].
-        iterations: Resolution passes.
-        contact: Written True where a robot penetrated anything, shape (B, R).
-    """
-    B, R = pose.shape[0], pose.shape[1]
-    for b in nb.prange(B):
-        for i in range(R):
-            contact[b, i] = False
-        _resolve_world(pose, b, prev[b], circles, segments, radius, iterations, contact)
 
 
 @nb.njit(cache=True)
@@ -482,8 +465,8 @@ def _move(
 
     Per robot: command → curvature-keeping scaling (thesis Sec. 3.1.1) → acceleration
     limits (the applied velocity) → wheel slip noise → exact arc integration (Eq. 2.1),
-    with the scalar laws of :mod:`formation_env.kinematics`; then
-    :func:`resolve_collisions`.
+    with the scalar laws of :mod:`formation_env.kinematics`; then the collisions are
+    resolved (:func:`_resolve_world`).
 
     Continuous collision: a world whose fastest robot would travel more than
     ``SUBSTEP_FRACTION × radius`` along its arc in ``dt`` is advanced in n equal
@@ -709,7 +692,6 @@ def _dispatch(py_func):
 move = _dispatch(_move)
 cast_sonar = _dispatch(_cast_sonar)
 leader_occluded = _dispatch(_leader_occluded)
-resolve_collisions = _dispatch(_resolve_collisions)
 write_observations = _dispatch(_write_observations)
 
 
@@ -720,5 +702,5 @@ def compiled(n_robots: int) -> SimpleNamespace:
     saves the dispatcher's few microseconds on every call of a single env's step.
     """
     kind = "parallel" if n_robots >= PARALLEL_MIN_ROBOTS else "serial"
-    kernels = (move, cast_sonar, leader_occluded, resolve_collisions, write_observations)
+    kernels = (move, cast_sonar, leader_occluded, write_observations)
     return SimpleNamespace(**{k.__name__: getattr(k, kind) for k in kernels})

@@ -27,18 +27,34 @@ A learned follower sees its observation row through one of :data:`FEATURES`:
 
   The transform is a pure function of the observation row: no hidden state, the same
   call serves training and evaluation, batched over leading axes.
+
+:class:`FieldSelection` cuts the raw observation to some of the env's own fields (by
+``obs_layout`` name), :class:`NormalizedTransform` applies a fixed normalisation (a
+``VecNormalize``'s statistics) after either, and :func:`policy_transform` builds a
+policy's whole input transform from what its model file records. They need no RL
+library, so every integration (SB3, TorchRL) shares them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FEATURES", "TRACKING_FIELDS", "TRACKING_SCALE", "ObsTransform"]
+__all__ = [
+    "FEATURES",
+    "TRACKING_FIELDS",
+    "TRACKING_SCALE",
+    "FieldSelection",
+    "NormalizedTransform",
+    "ObsTransform",
+    "input_transform",
+    "policy_transform",
+]
 
 #: Names accepted by :class:`ObsTransform`.
 FEATURES: tuple[str, ...] = ("raw", "tracking")
@@ -176,3 +192,152 @@ class ObsTransform:
             axis=-1,
         )
         return np.clip(out, -_CLIP, _CLIP).astype(np.float32)
+
+
+_FIELD = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)(?::(\d+))?\])?$")
+
+
+class FieldSelection:
+    """The raw observation cut to some of the env's own fields (``obs_layout`` names).
+
+    A field is named ``"name"`` (all its elements) or ``"name[i]"`` / ``"name[i:j]"``
+    (elements i, or i … j−1, of it, e.g. ``"leader_estimate[3:5]"`` for the estimate's
+    v, ω). The inputs are the named elements in the order given, with the bounds of the
+    env's observation ``Box``. Nothing is computed from them: the selection is still the
+    raw observation, only shorter.
+
+    Args:
+        fields: Field names, in input order (at least one, no element twice).
+        obs_layout: The env's field → slice map.
+        observation_space: The env's single-agent observation Box.
+
+    Raises:
+        ValueError: An empty selection, a name that is not in ``obs_layout`` (the message
+            lists the known fields and their sizes), elements outside a field, or an
+            element selected twice.
+    """
+
+    name = "raw"
+
+    def __init__(
+        self,
+        fields: Sequence[str],
+        obs_layout: dict[str, slice],
+        observation_space: gymnasium.spaces.Box,
+    ) -> None:
+        if isinstance(fields, str) or not fields:
+            raise ValueError(f"fields must be a non-empty list of field names, got {fields!r}")
+        layout = dict(obs_layout)
+        known = ", ".join(f"{k} ({v.stop - v.start})" for k, v in layout.items())
+        parts: list[NDArray[np.intp]] = []
+        for spec in fields:
+            m = _FIELD.match(str(spec))
+            if m is None or m.group(1) not in layout:
+                raise ValueError(
+                    f"unknown observation field {spec!r}: this env's fields (sizes) are "
+                    f"{known}; select elements with 'name[i]' or 'name[i:j]'"
+                )
+            sl = layout[m.group(1)]
+            size = sl.stop - sl.start
+            lo = 0 if m.group(2) is None else int(m.group(2))
+            hi = size if m.group(2) is None else (lo + 1 if m.group(3) is None else int(m.group(3)))
+            if not 0 <= lo < hi <= size:
+                raise ValueError(
+                    f"observation field {spec!r}: {m.group(1)!r} has {size} elements "
+                    f"(0 … {size - 1}), got elements [{lo}:{hi}]"
+                )
+            parts.append(np.arange(sl.start + lo, sl.start + hi))
+        index = np.concatenate(parts)
+        if len(np.unique(index)) != len(index):
+            raise ValueError(f"fields select an element twice: {list(fields)}")
+        self.fields = [str(f) for f in fields]
+        self.sizes = [len(x) for x in parts]
+        self.layout = layout
+        self.index = index
+        low = np.asarray(observation_space.low, np.float32)[index]
+        high = np.asarray(observation_space.high, np.float32)[index]
+        self.space = gymnasium.spaces.Box(low, high, (len(index),), np.float32)
+
+    @classmethod
+    def for_env(cls, fields: Sequence[str], env: Any) -> FieldSelection:
+        """The selection for a FormationEnv, FormationVectorEnv or estimator wrapper."""
+        space = (
+            env.single_observation_space
+            if hasattr(env, "single_observation_space")
+            else env.observation_space(env.possible_agents[0])
+        )
+        return cls(fields, env.obs_layout, space)
+
+    def __call__(self, obs: NDArray) -> NDArray[np.float32]:
+        """Observation rows (..., D) → the selected elements (..., F), float32."""
+        return np.asarray(obs)[..., self.index].astype(np.float32, copy=False)
+
+
+def input_transform(
+    features: str, env: Any, fields: Sequence[str] | None = None
+) -> ObsTransform | FieldSelection:
+    """``features`` of ``env``'s observation, cut to ``fields`` when given (``"raw"`` only).
+
+    Raises:
+        ValueError: ``fields`` with features other than ``"raw"``, or a bad selection.
+    """
+    if fields is None:
+        return ObsTransform.for_env(features, env)
+    if features != "raw":
+        raise ValueError(
+            f"fields select raw observation fields; features must be 'raw', got {features!r}"
+        )
+    return FieldSelection.for_env(fields, env)
+
+
+class NormalizedTransform:
+    """An observation transform followed by fixed normalisation, SB3 ``VecNormalize``'s:
+    ``clip((x − mean) / sqrt(var + epsilon), −clip, clip)``.
+
+    Args:
+        base: The transform the statistics were taken after.
+        mean, var: Per-input mean and variance, shape (F,).
+        clip: Bound of the normalised inputs.
+        epsilon: Added to the variance.
+
+    Raises:
+        ValueError: ``mean``/``var`` do not have the transform's size F.
+    """
+
+    def __init__(
+        self,
+        base: ObsTransform | FieldSelection,
+        mean: Any,
+        var: Any,
+        clip: float = 10.0,
+        epsilon: float = 1e-8,
+    ) -> None:
+        F = base.space.shape[0]
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.std = np.sqrt(np.asarray(var, dtype=np.float64) + float(epsilon))
+        if self.mean.shape != (F,) or self.std.shape != (F,):
+            raise ValueError(
+                f"obs_norm mean and var must have shape ({F},) (the policy's input, features "
+                f"{base.name!r} of this env's layout {list(base.layout)}), got "
+                f"{self.mean.shape} and {self.std.shape}: was the model trained on another "
+                "observation layout (ego_obs, leader_info, an estimator)?"
+            )
+        self.base, self.clip = base, float(clip)
+        self.space = gymnasium.spaces.Box(-self.clip, self.clip, (F,), np.float32)
+
+    def __call__(self, obs: NDArray) -> NDArray[np.float32]:
+        x = (self.base(obs) - self.mean) / self.std
+        return np.clip(x, -self.clip, self.clip).astype(np.float32)
+
+
+def policy_transform(
+    features: str,
+    env: Any,
+    obs_norm: dict[str, Any] | None = None,
+    fields: Sequence[str] | None = None,
+) -> ObsTransform | FieldSelection | NormalizedTransform:
+    """The input transform of a policy: ``features`` (cut to ``fields`` when given, see
+    :class:`FieldSelection`), then ``obs_norm`` if given (the
+    ``{"mean", "var", "clip", "epsilon"}`` a model's ``.json`` holds)."""
+    base = input_transform(features, env, fields)
+    return base if not obs_norm else NormalizedTransform(base, **obs_norm)

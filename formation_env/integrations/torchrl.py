@@ -70,7 +70,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise missing_library(__name__, "torchrl and tensordict", "rl") from exc
 
 from formation_env.config import FormationConfig
-from formation_env.integrations.sb3 import policy_transform
+from formation_env.integrations.features import policy_transform
 
 __all__ = [
     "GROUP",

@@ -47,18 +47,14 @@ def test_driving_into_walls_never_penetrates_and_counts_collisions():
 
 
 def test_two_robots_pushed_apart_symmetrically():
-    pose = np.array([[[0.0, 0.0, 0.0], [0.4, 0.0, np.pi]]])
+    pose = np.array([[[0.0, 0.0, 0.0], [0.4, 0.0, np.pi]]])  # 0.2 m overlap, at rest
+    still = np.zeros((1, 2, 2))
     contact = np.zeros((1, 2), bool)
-    kernels.resolve_collisions(
-        pose,
-        np.array([[[-0.5, 0.0, 0.0], [0.9, 0.0, np.pi]]]),
-        np.zeros((1, 0, 3)),
-        np.zeros((0, 4)),
-        0.3,
-        4,
-        contact,
-    )
-    np.testing.assert_allclose(pose[0, :, 0], [-0.1, 0.5])
+    kernels.move(
+        pose, still.copy(), still.copy(), still, still, np.array([0.6, 0.75, 0.3, 0.8]),
+        np.zeros(2), 0.1, np.zeros((1, 0, 3)), np.zeros((0, 4)), 0.3, 4, contact,
+    )  # fmt: skip
+    np.testing.assert_allclose(pose[0, :, 0], [-0.1, 0.5])  # half the overlap each
     assert contact.all()
 
 
