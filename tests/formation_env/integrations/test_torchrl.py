@@ -119,3 +119,18 @@ def test_bridge_refuses_a_learning_leader():
 
     with pytest.raises(ValueError, match="'followers' group holds followers only"):
         FormationTorchRLEnv(venv)
+
+
+def test_the_bridge_needs_no_stable_baselines3():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['stable_baselines3'] = None\n"  # as if not installed
+        "from formation_env.integrations.torchrl import torchrl_env\n"
+        "env = torchrl_env(2, n_followers=2, leader='vc_wc', max_cycles=10)\n"
+        "print(tuple(env.rollout(3)['next', 'done'].shape[:2]))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(2, 3)"  # 2 worlds, 3 steps
