@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.thesis import TABLE3_2_PROFILES
+from formation_env.tasks import FORMATION_EXPERTS
 
 __all__ = [
     "CONTROLLERS",
@@ -45,15 +46,9 @@ __all__ = [
     "summarize",
 ]
 
-#: The experts compared: the thesis's controllers 1–4 in its order, then the two hybrids.
-CONTROLLERS: tuple[str, ...] = (
-    "approx_linearization",
-    "lyapunov",
-    "static_fl",
-    "dynamic_fl",
-    "hybrid",
-    "blended_hybrid",
-)
+#: The experts compared: the thesis's controllers 1–4 in its order, then the two hybrids
+#: (the formation experts every formation-keeping task of :mod:`formation_env.tasks` names).
+CONTROLLERS: tuple[str, ...] = FORMATION_EXPERTS
 #: A summary: ``{profile index as str | "avg": {metric: (mean, std over seeds)}}``.
 Summary = dict[str, dict[str, tuple[float, float]]]
 

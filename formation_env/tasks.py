@@ -54,6 +54,7 @@ from typing import Any
 
 __all__ = [
     "EVAL_SEEDS",
+    "FORMATION_EXPERTS",
     "SUCCESS",
     "TASKS",
     "TRAIN_SEEDS",
@@ -75,7 +76,7 @@ SUCCESS: Mapping[str, str] = MappingProxyType(
     }
 )
 #: The formation controllers of Chapter 3 and the two hybrids.
-FORMATION_EXPERTS = (
+FORMATION_EXPERTS: tuple[str, ...] = (
     "approx_linearization",
     "lyapunov",
     "static_fl",
