@@ -11,7 +11,9 @@ module                                     what
 =========================================  ==============================================
 :mod:`formation_env.integrations.features`  observation transforms for learned policies
                                            (the ``"tracking"`` features use the thesis's
-                                           feed-forward of :mod:`controllers`)
+                                           feed-forward of :mod:`controllers`), field
+                                           selection and fixed normalisation; no RL
+                                           library, so every adapter shares them
 :mod:`formation_env.integrations.sb3`       a native Stable-Baselines3 ``VecEnv`` over
                                            ``vector_env``, ``SB3Policy``, model metadata
 :mod:`formation_env.integrations.supersuit` SuperSuit's ``concat_vec_envs_v1`` path to SB3,
