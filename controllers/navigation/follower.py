@@ -39,7 +39,9 @@ v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with the exte
 ξ = v3 continued from the last command, and the static ones while |ξ| < 0.1 m/s, as
 the hybrid of Ch. 3 does. Every follower's speed passes the braking-distance governor
 (:mod:`controllers.navigation.safety`), which credits a team mate (or the leader)
-moving away with its own braking distance.
+moving away with its own braking distance. Where the commanded turn sweeps the body at
+an echo faster than it can brake (the governed speed below what one step of braking
+reaches), the follower holds its heading for that step instead (beyond the thesis).
 
 Each follower broadcasts its measured pose and speed on the team channel; that is the
 only thing it sends, and the channel's reference slots the only thing it receives.
@@ -377,6 +379,7 @@ class DESFollowerExpert:
         )
         self._governed = governed  # this step's governor, for the shielded policy's speeds
         v = self.memory.govern(v, w, own, **governed)
+        v, w = self._hold_heading(rows, own, wanted, v, w, governed)
         held = (np.abs(wanted) > 0.05) & (
             np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
         )  # the walls and furniture hold it back
@@ -394,6 +397,29 @@ class DESFollowerExpert:
         act = np.zeros((self.B, len(self.agents), 2), dtype=np.float32)
         act[:, self.rows] = np.clip(np.stack([v / rob.v_max, w / rob.w_max], -1), -1, 1)
         return act
+
+    def _hold_heading(
+        self, rows: NDArray, own: NDArray, wanted: NDArray, v: NDArray, w: NDArray,
+        governed: dict[str, Any],
+    ) -> tuple[NDArray, NDArray]:  # fmt: skip
+        """Hold the heading where the commanded turn brings what the robot cannot stop for.
+
+        The governor bounds v over the headings the turn sweeps while braking; when that
+        bound is below the least speed the robot can brake to this step (its speed less
+        ``a_max dt``), the turn swings the body at an echo faster than it can stop. Where
+        driving straight on is safer (a higher bound), the follower does that this step
+        (ω = 0) and turns once it has slowed. Beyond the thesis.
+        """
+        rob = self.robot
+        now = np.abs(rows[..., self.layout["velocity"]][..., 0])
+        late = (np.abs(v) < now - rob.a_max * self.dt - 1e-9) & (w != 0.0)
+        if not late.any():
+            return v, w
+        bound = self.memory.static_bound.copy()
+        straight = self.memory.govern(wanted, np.zeros_like(w), own, **governed)
+        better = late & (np.abs(straight) > np.abs(v))
+        self.memory.static_bound = np.where(better, self.memory.static_bound, bound)
+        return np.where(better, straight, v), np.where(better, 0.0, w)
 
     def govern(self, obs: NDArray, actions: NDArray) -> NDArray[np.float32]:
         """Any followers' actions (B, A, 2) through this step's speed governor.

@@ -248,3 +248,33 @@ def test_the_last_follower_settles_soon_after_the_leader_arrives():
             break
     assert leader_at is not None and team_at is not None
     assert (team_at - leader_at) * env.config.dt <= 14.0, (leader_at, team_at)
+
+
+@pytest.mark.parametrize(
+    ("formation", "seed", "steps"),
+    [
+        ("diamond", 15, 200),  # two followers meeting at 19 s: a turn into a team mate
+        ("wedge", 4, 700),  # a follower turning into the door jamb of the goal room at 68 s
+    ],
+)
+def test_followers_do_not_turn_into_what_they_cannot_stop_for(formation, seed, steps):
+    """A commanded turn that swings the body at an echo faster than braking allows.
+
+    The governor bounds v over the headings the turn sweeps; where that bound drops
+    below what the robot can brake to in one step, the follower holds its heading
+    (these two office episodes touched a team mate and a jamb when it turned on).
+    """
+    env = FormationVectorEnv(
+        1, scenario="office", formation=formation, n_followers=4, leader="des",
+        terminate_on_arrival=False, max_cycles=steps + 1,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=seed)
+    ex = expert_policy("des", env)
+    sim = env.sim
+    moved = np.zeros(4)
+    for _ in range(steps):  # bounded, inside max_cycles
+        before = sim.pose[0, 1:, :2].copy()
+        obs = sim.step(ex.act_batch(obs)).obs
+        moved += np.linalg.norm(sim.pose[0, 1:, :2] - before, axis=-1)
+        assert not sim.contact[0].any(), f"contact at {sim.step_count[0] * sim.config.dt:.1f} s"
+    assert np.all(moved > 3.0)  # the followers travelled on, not stopped short
