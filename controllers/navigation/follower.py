@@ -39,7 +39,8 @@ v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with the exte
 ξ = v3 continued from the last command, and the static ones while |ξ| < 0.1 m/s, as
 the hybrid of Ch. 3 does. Every follower's speed passes the braking-distance governor
 (:mod:`controllers.navigation.safety`), which credits a team mate (or the leader)
-moving away with its own braking distance. Where the commanded turn sweeps the body at
+moving away with its own braking distance and counts it also where it would stop if it
+braked now (a mate crossing the follower's way). Where the commanded turn sweeps the body at
 an echo faster than it can brake (the governed speed below what one step of braking
 reaches), the follower holds its heading for that step instead (beyond the thesis).
 
@@ -540,7 +541,7 @@ class DESFollowerExpert:
         return robot_echoes(
             own, ranges, self.max_range, ps.leader_pose, ps.leader_vel,
             self.unseen < cfg.perception.lost_after, mates, mates_vel, self.robot.radius,
-            cfg.leader_margin, cfg.team_margin,
+            cfg.leader_margin, cfg.team_margin, self.robot.a_max, self.dt,
         )  # fmt: skip
 
     def _mate_in_way(self, own: NDArray) -> tuple[NDArray, NDArray]:

@@ -215,7 +215,7 @@ _RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi 
 def robot_echoes(
     pose: NDArray, ranges: NDArray, max_range: float, leader: NDArray, leader_vel: NDArray,
     leader_known: NDArray, mates: NDArray, mates_vel: NDArray, radius: float,
-    leader_margin: float, team_margin: float,
+    leader_margin: float, team_margin: float, a_max: float = math.inf, dt: float = 0.0,
 ) -> tuple[NDArray, tuple[NDArray, NDArray, NDArray, NDArray]]:  # fmt: skip
     """Echoes on the leader and on team mates, whose positions a follower knows.
 
@@ -225,7 +225,11 @@ def robot_echoes(
     remembered by the governor; it gets them, and each known robot's outline (8 points
     on its circle: they count in the blind sectors between the cones too), as moving
     echoes credited with the speed along the follower's heading of the robot each
-    lies on (the nearest robot whose margin it is within).
+    lies on (the nearest robot whose margin it is within). With a finite ``a_max`` each
+    known robot's outline also counts where that robot would stop if it braked now,
+    ``u²/(2 a_max) + |u| dt`` on along its heading, less the part of that travel along
+    the follower's own heading away from it (the credit stands for that): a team mate
+    crossing the follower's way is in its way before it gets there.
 
     Args:
         pose: Followers' measured poses, shape (B, N, 3). ranges: Their sonar ranges,
@@ -237,15 +241,18 @@ def robot_echoes(
             ``mates_vel`` their (v, ω), shape (B, K, 2). A follower is not its own mate.
         radius: Robot radius [m].
         leader_margin, team_margin: The margins [m].
+        a_max, dt: Braking deceleration [m/s²] and control period [s] of the known
+            robots (``a_max = inf``: no stopping outlines).
 
     Returns:
         ``(skip (B, N, 16), (points (B, N, Q, 2), uncertainty, valid, credit (B, N, Q)))``
-        with Q = 16 + 8 (1 + K): :meth:`~controllers.navigation.safety.EchoMemory.govern`'s
-        ``moving`` echoes.
+        with Q = 16 + 16 (1 + K) (each known robot's outline now, then where it would
+        stop): :meth:`~controllers.navigation.safety.EchoMemory.govern`'s ``moving``
+        echoes.
     """
     B, N = pose.shape[:2]
     K = mates.shape[1]
-    Q = 16 + 8 * (1 + K)
+    Q = 16 + 16 * (1 + K)
     skip = np.empty((B, N, 16), dtype=bool)
     pts = np.empty((B, N, Q, 2))
     valid = np.empty((B, N, Q), dtype=bool)
@@ -255,7 +262,8 @@ def robot_echoes(
         max_range - 1e-6, np.ascontiguousarray(leader, float),
         np.ascontiguousarray(leader_vel, float), np.ascontiguousarray(leader_known, bool),
         np.ascontiguousarray(mates, float), np.ascontiguousarray(mates_vel, float),
-        radius, radius + leader_margin, radius + team_margin, skip, pts, valid, credit,
+        radius, radius + leader_margin, radius + team_margin, float(a_max), float(dt), skip,
+        pts, valid, credit,
     )  # fmt: skip
     return skip, (pts, np.zeros((B, N, Q)), valid, credit)
 
@@ -264,8 +272,8 @@ def robot_echoes(
 def _robot_echoes(
     pose: NDArray, ranges: NDArray, no_echo: float, leader: NDArray, leader_vel: NDArray,
     leader_known: NDArray, mates: NDArray, mates_vel: NDArray, radius: float,
-    leader_reach: float, mate_reach: float, skip: NDArray, pts: NDArray, valid: NDArray,
-    credit: NDArray,
+    leader_reach: float, mate_reach: float, a_max: float, dt: float, skip: NDArray,
+    pts: NDArray, valid: NDArray, credit: NDArray,
 ) -> None:  # fmt: skip
     """:func:`robot_echoes` of every follower, written into skip, pts, valid, credit."""
     B, N, K = pose.shape[0], pose.shape[1], mates.shape[1]
@@ -273,6 +281,7 @@ def _robot_echoes(
     bx, by = np.empty(J), np.empty(J)  # the known bodies: the leader, then the mates
     reach = np.empty(J)
     along = np.empty(J)
+    sx, sy = np.empty(J), np.empty(J)  # where each would stop, from where it is
     for b in range(B):
         for n in range(N):
             x, y, th = pose[b, n, 0], pose[b, n, 1], pose[b, n, 2]
@@ -281,12 +290,14 @@ def _robot_echoes(
             bx[0], by[0], reach[0] = leader[b, n, 0], leader[b, n, 1], leader_reach
             u = leader_vel[b, n, 0]
             along[0] = u * math.cos(lth) * c + u * math.sin(lth) * s
+            _stop_shift(u, lth, c, s, a_max, dt, sx, sy, 0)
             for j in range(K):
                 mth = mates[b, j, 2]
                 bx[1 + j], by[1 + j] = mates[b, j, 0], mates[b, j, 1]
                 reach[1 + j] = -1.0 if j == n else mate_reach
                 u = mates_vel[b, j, 0]
                 along[1 + j] = u * math.cos(mth) * c + u * math.sin(mth) * s
+                _stop_shift(u, mth, c, s, a_max, dt, sx, sy, 1 + j)
             _hits(x, y, th, ranges[b, n], pts[b, n])
             for i in range(16):
                 r = ranges[b, n, i]
@@ -301,12 +312,33 @@ def _robot_echoes(
                 credit[b, n, i] = along[near]
             for j in range(J):
                 known = leader_known[b, n] if j == 0 else j - 1 != n
+                moves = sx[j] * sx[j] + sy[j] * sy[j] > 1e-6
                 for k in range(8):
-                    q = 16 + 8 * j + k
+                    q = 16 + 16 * j + k
                     pts[b, n, q, 0] = bx[j] + radius * _RING[k, 0]
                     pts[b, n, q, 1] = by[j] + radius * _RING[k, 1]
                     valid[b, n, q] = known
                     credit[b, n, q] = along[j]
+                    pts[b, n, q + 8, 0] = pts[b, n, q, 0] + sx[j]
+                    pts[b, n, q + 8, 1] = pts[b, n, q, 1] + sy[j]
+                    valid[b, n, q + 8] = known and moves
+                    credit[b, n, q + 8] = along[j]
+
+
+@nb.njit(cache=True)
+def _stop_shift(
+    u: float, heading: float, c: float, s: float, a_max: float, dt: float, sx: NDArray,
+    sy: NDArray, j: int,
+) -> None:  # fmt: skip
+    """Where a robot at speed u and ``heading`` stops if it brakes now, from where it is,
+    less the part along the follower's heading (c, s) away from it; into sx[j], sy[j]."""
+    d = u * u / (2.0 * a_max) + abs(u) * dt if a_max < math.inf else 0.0
+    d = d if u >= 0.0 else -d
+    x, y = d * math.cos(heading), d * math.sin(heading)
+    par = x * c + y * s
+    if par > 0.0:
+        x, y = x - par * c, y - par * s
+    sx[j], sy[j] = x, y
 
 
 # ---------------------------------------------------------------------- compiled core

@@ -13,6 +13,7 @@ from controllers.navigation.perception import (
     fit_circle,
     perceive_obstacle,
     perceive_wall,
+    robot_echoes,
     track_wall,
 )
 from controllers.navigation.planner import (
@@ -139,3 +140,35 @@ def test_track_wall_converges_onto_the_refitted_line_and_keeps_its_place():
         point, direction = track_wall(point, direction, seen.point, seen.direction, 0.8)
     np.testing.assert_allclose(direction, [1.0, 0.0], atol=1e-3)  # the memory's sign kept
     np.testing.assert_allclose(point, [2.0, 4.0], atol=1e-2)  # projected, not moved along
+
+
+def test_a_crossing_mate_counts_where_it_would_stop():
+    """Followers 0 and 1: 1 drives at 0.4 m/s across 0's way (0 faces +x, 1 faces +y)."""
+    pose = np.array([[[0.0, 0.0, 0.0], [2.0, -1.0, np.pi / 2]]])
+    vel = np.array([[[0.3, 0.0], [0.4, 0.0]]])
+    ranges = np.full((1, 2, 16), 7.0)
+    leader = np.zeros((1, 2, 3))
+    known = np.zeros((1, 2), bool)
+    a_max, dt, R = 0.3, 0.1, 0.3
+    args = (pose, ranges, 7.0, leader, np.zeros((1, 2, 2)), known, pose, vel, R, 0.3, 0.25)
+    _, (pts, _, valid, credit) = robot_echoes(*args, a_max, dt)
+    ring = slice(16 + 16 * 2, 16 + 16 * 2 + 8)  # follower 0's view of mate 1: now
+    stop = slice(ring.stop, ring.stop + 8)  # ... and where it stops
+    assert valid[0, 0, ring].all() and valid[0, 0, stop].all()
+    shift = 0.4**2 / (2 * a_max) + 0.4 * dt  # its braking distance, along +y
+    np.testing.assert_allclose(pts[0, 0, stop] - pts[0, 0, ring], [[0.0, shift]] * 8, atol=1e-12)
+    np.testing.assert_allclose(credit[0, 0, stop], 0.0, atol=1e-12)  # crossing: no receding
+    # follower 1 sees mate 0 drive along +x: across its way too, the whole shift counts
+    ring0 = slice(16 + 16, 16 + 16 + 8)
+    stop0 = slice(ring0.stop, ring0.stop + 8)
+    shift0 = 0.3**2 / (2 * a_max) + 0.3 * dt
+    np.testing.assert_allclose(pts[0, 1, stop0] - pts[0, 1, ring0], [[shift0, 0.0]] * 8, atol=1e-12)
+    # a mate driving away ahead (the same heading) is credited, not shifted
+    pose_ahead = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]])
+    args = (pose_ahead, ranges, 7.0, leader, np.zeros((1, 2, 2)), known, pose_ahead, vel, R)
+    _, (pts, _, valid, credit) = robot_echoes(*args, 0.3, 0.25, a_max, dt)
+    assert not valid[0, 0, stop].any()
+    np.testing.assert_allclose(credit[0, 0, ring], 0.4)
+    # without a braking model there are no stopping outlines
+    _, (_, _, valid, _) = robot_echoes(*args, 0.3, 0.25)
+    assert not valid[0, 0, stop].any()
