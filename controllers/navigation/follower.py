@@ -39,10 +39,11 @@ v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with the exte
 ξ = v3 continued from the last command, and the static ones while |ξ| < 0.1 m/s, as
 the hybrid of Ch. 3 does. Every follower's speed passes the braking-distance governor
 (:mod:`controllers.navigation.safety`), which credits a team mate (or the leader)
-moving away with its own braking distance and counts it also where it would stop if it
-braked now (a mate crossing the follower's way). Where the commanded turn sweeps the body at
-an echo faster than it can brake (the governed speed below what one step of braking
-reaches), the follower holds its heading for that step instead (beyond the thesis).
+moving away with its own braking distance. Two options go beyond the thesis (both off by
+default): ``stop_outlines`` counts a known robot also where it would stop if it braked
+now (a mate crossing the follower's way), and ``hold_heading`` holds the heading for a
+step where the commanded turn sweeps the body at an echo faster than it can brake (the
+governed speed below what one step of braking reaches).
 
 Each follower broadcasts its measured pose and speed on the team channel; that is the
 only thing it sends, and the channel's reference slots the only thing it receives.
@@ -166,6 +167,14 @@ class FollowerConfig:
             its way [m].
         brake_gain: Governor bound v ≤ brake_gain · free travel near contact [1/s].
         echo_memory: Control steps of sonar echoes the governor remembers [-].
+        hold_heading: Hold the heading (ω = 0) for a step where the commanded turn
+            brings the governed speed below what one step of braking reaches and driving
+            straight on allows more (the turn would swing the body at an echo, a door
+            jamb or a team mate, faster than it can stop).
+        stop_outlines: The governor counts the leader and each team mate also where it
+            would stop if it braked now (its braking distance on along its heading, less
+            the part away along the follower's heading): a mate crossing the follower's
+            way is braked for before it gets there.
         wall_smoothing: Low-pass factor of the followed wall's refitted direction [-].
         gains: Extended-controller gains.
         perception: Sonar event thresholds and the geometry source (``"map"``: the
@@ -192,6 +201,8 @@ class FollowerConfig:
     stop_distance: float = 0.05  # [m]
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
+    hold_heading: bool = False
+    stop_outlines: bool = False
     wall_smoothing: float = 0.8  # [-]
     gains: ExtendedGains = field(default_factory=lambda: ExtendedGains(c=1.5))
     perception: PerceptionConfig = field(default_factory=_follower_perception)
@@ -221,6 +232,11 @@ class FollowerConfig:
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FollowerConfig.{name} must be finite and > 0, got {value!r}")
         check_memory_steps(self.echo_memory, "FollowerConfig.echo_memory")
+        for name in ("hold_heading", "stop_outlines"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(
+                    f"FollowerConfig.{name} must be a bool, got {getattr(self, name)!r}"
+                )
         tau = self.feed_forward_tau
         if isinstance(tau, bool) or not (isinstance(tau, (int, float)) and 0.0 <= tau < np.inf):
             raise ValueError(
@@ -380,7 +396,8 @@ class DESFollowerExpert:
         )
         self._governed = governed  # this step's governor, for the shielded policy's speeds
         v = self.memory.govern(v, w, own, **governed)
-        v, w = self._hold_heading(rows, own, wanted, v, w, governed)
+        if self.config.hold_heading:
+            v, w = self._hold_heading(rows, own, wanted, v, w, governed)
         held = (np.abs(wanted) > 0.05) & (
             np.abs(self.memory.static_bound) < 0.5 * np.abs(wanted)
         )  # the walls and furniture hold it back
@@ -409,7 +426,8 @@ class DESFollowerExpert:
         bound is below the least speed the robot can brake to this step (its speed less
         ``a_max dt``), the turn swings the body at an echo faster than it can stop. Where
         driving straight on is safer (a higher bound), the follower does that this step
-        (ω = 0) and turns once it has slowed. Beyond the thesis.
+        (ω = 0) and turns once it has slowed (``FollowerConfig.hold_heading``; beyond
+        the thesis).
         """
         rob = self.robot
         now = np.abs(rows[..., self.layout["velocity"]][..., 0])
@@ -541,7 +559,8 @@ class DESFollowerExpert:
         return robot_echoes(
             own, ranges, self.max_range, ps.leader_pose, ps.leader_vel,
             self.unseen < cfg.perception.lost_after, mates, mates_vel, self.robot.radius,
-            cfg.leader_margin, cfg.team_margin, self.robot.a_max, self.dt,
+            cfg.leader_margin, cfg.team_margin,
+            self.robot.a_max if cfg.stop_outlines else np.inf, self.dt,
         )  # fmt: skip
 
     def _mate_in_way(self, own: NDArray) -> tuple[NDArray, NDArray]:

@@ -34,9 +34,9 @@ The governor never limits ω: turning in place cannot bring a circular body into
 contact, so a governed robot can always turn away. A turn can still outrun braking:
 from speed u the robot reaches no less than ``u − a_max dt`` in one step, and a bound
 below that (the turn swept an echo into the band) comes too late; the DES follower
-expert then holds its heading for the step
-(:class:`~controllers.navigation.follower.DESFollowerExpert`). The governor of a whole
-batch is one compiled call (:meth:`EchoMemory.govern`).
+expert can then hold its heading for the step (``hold_heading`` of
+:class:`~controllers.navigation.follower.FollowerConfig`). The governor of a whole batch
+is one compiled call (:meth:`EchoMemory.govern`).
 """
 
 from __future__ import annotations

@@ -262,14 +262,16 @@ def test_followers_do_not_turn_into_what_they_cannot_stop_for(formation, seed, s
 
     The governor bounds v over the headings the turn sweeps; where that bound drops
     below what the robot can brake to in one step, the follower holds its heading
-    (these two office episodes touched a team mate and a jamb when it turned on).
+    (``hold_heading``), and a crossing team mate counts where it would stop
+    (``stop_outlines``). Without them these two office episodes touch a team mate and
+    a jamb.
     """
     env = FormationVectorEnv(
         1, scenario="office", formation=formation, n_followers=4, leader="des",
         terminate_on_arrival=False, max_cycles=steps + 1,
     )  # fmt: skip
     obs, _ = env.reset(seed=seed)
-    ex = expert_policy("des", env)
+    ex = expert_policy("des", env, hold_heading=True, stop_outlines=True)
     sim = env.sim
     moved = np.zeros(4)
     for _ in range(steps):  # bounded, inside max_cycles
@@ -278,3 +280,11 @@ def test_followers_do_not_turn_into_what_they_cannot_stop_for(formation, seed, s
         moved += np.linalg.norm(sim.pose[0, 1:, :2] - before, axis=-1)
         assert not sim.contact[0].any(), f"contact at {sim.step_count[0] * sim.config.dt:.1f} s"
     assert np.all(moved > 3.0)  # the followers travelled on, not stopped short
+
+
+@pytest.mark.parametrize("field", ["hold_heading", "stop_outlines"])
+def test_follower_config_names_a_non_bool_switch(field):
+    from controllers.navigation.follower import FollowerConfig
+
+    with pytest.raises(TypeError, match=f"FollowerConfig.{field} must be a bool, got 1"):
+        FollowerConfig(**{field: 1})
