@@ -250,28 +250,14 @@ def test_the_last_follower_settles_soon_after_the_leader_arrives():
     assert (team_at - leader_at) * env.config.dt <= 14.0, (leader_at, team_at)
 
 
-@pytest.mark.parametrize(
-    ("formation", "seed", "steps"),
-    [
-        ("diamond", 15, 200),  # two followers meeting at 19 s: a turn into a team mate
-        ("wedge", 4, 700),  # a follower turning into the door jamb of the goal room at 68 s
-    ],
-)
-def test_followers_do_not_turn_into_what_they_cannot_stop_for(formation, seed, steps):
-    """A commanded turn that swings the body at an echo faster than braking allows.
-
-    The governor bounds v over the headings the turn sweeps; where that bound drops
-    below what the robot can brake to in one step, the follower holds its heading
-    (``hold_heading``), and a crossing team mate counts where it would stop
-    (``stop_outlines``). Without them these two office episodes touch a team mate and
-    a jamb.
-    """
+def _office_contact_free(formation, seed, steps, **config):
+    """Run an office episode of the DES team for ``steps``; no robot may touch anything."""
     env = FormationVectorEnv(
         1, scenario="office", formation=formation, n_followers=4, leader="des",
         terminate_on_arrival=False, max_cycles=steps + 1,
     )  # fmt: skip
     obs, _ = env.reset(seed=seed)
-    ex = expert_policy("des", env, hold_heading=True, stop_outlines=True)
+    ex = expert_policy("des", env, **config)
     sim = env.sim
     moved = np.zeros(4)
     for _ in range(steps):  # bounded, inside max_cycles
@@ -280,6 +266,19 @@ def test_followers_do_not_turn_into_what_they_cannot_stop_for(formation, seed, s
         moved += np.linalg.norm(sim.pose[0, 1:, :2] - before, axis=-1)
         assert not sim.contact[0].any(), f"contact at {sim.step_count[0] * sim.config.dt:.1f} s"
     assert np.all(moved > 3.0)  # the followers travelled on, not stopped short
+
+
+def test_followers_brake_for_a_team_mate_crossing_their_way():
+    """Office diamond, seed 15: two followers meet at 19 s while one crosses the other's
+    way; counted where it would stop if it braked (the default ``stop_outlines``), the
+    crossing mate is braked for in time."""
+    _office_contact_free("diamond", 15, 200)
+
+
+def test_held_heading_keeps_a_follower_off_the_door_jamb():
+    """Office wedge, seed 4: without ``hold_heading`` a follower turning in the door
+    swings into the jamb at 68 s (the turn outran braking)."""
+    _office_contact_free("wedge", 4, 700, hold_heading=True, stop_outlines=False)
 
 
 @pytest.mark.parametrize("field", ["hold_heading", "stop_outlines"])
