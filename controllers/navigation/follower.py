@@ -39,11 +39,11 @@ v3 = 0; ``form="dynamic"`` runs the dynamic forms (Eq. 5.10, 5.12) with the exte
 ξ = v3 continued from the last command, and the static ones while |ξ| < 0.1 m/s, as
 the hybrid of Ch. 3 does. Every follower's speed passes the braking-distance governor
 (:mod:`controllers.navigation.safety`), which credits a team mate (or the leader)
-moving away with its own braking distance, and counts it also where it would stop if it
-braked now (``stop_outlines``: a mate crossing the follower's way; beyond the thesis).
-The option ``hold_heading`` (off by default) holds the heading for a step where the
-commanded turn sweeps the body at an echo faster than it can brake (the governed speed
-below what one step of braking reaches).
+moving away with its own braking distance. Two options go beyond the thesis (both off by
+default): ``stop_outlines`` counts a known robot also where it would stop if it braked
+now (a mate crossing the follower's way), and ``hold_heading`` holds the heading for a
+step where the commanded turn sweeps the body at an echo faster than it can brake (the
+governed speed below what one step of braking reaches).
 
 Each follower broadcasts its measured pose and speed on the team channel; that is the
 only thing it sends, and the channel's reference slots the only thing it receives.
@@ -202,7 +202,7 @@ class FollowerConfig:
     brake_gain: float = 1.0  # [1/s]
     echo_memory: int = 10  # [steps]
     hold_heading: bool = False
-    stop_outlines: bool = True
+    stop_outlines: bool = False
     wall_smoothing: float = 0.8  # [-]
     gains: ExtendedGains = field(default_factory=lambda: ExtendedGains(c=1.5))
     perception: PerceptionConfig = field(default_factory=_follower_perception)

@@ -270,9 +270,9 @@ def _office_contact_free(formation, seed, steps, **config):
 
 def test_followers_brake_for_a_team_mate_crossing_their_way():
     """Office diamond, seed 15: two followers meet at 19 s while one crosses the other's
-    way; counted where it would stop if it braked (the default ``stop_outlines``), the
-    crossing mate is braked for in time."""
-    _office_contact_free("diamond", 15, 200)
+    way (so they do with the defaults); counted where it would stop if it braked
+    (``stop_outlines``), the crossing mate is braked for in time."""
+    _office_contact_free("diamond", 15, 200, stop_outlines=True)
 
 
 def test_held_heading_keeps_a_follower_off_the_door_jamb():
