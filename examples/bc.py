@@ -15,9 +15,24 @@ The env labels every step with the expert's action when built with ``expert=NAME
 4. measures the clone on the Table 3.2 experiment (vc_wc, 3 seeds; the numbers go into
    the ``.json``); ``baselines.compare`` puts it beside the experts.
 
+``--task NAME`` clones on a benchmark task (:mod:`formation_env.tasks`, its config and
+training seeds) instead, on the raw observation (``features="raw"``), all of it or the
+fields ``--fields`` names (saved as ``fields`` in the ``.json``), optionally divided by
+fixed scales (``--obs-scale``, as in ``examples/train_task_ppo.py``, saved as
+``obs_norm``). Each round then runs ``--episodes`` worlds of the vector env side by side
+for one task episode, and the expert's controller state is forgotten before every label
+(ξ of the dynamic laws restarts from the follower's applied speed, Eq. 3.19), so a label
+under the clone's driving is what the expert would command from that state, not from its
+own past commands; with the expert driving, ξ already equals the applied speed. The
+clone is measured by :func:`baselines.benchmark.evaluate` on the task's training seeds
+from ``train_task_ppo.CURVE_SEED`` (``eval_train`` in the ``.json``); it warm-starts
+``examples/train_task_ppo.py --init``.
+
 Run::
 
     python examples/bc.py --output examples/models/bc_follower.zip --seed 0
+    python examples/bc.py --task keep --expert blended_hybrid \\
+        --fields slot_ego leader_ego velocity slot --output runs/bc_keep.zip
 """
 
 from __future__ import annotations
@@ -44,6 +59,7 @@ def collect(
     seed: int,
     policy: Any = None,
     beta: float = 1.0,
+    expert: str = "blended_hybrid",
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Labelled (features, expert action) pairs from the parallel env.
 
@@ -54,13 +70,14 @@ def collect(
         seed: Seed of episode 0 (episode k gets ``seed + k``).
         policy: The clone, ``features (n, F) -> actions (n, 2)``; None: the expert drives.
         beta: Probability per step that the expert drives instead of ``policy``.
+        expert: The expert that labels (a name of ``controllers.EXPERT_NAMES``).
 
     Returns:
         ``(x (n, F), y (n, 2))``.
     """
     import formation_env
 
-    env = formation_env.parallel_env(**{**kwargs, "expert": "blended_hybrid"})
+    env = formation_env.parallel_env(**{**kwargs, "expert": expert})
     rng = np.random.default_rng(seed)
     xs: list[NDArray] = []
     ys: list[NDArray] = []
@@ -81,8 +98,67 @@ def collect(
     return np.concatenate(xs).astype(np.float32), np.concatenate(ys).astype(np.float32)
 
 
-def fit_actor(model: Any, x: NDArray, y: NDArray, epochs: int, seed: int) -> float:
-    """MSE regression of the policy's mean action onto ``y``; returns the final loss."""
+def collect_worlds(
+    kwargs: dict[str, Any],
+    transform: Any,
+    worlds: int,
+    seed: int,
+    policy: Any = None,
+    beta: float = 1.0,
+    expert: str = "blended_hybrid",
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Labelled (features, expert action) pairs of ``worlds`` vector-env worlds, one
+    episode each, every label from a memoryless expert.
+
+    Before each step the expert's controller forgets its state (the dynamic extension ξ
+    restarts from the follower's applied speed, Eq. 3.19), so the label of the next
+    observation depends on that observation only, whoever drove.
+
+    Args:
+        kwargs: FormationConfig fields (``expert`` is set here).
+        transform: The observation transform of the policy, rows (n, D) -> (n, F).
+        worlds: Worlds stepped side by side (world b seeded ``seed + b``).
+        seed: Seed of world 0.
+        policy: The clone, ``features (n, F) -> actions (n, 2)``; None: the expert drives.
+        beta: Probability per step that the expert drives every world instead of
+            ``policy``.
+        expert: The expert that labels (a name of ``controllers.EXPERT_NAMES``).
+
+    Returns:
+        ``(x (n, F), y (n, 2))``, n = worlds × followers × steps.
+    """
+    import formation_env
+
+    env = formation_env.vector_env(worlds, **{**kwargs, "expert": expert})
+    rng = np.random.default_rng(seed)
+    xs: list[NDArray] = []
+    ys: list[NDArray] = []
+    obs, infos = env.reset(seed=seed)
+    shape = obs.shape[:2]
+    for _ in range(env.config.episode_cycles):  # one episode of every world
+        x = transform(obs.reshape(-1, obs.shape[-1]))
+        y = infos["expert_action"].reshape(-1, 2)
+        xs.append(x)
+        ys.append(y)
+        act = y if policy is None or rng.random() < beta else policy(x)
+        env.expert.controller.reset()  # the next label from the next observation alone
+        obs, _, term, trunc, infos = env.step(np.asarray(act).reshape(*shape, 2))
+        if term.any() or trunc.any():  # auto-reset: the next observation is a new episode
+            break
+    env.close()
+    return np.concatenate(xs).astype(np.float32), np.concatenate(ys).astype(np.float32)
+
+
+def fit_actor(
+    model: Any, x: NDArray, y: NDArray, epochs: int, seed: int, final_lr: float | None = None
+) -> float:
+    """MSE regression of the policy's mean action onto ``y``; returns the final loss.
+
+    The learning rate is 1e-3; with ``final_lr`` it falls along a cosine from 1e-3 at
+    the first epoch to ``final_lr`` at the last.
+    """
+    import math
+
     import torch
 
     pol = model.policy
@@ -93,7 +169,11 @@ def fit_actor(model: Any, x: NDArray, y: NDArray, epochs: int, seed: int) -> flo
     X, Y = torch.as_tensor(x), torch.as_tensor(np.clip(y, -1.0, 1.0))
     n = len(X)
     loss = torch.tensor(0.0)
-    for _ in range(epochs):
+    for epoch in range(epochs):
+        if final_lr is not None:
+            c = 0.5 * (1.0 + math.cos(math.pi * epoch / max(epochs - 1, 1)))
+            for group in opt.param_groups:
+                group["lr"] = final_lr + (1e-3 - final_lr) * c
         perm = torch.randperm(n)
         for i in range(0, n, 512):
             idx = perm[i : i + 512]
@@ -161,19 +241,53 @@ def evaluate_rms(model_path: Path, seeds: int = 3) -> dict[str, tuple[float, flo
     return summarize(metrics(run, cfg))["avg"]
 
 
+def evaluate_task(task: Any, model_path: Path, episodes: int) -> dict[str, Any]:
+    """The benchmark row of a saved model on ``episodes`` of ``task``'s training seeds
+    (from ``train_task_ppo.CURVE_SEED``, the learning curves' episodes)."""
+    from train_task_ppo import CURVE_SEED
+
+    from baselines.benchmark import evaluate
+
+    return evaluate(task, f"sb3:{model_path}", episodes, CURVE_SEED, split="train")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--output", type=Path, default=Path("examples/models/bc_follower.zip"))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=12, help="episodes per DAgger round")
+    p.add_argument("--episodes", type=int, default=12,
+                   help="episodes per DAgger round (with --task: worlds side by side)")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds after round 0")
     p.add_argument("--epochs", type=int, default=30, help="actor epochs per round")
-    p.add_argument("--max-cycles", type=int, default=500)
-    p.add_argument("--leader", default="vc_wc")
+    p.add_argument("--final-lr", type=float, default=None,
+                   help="actor learning rate at a round's last epoch (cosine from 1e-3; "
+                        "default: 1e-3 throughout)")
+    p.add_argument("--max-cycles", type=int, default=None,
+                   help="episode length (default: 500, with --task the task's)")
+    p.add_argument("--leader", default=None, help="leader profile (default vc_wc; not with --task)")
+    p.add_argument("--task", default=None,
+                   help="clone on this task of formation_env.tasks, raw observation")
+    p.add_argument("--fields", nargs="+", default=None, metavar="FIELD",
+                   help="with --task: the observation fields the policy sees, obs_layout "
+                        "names ('name' or 'name[i:j]'; default: all)")
+    p.add_argument("--obs-scale", nargs="+", default=None, metavar="FIELD=S",
+                   help="with --fields: divide a field by S (one, or one per element, "
+                        "comma-separated), clip to ±10")
+    p.add_argument("--expert", default="blended_hybrid", help="the expert that labels")
+    p.add_argument("--net", type=int, nargs="+", default=[64, 64],
+                   help="hidden layer sizes of the policy and value MLPs")
+    p.add_argument("--eval-episodes", type=int, default=8,
+                   help="with --task: training-seed episodes of the final measurement")
     p.add_argument("--log-std", type=float, default=-1.6, help="log std of the saved policy")
     p.add_argument("--no-eval", action="store_true")
     args = p.parse_args(argv)
+    if args.task is None and (args.fields or args.obs_scale):
+        p.error("--fields and --obs-scale need --task (they select raw observation fields)")
+    if args.task is not None and args.leader is not None:
+        p.error("--leader is the task's with --task")
+    if args.obs_scale and not args.fields:
+        p.error("--obs-scale needs --fields")
 
     import torch
 
@@ -181,34 +295,69 @@ def main(argv: list[str] | None = None) -> int:
     from formation_env.integrations.sb3 import save_metadata
 
     t0 = time.perf_counter()
-    kwargs = env_kwargs(leader=args.leader, max_cycles=args.max_cycles)
-    model = make_model(kwargs, seed=args.seed, features="tracking", log_std_init=args.log_std)
+    task, fixed = None, None
+    if args.task is None:
+        max_cycles = 500 if args.max_cycles is None else args.max_cycles
+        kwargs = env_kwargs(leader=args.leader or "vc_wc", max_cycles=max_cycles)
+        features = "tracking"
+    else:
+        from train_task_ppo import scale_norm
+
+        from formation_env import RewardConfig
+        from formation_env.tasks import training_task
+
+        try:
+            task = training_task(args.task)
+        except ValueError as exc:
+            p.error(str(exc))
+        kwargs = {**task.env_config(), "reward": RewardConfig(w_d=20.0, w_beta=20.0,
+                                                              w_theta=0.0, w_rate=0.01)}
+        if args.max_cycles is not None:
+            kwargs["max_cycles"] = args.max_cycles
+        max_cycles, features = kwargs["max_cycles"], "raw"
+        if args.obs_scale:
+            from formation_env.integrations.sb3 import FieldSelection
+            from formation_env.vector import FormationVectorEnv
+
+            try:
+                sel = FieldSelection.for_env(args.fields, FormationVectorEnv(1, **kwargs))
+                fixed = scale_norm(args.obs_scale, sel.fields, sel.sizes)
+            except ValueError as exc:
+                p.error(str(exc))
+    try:
+        model = make_model(kwargs, seed=args.seed, features=features, fields=args.fields,
+                           obs_norm=fixed, log_std_init=args.log_std, net=tuple(args.net))
+    except ValueError as exc:
+        p.error(str(exc))
     transform = model.get_env().transform
 
     def clone(x: NDArray) -> NDArray:
         act, _ = model.predict(x, deterministic=True)
         return np.clip(act, -1.0, 1.0)
 
-    x, y = collect(kwargs, transform, args.episodes, args.seed + 1000)
+    def labelled(seed: int, policy: Any = None, beta: float = 1.0) -> tuple[NDArray, NDArray]:
+        if task is None:
+            return collect(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
+        return collect_worlds(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
+
+    x, y = labelled(args.seed + 1000)
     log: list[dict[str, float]] = []
     for rnd in range(args.rounds + 1):
-        loss = fit_actor(model, x, y, args.epochs, args.seed + rnd)
+        loss = fit_actor(model, x, y, args.epochs, args.seed + rnd, args.final_lr)
         log.append({"round": rnd, "samples": len(x), "mse": loss})
         print(f"round {rnd}: {len(x)} samples, actor MSE {loss:.2e}", flush=True)
         if rnd < args.rounds:
-            xn, yn = collect(
-                kwargs, transform, args.episodes, args.seed + 2000 + 100 * rnd, clone, 0.3
-            )
+            xn, yn = labelled(args.seed + 2000 + 100 * rnd, clone, 0.3)
             x, y = np.concatenate([x, xn]), np.concatenate([y, yn])
-    vloss = fit_critic(model, 2 * args.max_cycles, 10, args.seed)
+    vloss = fit_critic(model, 2 * max_cycles, 10, args.seed)
     print(f"critic MSE {vloss:.3e}", flush=True)
     with torch.no_grad():
         model.policy.log_std.fill_(args.log_std)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     model.save(str(args.output))
-    meta = {
+    meta: dict[str, Any] = {
         "algo": "PPO",
-        "features": "tracking",
+        "features": features,
         "estimator": None,
         "env": {k: v for k, v in kwargs.items() if k != "reward"},
         "reward": kwargs["reward"].__dict__,
@@ -216,12 +365,20 @@ def main(argv: list[str] | None = None) -> int:
         "bc": log,
         "seconds": time.perf_counter() - t0,
     }
+    if task is not None:
+        meta.update({"task": task.id, "fields": args.fields, "obs_norm": fixed,
+                     "expert": args.expert, "net": list(args.net)})
     save_metadata(args.output, meta)
-    if not args.no_eval:
+    if not args.no_eval and task is None:
         meta["eval_vc_wc"] = {k: list(v) for k, v in evaluate_rms(args.output).items()}
         s = meta["eval_vc_wc"]
         print(f"BC on vc_wc: RMS e_d {s['e_d'][0]:.4f} ± {s['e_d'][1]:.4f} m, "
               f"e_beta {s['e_beta'][0]:.2f} deg, e_theta {s['e_theta'][0]:.2f} deg")
+    elif not args.no_eval and task is not None:
+        meta["eval_train"] = evaluate_task(task, args.output, args.eval_episodes)
+        s = meta["eval_train"]
+        print(f"BC on {task.name} (training seeds): success {s['success_rate']:.2f}, "
+              f"RMS e_d {s['rms_e_d']:.4f} m, contacts {s['collisions_per_episode']:.2f}")
     save_metadata(args.output, meta)
     print(json.dumps({k: meta[k] for k in ("bc", "seconds")}, indent=1))
     return 0

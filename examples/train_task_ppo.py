@@ -17,6 +17,10 @@ formation reward is reweighted through ``RewardConfig`` (``--w-d``, ``--w-beta``
 ``examples/train_sb3_ppo.py``, whose PPO settings this script shares. ``--max-cycles``
 and ``--warmup-steps`` shorten the *training* episodes (more resets, fewer steps spent
 metres from the slot); the learning curve and the benchmark score the task's own.
+``--init MODEL`` starts from another model's weights (actor, critic and log σ, e.g. a
+behaviour clone of ``examples/bc.py --task``); its ``.json`` must name the same
+``fields`` and, as ``--no-norm-obs`` is then required, the same fixed ``obs_norm``
+(``--obs-scale``), so the policy sees the inputs it was fitted on.
 
 ::
 
@@ -129,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
                         "element, comma-separated), clip to ±10")
     p.add_argument("--curve-every", type=int, default=100_000, help="env-steps; 0: no curve")
     p.add_argument("--curve-episodes", type=int, default=6)
+    p.add_argument("--init", type=Path, default=None, metavar="MODEL",
+                   help="warm-start weights (an SB3 .zip with its .json, e.g. examples/bc.py "
+                        "--task); needs --no-norm-obs and the model's --fields/--obs-scale")
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -144,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--total-timesteps must be >= 1, got {args.total_timesteps}")
     if args.obs_scale and not (args.fields and args.no_norm_obs):
         p.error("--obs-scale needs --fields and --no-norm-obs (a fixed scale, not VecNormalize's)")
+    if args.init is not None and not args.no_norm_obs:
+        p.error("--init needs --no-norm-obs (the model was fitted on fixed inputs, not on "
+                "this run's VecNormalize statistics)")
 
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -185,6 +195,22 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as exc:
         p.error(str(exc))
+    if args.init is not None:
+        from formation_env.integrations.sb3 import load_metadata
+
+        try:
+            init_meta = load_metadata(args.init)
+        except FileNotFoundError as exc:
+            p.error(str(exc))
+        mine = {"features": "raw", "fields": args.fields, "obs_norm": fixed}
+        for key, want in mine.items():
+            if init_meta.get(key) != want:
+                p.error(f"--init {args.init}: its {key} is {init_meta.get(key)!r}, this run's "
+                        f"is {want!r} (give the --fields/--obs-scale it was trained with)")
+        try:
+            model.set_parameters(str(args.init), exact_match=True, device="cpu")
+        except (RuntimeError, ValueError) as exc:  # another net shape
+            p.error(f"--init {args.init}: {exc}")
     raw_env = model.get_env()
     norm, norm_settings = _normalizer(raw_env, model.gamma, not args.no_norm_obs)
     model.set_env(norm)
@@ -273,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": round(minutes * 60, 1),
         "cpu_seconds": round(cpu * 60, 1),
         "command": command,
+        "init": None if args.init is None else str(args.init),
         "torch_threads": 1,
     })
     print(json.dumps({"saved": str(args.output), "timesteps": int(model.num_timesteps),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -49,3 +50,65 @@ def test_collect_and_fit_reduce_the_imitation_error():
         )
     after = fit_actor(model, x, y, epochs=20, seed=0)
     assert after < 0.5 * before, (before, after)
+
+
+def test_world_labels_are_the_memoryless_experts_whoever_drives():
+    from controllers.expert import expert_policy
+    from formation_env.integrations.features import ObsTransform
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    cfg = {**get_task("keep").env_config(), "max_cycles": 30}
+    transform = ObsTransform.for_env("raw", FormationVectorEnv(1, **cfg))  # whole rows
+    still = lambda x: np.zeros((len(x), 2), np.float32)  # noqa: E731 - the clone stands
+    x, y = _example("bc").collect_worlds(cfg, transform, 2, 7, still, 0.0, "dynamic_fl")
+    assert x.shape == (30 * 2 * 5, 44) and y.shape == (30 * 2 * 5, 2)
+    fresh = expert_policy("dynamic_fl", FormationVectorEnv(2, **cfg))
+    want = []
+    for rows in x.reshape(30, 2, 5, 44):
+        fresh.controller.reset()  # ξ from this row's applied speed, not from past labels
+        want.append(fresh.act_batch(rows))
+    np.testing.assert_allclose(y, np.concatenate(want).reshape(-1, 2), atol=1e-6)
+    assert np.abs(y[-10:, 0]).max() > 0.05  # the robots stand still, the expert wants to go
+
+
+def test_a_task_clone_records_its_fields_and_evaluates(tmp_path):
+    from baselines.policies import make_policy
+    from formation_env.integrations.sb3 import FieldSelection, NormalizedTransform, SB3Policy
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    out = tmp_path / "bc.zip"
+    fields = ["slot_ego", "leader_ego", "velocity", "slot"]
+    argv = ["--task", "keep", "--fields", *fields, "--obs-scale", "slot_ego=0.05",
+            "--expert", "approx_linearization", "--episodes", "2", "--rounds", "1",
+            "--epochs", "2", "--final-lr", "1e-4", "--max-cycles", "20", "--net", "16",
+            "--no-eval", "--output", str(out)]
+    assert _example("bc").main(argv) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["task"] == "keep-v1" and meta["features"] == "raw" and meta["fields"] == fields
+    assert meta["expert"] == "approx_linearization" and meta["net"] == [16]
+    assert meta["obs_norm"]["var"][:3] == pytest.approx([0.0025, 0.0025, 1.0])
+    assert [r["samples"] for r in meta["bc"]] == [2 * 20 * 5, 2 * 2 * 20 * 5]
+    env = FormationVectorEnv(2, **get_task("keep").env_config())
+    pol = SB3Policy.load(out, env)
+    assert isinstance(pol.transform, NormalizedTransform)
+    assert isinstance(pol.transform.base, FieldSelection) and pol.transform.base.fields == fields
+    obs, _ = env.reset(seed=1_000_000)
+    act = make_policy(f"sb3:{out}", env)[1].act(obs, None)
+    assert act.shape == (2, 5, 2) and np.all(np.isfinite(act))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--fields", "slot_ego"], "--fields and --obs-scale need --task"),
+        (["--task", "keep", "--leader", "vc_wd"], "--leader is the task's"),
+        (["--task", "keep", "--fields", "lidar"], "unknown observation field 'lidar'"),
+        (["--task", "office_random"], "draws a map per episode"),
+    ],
+)
+def test_bad_clone_options_are_refused(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        _example("bc").main([*argv, "--output", str(tmp_path / "m.zip")])
+    assert message in capsys.readouterr().err

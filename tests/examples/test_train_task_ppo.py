@@ -103,3 +103,52 @@ def test_obs_scale_makes_a_fixed_normalisation_per_field_element():
                          (["slot_ego=x"], "give one scale > 0")]:
         with pytest.raises(ValueError, match=message):
             train_task_ppo.scale_norm(bad, ["slot_ego", "leader_ego"], [2, 5])
+
+
+def _clone(tmp_path, fields):
+    """A tiny examples/bc.py --task clone on ``fields`` (slot_ego scaled by 0.05)."""
+    import bc
+
+    out = tmp_path / "bc.zip"
+    assert bc.main(["--task", "keep", "--fields", *fields, "--obs-scale", "slot_ego=0.05",
+                    "--episodes", "1", "--rounds", "0", "--epochs", "2", "--max-cycles", "20",
+                    "--net", "16", "--no-eval", "--output", str(out)]) == 0
+    return out
+
+
+def test_init_starts_from_the_given_weights(tmp_path, capsys):
+    import torch
+    from stable_baselines3 import PPO
+
+    fields = ["slot_ego", "leader_ego", "velocity", "slot"]
+    init, out = _clone(tmp_path, fields), tmp_path / "ft.zip"
+    argv = ["--task", "keep", "--total-timesteps", "100", "--num-worlds", "1",
+            "--max-cycles", "20", "--n-steps", "20", "--batch-size", "100", "--n-epochs", "1",
+            "--net", "16", "--lr", "0", "--curve-every", "0", "--curve-episodes", "1",
+            "--fields", *fields, "--no-norm-obs", "--obs-scale", "slot_ego=0.05",
+            "--init", str(init), "--output", str(out), "--no-progress"]
+    assert train_task_ppo.main(argv) == 0  # lr 0: the weights stay the initial ones
+    before = PPO.load(init, device="cpu").policy.state_dict()
+    after = PPO.load(out, device="cpu").policy.state_dict()
+    assert before.keys() == after.keys()
+    assert all(torch.equal(before[k], after[k]) for k in before)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["init"] == str(init) and meta["fields"] == fields
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--fields", "slot_ego", "velocity", "--no-norm-obs", "--obs-scale", "slot_ego=0.05"],
+         "its fields is ['slot_ego', 'leader_ego'"),
+        (["--fields", "slot_ego", "leader_ego", "--no-norm-obs"], "its obs_norm is {"),
+        (["--fields", "slot_ego", "leader_ego"], "--init needs --no-norm-obs"),
+    ],
+)
+def test_init_refuses_a_model_of_other_inputs(extra, message, tmp_path, capsys):
+    init = _clone(tmp_path, ["slot_ego", "leader_ego"])
+    with pytest.raises(SystemExit):
+        train_task_ppo.main(["--task", "keep", "--total-timesteps", "10", "--num-worlds", "1",
+                             "--net", "16", "--init", str(init), *extra,
+                             "--output", str(tmp_path / "m.zip")])
+    assert message in capsys.readouterr().err
