@@ -25,8 +25,11 @@ for one task episode, and the expert's controller state is forgotten before ever
 under the clone's driving is what the expert would command from that state, not from its
 own past commands; with the expert driving, ξ already equals the applied speed. The
 clone is measured by :func:`baselines.benchmark.evaluate` on the task's training seeds
-from ``train_task_ppo.CURVE_SEED`` (``eval_train`` in the ``.json``); it warm-starts
-``examples/train_task_ppo.py --init``.
+from ``train_task_ppo.CURVE_SEED`` (``eval_train`` in the ``.json``), and with
+``--curve-episodes N`` after every round too (``<output>.curve.csv``, the columns of
+``examples/train_task_ppo.py``'s curve, env-steps = labelled world-steps so far; the
+``.json``'s ``env_steps`` adds the critic's rollouts). It warm-starts
+``examples/train_task_ppo.py --init``, whose curve counts on from that ``env_steps``.
 
 Run::
 
@@ -38,6 +41,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 import time
@@ -50,6 +54,9 @@ from numpy.typing import NDArray
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from train_sb3_ppo import env_kwargs, make_model
+
+#: Columns of ``<output>.curve.csv``, as ``examples/train_task_ppo.py`` writes them.
+CURVE_HEADER = ["env_steps", "timesteps", "minutes", "cpu_minutes", "success_rate", "rms_e_d"]
 
 
 def collect(
@@ -241,6 +248,25 @@ def evaluate_rms(model_path: Path, seeds: int = 3) -> dict[str, tuple[float, flo
     return summarize(metrics(run, cfg))["avg"]
 
 
+def score_task(
+    task: Any, model: Any, obs_norm: dict[str, Any] | None, fields: list[str] | None,
+    episodes: int,
+) -> dict[str, Any]:
+    """The benchmark row of ``model`` (in memory, raw features) on ``episodes`` of
+    ``task``'s training seeds from ``train_task_ppo.CURVE_SEED``."""
+    from train_task_ppo import CURVE_SEED
+
+    from baselines.benchmark import evaluate
+    from baselines.policies import Policy
+    from formation_env.integrations.sb3 import SB3Policy, policy_transform
+
+    def make(env: Any, seed: int) -> tuple[Any, Policy]:
+        pol = SB3Policy(model, policy_transform("raw", env, obs_norm, fields))
+        return env, Policy("bc", pol.act_batch)
+
+    return evaluate(task, make, episodes, CURVE_SEED, split="train", label="bc")
+
+
 def evaluate_task(task: Any, model_path: Path, episodes: int) -> dict[str, Any]:
     """The benchmark row of a saved model on ``episodes`` of ``task``'s training seeds
     (from ``train_task_ppo.CURVE_SEED``, the learning curves' episodes)."""
@@ -277,6 +303,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--expert", default="blended_hybrid", help="the expert that labels")
     p.add_argument("--net", type=int, nargs="+", default=[64, 64],
                    help="hidden layer sizes of the policy and value MLPs")
+    p.add_argument("--curve-episodes", type=int, default=0,
+                   help="with --task: score the clone after every round on this many "
+                        "training-seed episodes (<output>.curve.csv; 0: no curve)")
     p.add_argument("--eval-episodes", type=int, default=8,
                    help="with --task: training-seed episodes of the final measurement")
     p.add_argument("--log-std", type=float, default=-1.6, help="log std of the saved policy")
@@ -294,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from formation_env.integrations.sb3 import save_metadata
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     task, fixed = None, None
     if args.task is None:
         max_cycles = 500 if args.max_cycles is None else args.max_cycles
@@ -340,17 +369,37 @@ def main(argv: list[str] | None = None) -> int:
             return collect(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
         return collect_worlds(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
 
+    curve_path = Path(str(args.output) + ".curve.csv")
+    if task is not None and args.curve_episodes > 0:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        with curve_path.open("w", newline="") as fh:
+            csv.writer(fh).writerow(CURVE_HEADER)
+
+    def curve(env_steps: int) -> None:
+        """One row of the learning curve: the clone now on the curve episodes."""
+        if task is None or args.curve_episodes < 1:
+            return
+        row = score_task(task, model, fixed, args.fields, args.curve_episodes)
+        vals = [env_steps, env_steps * n_agents, round((time.perf_counter() - t0) / 60, 2),
+                round((time.process_time() - c0) / 60, 2), row["success_rate"], row["rms_e_d"]]
+        with curve_path.open("a", newline="") as fh:
+            csv.writer(fh).writerow(vals)
+
+    n_agents = model.get_env().A
     x, y = labelled(args.seed + 1000)
     log: list[dict[str, float]] = []
     for rnd in range(args.rounds + 1):
         loss = fit_actor(model, x, y, args.epochs, args.seed + rnd, args.final_lr)
         log.append({"round": rnd, "samples": len(x), "mse": loss})
         print(f"round {rnd}: {len(x)} samples, actor MSE {loss:.2e}", flush=True)
+        curve(len(x) // n_agents)
         if rnd < args.rounds:
             xn, yn = labelled(args.seed + 2000 + 100 * rnd, clone, 0.3)
             x, y = np.concatenate([x, xn]), np.concatenate([y, yn])
     vloss = fit_critic(model, 2 * max_cycles, 10, args.seed)
     print(f"critic MSE {vloss:.3e}", flush=True)
+    # world-steps: the labelled ones, then the critic's rollouts (every world of its env)
+    env_steps = len(x) // n_agents + 2 * max_cycles * model.get_env().B
     with torch.no_grad():
         model.policy.log_std.fill_(args.log_std)
     args.output.parent.mkdir(parents=True, exist_ok=True)
@@ -367,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     if task is not None:
         meta.update({"task": task.id, "fields": args.fields, "obs_norm": fixed,
-                     "expert": args.expert, "net": list(args.net)})
+                     "expert": args.expert, "net": list(args.net), "env_steps": env_steps,
+                     "cpu_seconds": round(time.process_time() - c0, 1)})
     save_metadata(args.output, meta)
     if not args.no_eval and task is None:
         meta["eval_vc_wc"] = {k: list(v) for k, v in evaluate_rms(args.output).items()}

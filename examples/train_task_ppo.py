@@ -20,7 +20,9 @@ metres from the slot); the learning curve and the benchmark score the task's own
 ``--init MODEL`` starts from another model's weights (actor, critic and log σ, e.g. a
 behaviour clone of ``examples/bc.py --task``); its ``.json`` must name the same
 ``fields`` and, as ``--no-norm-obs`` is then required, the same fixed ``obs_norm``
-(``--obs-scale``), so the policy sees the inputs it was fitted on.
+(``--obs-scale``), so the policy sees the inputs it was fitted on. The curve's
+``env_steps`` then count on from the model's own ``env_steps`` (its ``.json``; a clone's
+labelled and critic world-steps), so the two curves join.
 
 ::
 
@@ -195,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as exc:
         p.error(str(exc))
+    offset = 0  # env-steps before this run (the --init model's)
     if args.init is not None:
         from formation_env.integrations.sb3 import load_metadata
 
@@ -211,6 +214,7 @@ def main(argv: list[str] | None = None) -> int:
             model.set_parameters(str(args.init), exact_match=True, device="cpu")
         except (RuntimeError, ValueError) as exc:  # another net shape
             p.error(f"--init {args.init}: {exc}")
+        offset = int(init_meta.get("env_steps", 0))
     raw_env = model.get_env()
     norm, norm_settings = _normalizer(raw_env, model.gamma, not args.no_norm_obs)
     model.set_env(norm)
@@ -241,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def __init__(self) -> None:
             super().__init__()
-            self.next = 0
+            self.next = offset
             self.bar: Any = None
 
         def _on_training_start(self) -> None:
@@ -250,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            env_steps = self.num_timesteps // A
+            env_steps = offset + self.num_timesteps // A
             minutes = (time.perf_counter() - t0) / 60
             if args.curve_every > 0 and env_steps >= self.next:
                 self.next += args.curve_every
@@ -275,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     minutes = (time.perf_counter() - t0) / 60
     cpu = (time.process_time() - c0) / 60
     with curve_path.open("a", newline="") as fh:
-        csv.writer(fh).writerow([model.num_timesteps // A, model.num_timesteps,
+        csv.writer(fh).writerow([offset + model.num_timesteps // A, model.num_timesteps,
                                  round(minutes, 2), round(cpu, 2),
                                  final["success_rate"], final["rms_e_d"]])
     command = "python examples/train_task_ppo.py " + " ".join(
@@ -295,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                 "log_std_init": args.log_std_init, "net": list(args.net),
                 "num_worlds": args.num_worlds},
         "timesteps": int(model.num_timesteps),
-        "env_steps": int(model.num_timesteps // A),
+        "env_steps": int(offset + model.num_timesteps // A),
+        "init_env_steps": offset,
         "seconds": round(minutes * 60, 1),
         "cpu_seconds": round(cpu * 60, 1),
         "command": command,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import sys
@@ -83,13 +84,18 @@ def test_a_task_clone_records_its_fields_and_evaluates(tmp_path):
     argv = ["--task", "keep", "--fields", *fields, "--obs-scale", "slot_ego=0.05",
             "--expert", "approx_linearization", "--episodes", "2", "--rounds", "1",
             "--epochs", "2", "--final-lr", "1e-4", "--max-cycles", "20", "--net", "16",
-            "--no-eval", "--output", str(out)]
+            "--curve-episodes", "1", "--no-eval", "--output", str(out)]
     assert _example("bc").main(argv) == 0
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["task"] == "keep-v1" and meta["features"] == "raw" and meta["fields"] == fields
     assert meta["expert"] == "approx_linearization" and meta["net"] == [16]
     assert meta["obs_norm"]["var"][:3] == pytest.approx([0.0025, 0.0025, 1.0])
     assert [r["samples"] for r in meta["bc"]] == [2 * 20 * 5, 2 * 2 * 20 * 5]
+    assert meta["env_steps"] == 2 * 2 * 20 + 2 * 20 * 32  # labelled + the critic's rollouts
+    with open(str(out) + ".curve.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["env_steps"]) for r in rows] == [2 * 20, 2 * 2 * 20]  # after each round
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 and float(r["rms_e_d"]) > 0 for r in rows)
     env = FormationVectorEnv(2, **get_task("keep").env_config())
     pol = SB3Policy.load(out, env)
     assert isinstance(pol.transform, NormalizedTransform)

@@ -134,6 +134,11 @@ def test_init_starts_from_the_given_weights(tmp_path, capsys):
     assert all(torch.equal(before[k], after[k]) for k in before)
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["init"] == str(init) and meta["fields"] == fields
+    start = json.loads(init.with_suffix(".json").read_text())["env_steps"]
+    assert meta["init_env_steps"] == start and meta["env_steps"] == start + 100 // 5
+    with open(str(out) + ".curve.csv") as fh:
+        steps = [int(r["env_steps"]) for r in csv.DictReader(fh)]
+    assert steps == [start + 20]  # the final row, counted on from the clone's env-steps
 
 
 @pytest.mark.parametrize(
