@@ -6,7 +6,8 @@ training seeds, every follower of every world one SB3 sub-env with one shared po
 task's ``ego_obs`` included), all of them or the ones ``--fields`` names
 (:class:`formation_env.integrations.sb3.FieldSelection`, e.g. ``--fields slot_ego
 leader_ego velocity slot``; saved in the model's ``.json`` as ``fields``). Rewards are
-scaled by SB3's ``VecNormalize``, and so are the observations unless ``--no-norm-obs``
+scaled by SB3's ``VecNormalize`` unless ``--no-norm-reward``, and so are the observations
+unless ``--no-norm-obs``
 (their running mean and variance are then saved in the ``.json`` as ``obs_norm``);
 :class:`formation_env.integrations.sb3.SB3Policy` applies both. With
 ``--no-norm-obs``, ``--obs-scale slot_ego=0.2 velocity=0.3,0.1`` divides selected fields
@@ -57,12 +58,15 @@ from train_sb3_ppo import add_ppo_arguments, make_model
 CURVE_SEED = 900_000
 
 
-def _normalizer(venv: Any, gamma: float, norm_obs: bool) -> tuple[Any, dict[str, Any]]:
-    """``VecNormalize`` of rewards (returns scaled to unit variance) and, if ``norm_obs``,
-    of observations."""
+def _normalizer(
+    venv: Any, gamma: float, norm_obs: bool, norm_reward: bool = True
+) -> tuple[Any, dict[str, Any]]:
+    """``VecNormalize`` of rewards (returns scaled to unit variance) if ``norm_reward``
+    and of observations if ``norm_obs``."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    norm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=True, clip_obs=10.0, gamma=gamma)
+    norm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=norm_reward, clip_obs=10.0,
+                        gamma=gamma)
     return norm, {"clip": 10.0, "epsilon": float(norm.epsilon)}
 
 
@@ -130,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     add_ppo_arguments(p)
     p.add_argument("--no-norm-obs", action="store_true",
                    help="feed the observation as it is (VecNormalize scales rewards only)")
+    p.add_argument("--no-norm-reward", action="store_true",
+                   help="train on the rewards as they are (e.g. with --init from a clone, "
+                        "whose critic was fitted to unscaled returns)")
     p.add_argument("--obs-scale", nargs="+", default=None, metavar="FIELD=S",
                    help="with --no-norm-obs: divide a --fields entry by S (one, or one per "
                         "element, comma-separated), clip to ±10")
@@ -216,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--init {args.init}: {exc}")
         offset = int(init_meta.get("env_steps", 0))
     raw_env = model.get_env()
-    norm, norm_settings = _normalizer(raw_env, model.gamma, not args.no_norm_obs)
+    norm, norm_settings = _normalizer(raw_env, model.gamma, not args.no_norm_obs,
+                                      not args.no_norm_reward)
     model.set_env(norm)
     model.env.seed(args.seed * 1000)  # training worlds: seeds seed·1000 + b
     A = raw_env.A
@@ -292,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         "fields": args.fields,
         "estimator": args.estimator,
         "obs_norm": obs_norm(norm, norm_settings) or fixed,
+        "norm_reward": not args.no_norm_reward,
         "env": {k: v for k, v in env_cfg.items()},
         "reward": reward.__dict__,
         "ppo": {"n_steps": args.n_steps, "batch_size": args.batch_size,

@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -126,7 +127,7 @@ def test_init_starts_from_the_given_weights(tmp_path, capsys):
             "--max-cycles", "20", "--n-steps", "20", "--batch-size", "100", "--n-epochs", "1",
             "--net", "16", "--lr", "0", "--curve-every", "0", "--curve-episodes", "1",
             "--fields", *fields, "--no-norm-obs", "--obs-scale", "slot_ego=0.05",
-            "--init", str(init), "--output", str(out), "--no-progress"]
+            "--init", str(init), "--no-norm-reward", "--output", str(out), "--no-progress"]
     assert train_task_ppo.main(argv) == 0  # lr 0: the weights stay the initial ones
     before = PPO.load(init, device="cpu").policy.state_dict()
     after = PPO.load(out, device="cpu").policy.state_dict()
@@ -134,6 +135,8 @@ def test_init_starts_from_the_given_weights(tmp_path, capsys):
     assert all(torch.equal(before[k], after[k]) for k in before)
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["init"] == str(init) and meta["fields"] == fields
+    assert meta["norm_reward"] is False and meta["obs_norm"] == json.loads(
+        init.with_suffix(".json").read_text())["obs_norm"]
     start = json.loads(init.with_suffix(".json").read_text())["env_steps"]
     assert meta["init_env_steps"] == start and meta["env_steps"] == start + 100 // 5
     with open(str(out) + ".curve.csv") as fh:
@@ -157,3 +160,23 @@ def test_init_refuses_a_model_of_other_inputs(extra, message, tmp_path, capsys):
                              "--net", "16", "--init", str(init), *extra,
                              "--output", str(tmp_path / "m.zip")])
     assert message in capsys.readouterr().err
+
+
+def test_rewards_are_scaled_unless_told_not_to():
+    from formation_env.integrations.sb3 import sb3_vec_env
+    from formation_env.tasks import get_task
+
+    venv = sb3_vec_env(1, features="raw", **get_task("keep").env_config())
+    zeros = np.zeros((venv.num_envs, 2), np.float32)
+    rewards = []
+    for flag in (True, False):
+        norm = train_task_ppo._normalizer(venv, 0.98, False, norm_reward=flag)[0]
+        assert norm.norm_reward is flag and norm.norm_obs is False
+        norm.seed(3)
+        norm.reset()
+        rewards.append(norm.step(zeros)[1])
+    venv.seed(3)
+    venv.reset()
+    raw = venv.step(zeros)[1]
+    np.testing.assert_array_equal(rewards[1], raw)  # the env's own rewards reach PPO
+    assert not np.allclose(rewards[0], raw)  # scaled by the running return std
