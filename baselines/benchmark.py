@@ -182,11 +182,11 @@ def evaluate(
         ValueError: seeds outside the split, or an unknown policy.
     """
     if isinstance(policy, str):
-        spec = policy
-        parse_spec(spec)  # fail before any env is built
+        spec = given = policy
+        parse_spec(given)  # fail before any env is built
 
         def make(env: Any, seed: int) -> tuple[Any, Policy]:
-            return make_policy(spec, env, seed=seed)
+            return make_policy(given, env, seed=seed)  # the spec, whatever the label
     else:
         spec, make = label or getattr(policy, "__name__", "policy"), policy
     spec = label or spec

@@ -78,6 +78,14 @@ def test_team_arrival_counts_the_team_not_the_leader():
     assert bad["time_to_success"] is None
 
 
+def test_a_labelled_spec_runs_the_spec_and_reports_the_label():
+    task, over = shorten(get_task("keep"), 20)
+    row = evaluate(task, "expert:lyapunov", 1, overrides=over, label="my expert")
+    assert row["policy"] == "my expert"
+    assert row == {**evaluate(task, "expert:lyapunov", 1, overrides=over),
+                   "policy": "my expert", "seconds": row["seconds"]}  # fmt: skip
+
+
 def test_metrics_equal_the_rollout_scored_by_hand():
     task, over = shorten(get_task("keep"), 120)
     row = evaluate(task, "expert:lyapunov", 3, overrides=over)
