@@ -248,33 +248,27 @@ def evaluate_rms(model_path: Path, seeds: int = 3) -> dict[str, tuple[float, flo
     return summarize(metrics(run, cfg))["avg"]
 
 
-def score_task(
-    task: Any, model: Any, obs_norm: dict[str, Any] | None, fields: list[str] | None,
-    episodes: int,
-) -> dict[str, Any]:
-    """The benchmark row of ``model`` (in memory, raw features) on ``episodes`` of
-    ``task``'s training seeds from ``train_task_ppo.CURVE_SEED``."""
+def score_task(task: Any, policy: Any, episodes: int) -> dict[str, Any]:
+    """The benchmark row of ``policy`` on ``episodes`` of ``task``'s training seeds from
+    ``train_task_ppo.CURVE_SEED`` (the learning curves' episodes): a saved model's spec
+    (``"sb3:PATH"``) or an SB3 model in memory (raw features, cut and scaled as the
+    ``.json`` would say: ``(model, obs_norm, fields)``)."""
     from train_task_ppo import CURVE_SEED
 
     from baselines.benchmark import evaluate
     from baselines.policies import Policy
-    from formation_env.integrations.sb3 import SB3Policy, policy_transform
+    from formation_env.integrations.features import policy_transform
+    from formation_env.integrations.sb3 import SB3Policy
+
+    if isinstance(policy, str):
+        return evaluate(task, policy, episodes, CURVE_SEED, split="train")
+    model, obs_norm, fields = policy
 
     def make(env: Any, seed: int) -> tuple[Any, Policy]:
         pol = SB3Policy(model, policy_transform("raw", env, obs_norm, fields))
         return env, Policy("bc", pol.act_batch)
 
     return evaluate(task, make, episodes, CURVE_SEED, split="train", label="bc")
-
-
-def evaluate_task(task: Any, model_path: Path, episodes: int) -> dict[str, Any]:
-    """The benchmark row of a saved model on ``episodes`` of ``task``'s training seeds
-    (from ``train_task_ppo.CURVE_SEED``, the learning curves' episodes)."""
-    from train_task_ppo import CURVE_SEED
-
-    from baselines.benchmark import evaluate
-
-    return evaluate(task, f"sb3:{model_path}", episodes, CURVE_SEED, split="train")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -332,15 +326,13 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from train_task_ppo import scale_norm
 
-        from formation_env import RewardConfig
         from formation_env.tasks import training_task
 
         try:
             task = training_task(args.task)
         except ValueError as exc:
             p.error(str(exc))
-        kwargs = {**task.env_config(), "reward": RewardConfig(w_d=20.0, w_beta=20.0,
-                                                              w_theta=0.0, w_rate=0.01)}
+        kwargs = {**task.env_config(), "reward": env_kwargs()["reward"]}  # the training reward
         if args.max_cycles is not None:
             kwargs["max_cycles"] = args.max_cycles
         max_cycles, features = kwargs["max_cycles"], "raw"
@@ -379,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         """One row of the learning curve: the clone now on the curve episodes."""
         if task is None or args.curve_episodes < 1:
             return
-        row = score_task(task, model, fixed, args.fields, args.curve_episodes)
+        row = score_task(task, (model, fixed, args.fields), args.curve_episodes)
         vals = [env_steps, env_steps * n_agents, round((time.perf_counter() - t0) / 60, 2),
                 round((time.process_time() - c0) / 60, 2), row["success_rate"], row["rms_e_d"]]
         with curve_path.open("a", newline="") as fh:
@@ -425,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"BC on vc_wc: RMS e_d {s['e_d'][0]:.4f} ± {s['e_d'][1]:.4f} m, "
               f"e_beta {s['e_beta'][0]:.2f} deg, e_theta {s['e_theta'][0]:.2f} deg")
     elif not args.no_eval and task is not None:
-        meta["eval_train"] = evaluate_task(task, args.output, args.eval_episodes)
+        meta["eval_train"] = score_task(task, f"sb3:{args.output}", args.eval_episodes)
         s = meta["eval_train"]
         print(f"BC on {task.name} (training seeds): success {s['success_rate']:.2f}, "
               f"RMS e_d {s['rms_e_d']:.4f} m, contacts {s['collisions_per_episode']:.2f}")
