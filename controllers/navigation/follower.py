@@ -82,7 +82,7 @@ from controllers.navigation.perception import (
     track_wall,
 )
 from controllers.navigation.planner import world_walls
-from controllers.navigation.safety import EchoMemory, check_memory_steps
+from controllers.navigation.safety import EchoMemory, Governor, check_memory_steps
 from controllers.state import pair_state
 from formation_env.kinematics import scale_velocity, wrap_angle
 
@@ -291,6 +291,10 @@ class DESFollowerExpert:
         plant, sup = follower_des()
         self.des = SupervisedDES(plant, sup, FOLLOWER_BEHAVIOURS, (B, N))
         self.memory = EchoMemory((B, N), cfg.echo_memory, self.max_range, env_cfg.sonar.min_range)
+        self.governor = Governor(
+            radius=self.robot.radius, a_max=self.robot.a_max, dt=self.dt,
+            gain=cfg.brake_gain, gap=cfg.stop_distance,
+        )  # fmt: skip
         self.time = np.zeros((B, N))
         self.unseen = np.zeros((B, N))  # time the leader has been unseen [s]
         self.free_for = np.zeros((B, N))  # time the obstacle / wall has not mattered [s]
@@ -389,13 +393,9 @@ class DESFollowerExpert:
         rob = self.robot
         v, w = scale_velocity(v, w, rob.v_max, rob.w_max)
         wanted = v
-        governed = dict(
-            radius=rob.radius, a_max=rob.a_max, dt=self.dt, gain=self.config.brake_gain,
-            gap=self.config.stop_distance, moving=moving,
-            static_share=1.0 if self.channel is not None else None,
-        )
-        self._governed = governed  # this step's governor, for the shielded policy's speeds
-        v = self.memory.govern(v, w, own, **governed)
+        governed = dict(moving=moving, static_share=1.0 if self.channel is not None else None)
+        self._governed = governed  # this step's echoes, for the shielded policy's speeds
+        v = self.memory.govern(v, w, own, self.governor, **governed)
         if self.config.hold_heading:
             v, w = self._hold_heading(rows, own, wanted, v, w, governed)
         held = (np.abs(wanted) > 0.05) & (
@@ -408,7 +408,7 @@ class DESFollowerExpert:
         v, w = self._yield(own, v, w)
         back = self.backing > 0.0
         if back.any():  # backing off for a mate is governed too (by the echoes behind)
-            v = np.where(back, self.memory.govern(v, w, own, **governed), v)
+            v = np.where(back, self.memory.govern(v, w, own, self.governor, **governed), v)
         shut = back & (np.abs(v) < 0.02)  # backing off, but held where it is
         self.back_blocked = np.where(shut, self.back_blocked + self.dt, 0.0)
         self.xi = v.copy()  # the dynamic forms continue from the command
@@ -435,7 +435,7 @@ class DESFollowerExpert:
         if not late.any():
             return v, w
         bound = self.memory.static_bound.copy()
-        straight = self.memory.govern(wanted, np.zeros_like(w), own, **governed)
+        straight = self.memory.govern(wanted, np.zeros_like(w), own, self.governor, **governed)
         better = late & (np.abs(straight) > np.abs(v))
         self.memory.static_bound = np.where(better, self.memory.static_bound, bound)
         return np.where(better, straight, v), np.where(better, 0.0, w)
@@ -458,7 +458,7 @@ class DESFollowerExpert:
         own = np.asarray(obs, dtype=float)[:, self.rows][..., self.layout["pose"]]
         v = act[:, self.rows, 0] * rob.v_max
         w = act[:, self.rows, 1] * rob.w_max
-        gv = self.memory.govern(v, w, own, **self._governed)
+        gv = self.memory.govern(v, w, own, self.governor, **self._governed)
         act[:, self.rows, 0] = np.clip(gv / rob.v_max, -1.0, 1.0)
         return act
 
@@ -739,8 +739,8 @@ class DESFollowerExpert:
         a, dt = rob.a_max, self.dt
         v_need = -a * dt + np.sqrt((a * dt) ** 2 + a * need)
         probe = np.full(dist.shape, rob.v_max)
-        self.memory.govern(probe, np.zeros_like(probe), facing, radius=rob.radius,
-                           a_max=a, dt=dt, gain=1e6, gap=self.config.stop_distance)  # fmt: skip
+        self.memory.govern(probe, np.zeros_like(probe), facing,
+                           dataclasses.replace(self.governor, gain=1e6))  # fmt: skip
         return self.memory.static_bound >= np.minimum(v_need, rob.v_max) - 1e-9
 
     def _way_round(self, p: NDArray, t: NDArray, leader: NDArray) -> NDArray:

@@ -65,7 +65,7 @@ from controllers.navigation.perception import (
     track_wall,
 )
 from controllers.navigation.planner import PlannerConfig, VoronoiPlanner, world_walls
-from controllers.navigation.safety import EchoMemory, check_memory_steps
+from controllers.navigation.safety import EchoMemory, Governor, check_memory_steps
 from formation_env.geometry import feasible_slots, segment_distance, slot_position
 from formation_env.kinematics import scale_velocity, wrap_angle
 
@@ -224,6 +224,9 @@ class DESLeader:
         self.memory = EchoMemory(
             (B,), cfg.echo_memory, self.perception.max_range, env_cfg.sonar.min_range
         )
+        self.governor = Governor(
+            radius=self.robot.radius, a_max=self.robot.a_max, dt=self.dt, gap=cfg.stop_distance
+        )
         W = 64
         self.waypoints = np.zeros((B, W, 2))
         self.n_waypoints = np.ones(B, dtype=np.int64)
@@ -344,11 +347,8 @@ class DESLeader:
         v, w = self._behave(pose, wp, ranges)
         v, w = self._pace(pose, v, w)
         self.memory.update(pose, ranges, moving=skip)
-        v = self.memory.govern(
-            v, w, pose, radius=self.robot.radius, a_max=self.robot.a_max, dt=self.dt,
-            gap=self.config.stop_distance, moving=moving,
-            static_share=1.0 if self.channel.heard.any() else None,
-        )  # fmt: skip
+        static_share = 1.0 if self.channel.heard.any() else None
+        v = self.memory.govern(v, w, pose, self.governor, moving=moving, static_share=static_share)
         return v, w
 
     def _advance(self, pose: NDArray) -> tuple[NDArray, NDArray]:

@@ -42,6 +42,7 @@ is one compiled call (:meth:`EchoMemory.govern`).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -50,10 +51,41 @@ from numpy.typing import ArrayLike, NDArray
 from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
-__all__ = ["EchoMemory", "check_memory_steps", "echoes", "free_travel", "govern_speed"]
+__all__ = [
+    "EchoMemory", "Governor", "check_memory_steps", "echoes", "free_travel", "govern_speed",
+]  # fmt: skip
 
 _CONE_HALF_WIDTH = np.radians(7.5)
 _HEADINGS = 4  # directions sampled between 0 and the turn expected while braking
+
+
+@dataclass(frozen=True)
+class Governor:
+    """The settings of the speed governor (the law of this module's docstring).
+
+    Args:
+        radius: Robot body radius R [m].
+        a_max: Braking deceleration [m/s²].
+        dt: Control period: the reaction delay [s].
+        gain: Bound ``|v| ≤ gain · share · free`` near contact [1/s].
+        gap: Clearance g kept around the body [m].
+        share: Fraction of the free travel this robot may use: an echo may be another
+            robot braking toward it, and two governed robots split the gap between
+            them (reciprocal responsibility; 1 for a world of static obstacles).
+    """
+
+    radius: float
+    a_max: float
+    dt: float
+    gain: float = 1.0
+    gap: float = 0.05
+    share: float = 0.5
+
+    def params(self, static_share: float | None = None) -> tuple[float, ...]:
+        """``[radius, a_max, dt, gain, gap, share, static_share]`` of :func:`_govern`
+        (``static_share``: the share of the remembered echoes, default ``share``)."""
+        static = self.share if static_share is None else static_share
+        return (self.radius, self.a_max, self.dt, self.gain, self.gap, self.share, static)
 
 
 def echoes(
@@ -321,13 +353,8 @@ class EchoMemory:
         v: ArrayLike,
         omega: ArrayLike,
         pose: ArrayLike,
+        governor: Governor,
         *,
-        radius: float,
-        a_max: float,
-        dt: float,
-        gain: float = 1.0,
-        gap: float = 0.05,
-        share: float = 0.5,
         static_share: float | None = None,
         moving: tuple[NDArray, NDArray, NDArray, NDArray] | None = None,
     ) -> NDArray:
@@ -336,7 +363,7 @@ class EchoMemory:
         Args:
             v, omega: Commands, shape ``shape`` [m/s, rad/s].
             pose: Current poses, shape (*shape, 3).
-            radius, a_max, dt, gain, gap, share: As :func:`govern_speed`.
+            governor: The governor's settings.
             static_share: The share of the remembered echoes (default ``share``): 1
                 when every robot around is known (its echoes are ``moving`` ones, never
                 remembered), so that what is remembered cannot come the other way.
@@ -361,8 +388,9 @@ class EchoMemory:
             )
         mem = (self.points.reshape(M, -1, 2), self.uncertainty.reshape(M, -1),
                self.valid.reshape(M, -1))  # fmt: skip
-        prm = (radius, a_max, dt, gain, gap, share, share if static_share is None else static_share)
-        out, static = _run_governor(v, omega, self.shape, pose, mem, cur, prm)
+        out, static = _run_governor(
+            v, omega, self.shape, pose, mem, cur, governor.params(static_share)
+        )
         self.static_bound = static.reshape(self.shape)
         return out.reshape(self.shape)
 
@@ -411,13 +439,7 @@ def govern_speed(
     v: ArrayLike,
     omega: ArrayLike,
     echoes_local: tuple[NDArray, NDArray, NDArray],
-    *,
-    radius: float,
-    a_max: float,
-    dt: float,
-    gain: float = 1.0,
-    gap: float = 0.05,
-    share: float = 0.5,
+    governor: Governor,
 ) -> NDArray:
     """Clip the linear speed so that the robot can stop before any (static) echo.
 
@@ -429,14 +451,7 @@ def govern_speed(
         omega: Commanded turn rates, shape (...) [rad/s].
         echoes_local: ``(points (..., P, 2), uncertainty (..., P), valid (..., P))`` in
             the robot frame.
-        radius: Robot body radius [m].
-        a_max: Braking deceleration [m/s²].
-        dt: Control period: the reaction delay [s].
-        gain: Bound ``|v| ≤ gain · share · free`` near contact [1/s].
-        gap: Clearance kept around the body [m].
-        share: Fraction of the free travel this robot may use: an echo may be another
-            robot braking toward it, and two governed robots split the gap between
-            them (reciprocal responsibility; 1 for a world of static obstacles).
+        governor: The governor's settings.
 
     Returns:
         The governed speeds, shape (...) [m/s].
@@ -450,6 +465,5 @@ def govern_speed(
         np.ascontiguousarray(np.broadcast_to(unc, (*shape, P)), float).reshape(M, P),
         np.ascontiguousarray(np.broadcast_to(valid, (*shape, P)), bool).reshape(M, P),
     )
-    prm = (radius, a_max, dt, gain, gap, share, share)
-    out, _ = _run_governor(v, omega, shape, np.zeros((M, 3)), mem, None, prm)
+    out, _ = _run_governor(v, omega, shape, np.zeros((M, 3)), mem, None, governor.params())
     return out.reshape(shape) if shape else out[0]

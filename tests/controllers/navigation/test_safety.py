@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from controllers.navigation.safety import EchoMemory, echoes, free_travel, govern_speed
+from controllers.navigation.safety import EchoMemory, Governor, echoes, free_travel, govern_speed
 from formation_env.vector import FormationVectorEnv
 
 R, A_MAX, DT = 0.3, 0.3, 0.1
@@ -42,28 +44,28 @@ def test_free_travel_to_a_wall_ahead_and_astern(corridor):
 def test_wall_alongside_does_not_slow_a_robot_driving_along_it(corridor):
     # the side wall y = 0 is 0.6 m from the centre, outside the swept band
     local = echoes(_sensed(corridor, np.array([[10.0, 0.6, 0.0]] * 3)), 7.0, 0.15)
-    v = govern_speed(np.full(3, 0.6), np.zeros(3), local, radius=R, a_max=A_MAX, dt=DT)
+    gov = Governor(radius=R, a_max=A_MAX, dt=DT)
+    v = govern_speed(np.full(3, 0.6), np.zeros(3), local, gov)
     np.testing.assert_array_equal(v, 0.6)
     # turning toward it at full rate while braking does
     w = np.full(3, -0.75)
-    assert np.all(govern_speed(np.full(3, 0.6), w, local, radius=R, a_max=A_MAX, dt=DT) < 0.5)
+    assert np.all(govern_speed(np.full(3, 0.6), w, local, gov) < 0.5)
 
 
 def test_bound_stops_in_time_and_is_zero_at_contact():
     pts = np.array([[[1.0, 0.0]], [[R + 0.05, 0.0]]])  # echoes dead ahead
     local = (pts, np.zeros((2, 1)), np.ones((2, 1), bool))
-    kw = {"radius": R, "a_max": A_MAX, "dt": DT}
-    v = govern_speed(np.array([0.6, 0.6]), np.zeros(2), local, share=1.0, **kw)
+    gov = Governor(radius=R, a_max=A_MAX, dt=DT)
+    v = govern_speed(np.array([0.6, 0.6]), np.zeros(2), local, dataclasses.replace(gov, share=1.0))
     free = 1.0 - R - 0.05
     assert v[0] ** 2 / (2 * A_MAX) + v[0] * DT == pytest.approx(free)
     assert v[1] == 0.0
     # by default each robot claims half the gap: two governed robots meeting head-on
-    half = govern_speed(0.6, 0.0, (pts[0], np.zeros(1), np.ones(1, bool)), **kw)
+    half = govern_speed(0.6, 0.0, (pts[0], np.zeros(1), np.ones(1, bool)), gov)
     root = -A_MAX * DT + np.sqrt((A_MAX * DT) ** 2 + A_MAX * free)  # stops within free / 2
     assert half == pytest.approx(min(root, free / 2))  # the k·f bound (k = 1/s) binds here
     # reversing away from it is not limited
-    back = govern_speed(-0.5, 0.0, (pts[1], np.zeros(1), np.ones(1, bool)), radius=R,
-                        a_max=A_MAX, dt=DT)  # fmt: skip
+    back = govern_speed(-0.5, 0.0, (pts[1], np.zeros(1), np.ones(1, bool)), gov)
     assert back == -0.5
 
 
@@ -109,12 +111,12 @@ def test_governed_reckless_driver_rarely_touches_the_office():
     rng = np.random.default_rng(0)
     mem = EchoMemory((B,), 10, 7.0, sim.config.sonar.min_range)
     rob = sim.config.robot
+    governor = Governor(radius=rob.radius, a_max=rob.a_max, dt=sim.config.dt)
     for _ in range(steps):  # bounded
         w = rng.uniform(-1.0, 1.0, B) * rob.w_max
         pose = sim.pose[:, 1]
         mem.update(pose, sim.sonar[:, 1])
-        v = govern_speed(np.full(B, rob.v_max), w, mem.local(pose), radius=rob.radius,
-                         a_max=rob.a_max, dt=sim.config.dt)  # fmt: skip
+        v = govern_speed(np.full(B, rob.v_max), w, mem.local(pose), governor)
         sim.step(np.stack([v / rob.v_max, w / rob.w_max], -1)[:, None])
     governed = int(sim.collisions[:, 1].sum())
     env.reset(seed=3)
@@ -139,8 +141,8 @@ def test_governed_speed_is_the_stop_bound_of_the_free_travel(gain):
         pts = rng.uniform(-scale, scale, (M, P, 2))
         unc = rng.uniform(0.0, 0.1, (M, P))
         valid = rng.uniform(size=(M, P)) < 0.7
-        got = govern_speed(v, w, (pts, unc, valid), radius=R, a_max=A_MAX, dt=DT, gain=gain,
-                           share=share)  # fmt: skip
+        gov = Governor(radius=R, a_max=A_MAX, dt=DT, gain=gain, share=share)
+        got = govern_speed(v, w, (pts, unc, valid), gov)
         turn = np.clip(w * (np.abs(v) / A_MAX + DT), -np.pi / 2, np.pi / 2)
         ahead, astern = free_travel(pts, unc, valid, R, gap=0.05, turn=turn)
 
