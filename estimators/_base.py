@@ -6,6 +6,7 @@ import abc
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
 import numba as nb
@@ -233,28 +234,27 @@ def check_innovation(nu: NDArray, S: NDArray, z: NDArray, mask: NDArray) -> None
         return  # the common case: every element fine, measured or not (one compiled pass)
     var = np.diagonal(S, axis1=-2, axis2=-1)
     proper = (var > 0.0).all(axis=-1) | ~mask
-    if not proper.all():
-        idx, where = _first_bad(proper)
-        raise ValueError(
-            f"the innovation covariance of {where} is not positive definite (diagonal "
-            f"{var[idx].tolist()}), so the update is undefined; a sigma-point set with a "
-            "negative centre weight (alpha < 1) can give this at a large spread"
-        )
+    _refuse_first(proper, lambda idx, where: (
+        f"the innovation covariance of {where} is not positive definite (diagonal "
+        f"{var[idx].tolist()}), so the update is undefined; a sigma-point set with a "
+        "negative centre weight (alpha < 1) can give this at a large spread"
+    ))  # fmt: skip
     sd = np.sqrt(np.where(mask[..., None], var, 1.0))
     ok = (np.abs(nu) < MAX_INNOVATION_SIGMAS * sd).all(axis=-1) | ~mask
-    if not ok.all():
-        idx, where = _first_bad(ok)
-        raise ValueError(
-            f"{where} = {z[idx].tolist()} is too far from the prediction to update on: its "
-            f"innovation {nu[idx].tolist()} overflows the NIS (the measurement is far "
-            "outside the model's scale)"
-        )
+    _refuse_first(ok, lambda idx, where: (
+        f"{where} = {z[idx].tolist()} is too far from the prediction to update on: its "
+        f"innovation {nu[idx].tolist()} overflows the NIS (the measurement is far "
+        "outside the model's scale)"
+    ))  # fmt: skip
 
 
-def _first_bad(good: NDArray) -> tuple[tuple[int, ...], str]:
-    """The index of the first False of ``good`` and its name in messages (``z[i, j]``)."""
+def _refuse_first(good: NDArray, message: Callable[[tuple[int, ...], str], str]) -> None:
+    """Raise ``ValueError(message(index, name))`` at the first False of ``good``, if any:
+    its index and its name in messages (``z[i, j]``)."""
+    if good.all():
+        return
     idx = tuple(int(i) for i in np.argwhere(~good)[0])
-    return idx, f"z[{', '.join(map(str, idx))}]" if idx else "z"
+    raise ValueError(message(idx, f"z[{', '.join(map(str, idx))}]" if idx else "z"))
 
 
 BeliefT = TypeVar("BeliefT")
