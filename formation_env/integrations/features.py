@@ -52,6 +52,7 @@ __all__ = [
     "FieldSelection",
     "NormalizedTransform",
     "ObsTransform",
+    "check_vector_env",
     "input_transform",
     "policy_transform",
 ]
@@ -328,6 +329,18 @@ class NormalizedTransform:
     def __call__(self, obs: NDArray) -> NDArray[np.float32]:
         x = (self.base(obs) - self.mean) / self.std
         return np.clip(x, -self.clip, self.clip).astype(np.float32)
+
+
+def check_vector_env(venv: Any, attrs: Sequence[str]) -> None:
+    """Raise ``ValueError`` unless ``venv`` has every attribute of ``attrs``: the bridges
+    take a :class:`~formation_env.vector.FormationVectorEnv` or an estimator wrapper
+    around one."""
+    for attr in attrs:
+        if not hasattr(venv, attr):
+            raise ValueError(
+                "venv must be a FormationVectorEnv (or an estimator wrapper around one), "
+                f"got {type(venv).__name__} without {attr!r}"
+            )
 
 
 def policy_transform(

@@ -59,6 +59,7 @@ from formation_env.integrations.features import (
     FieldSelection,
     NormalizedTransform,
     ObsTransform,
+    check_vector_env,
     input_transform,
     policy_transform,
 )
@@ -104,12 +105,7 @@ class FormationSB3VecEnv(VecEnv):
         fields: Sequence[str] | None = None,
         obs_norm: dict[str, Any] | None = None,
     ) -> None:
-        for attr in ("num_envs", "num_agents", "obs_layout", "step", "reset"):
-            if not hasattr(venv, attr):
-                raise ValueError(
-                    "venv must be a FormationVectorEnv (or an estimator wrapper around one), "
-                    f"got {type(venv).__name__} without {attr!r}"
-                )
+        check_vector_env(venv, ("num_envs", "num_agents", "obs_layout", "step", "reset"))
         self.venv = venv
         self.B, self.A = int(venv.num_envs), int(venv.num_agents)
         self.transform = policy_transform(features, venv, obs_norm, fields)

@@ -70,7 +70,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise missing_library(__name__, "torchrl and tensordict", "rl") from exc
 
 from formation_env.config import FormationConfig
-from formation_env.integrations.features import policy_transform
+from formation_env.integrations.features import check_vector_env, policy_transform
 
 __all__ = [
     "GROUP",
@@ -113,12 +113,7 @@ class FormationTorchRLEnv(EnvBase):
         obs_norm: dict[str, Any] | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
-        for attr in ("num_envs", "num_agents", "obs_layout", "agents", "state"):
-            if not hasattr(venv, attr):
-                raise ValueError(
-                    "venv must be a FormationVectorEnv (or an estimator wrapper around one), "
-                    f"got {type(venv).__name__} without {attr!r}"
-                )
+        check_vector_env(venv, ("num_envs", "num_agents", "obs_layout", "agents", "state"))
         if any(not a.startswith("follower_") for a in venv.agents):
             raise ValueError(
                 f"the {GROUP!r} group holds followers only; got agents {list(venv.agents)} "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -119,6 +121,8 @@ def test_bridge_refuses_a_learning_leader():
 
     with pytest.raises(ValueError, match="'followers' group holds followers only"):
         FormationTorchRLEnv(venv)
+    with pytest.raises(ValueError, match=r"venv must be a FormationVectorEnv .* without 'state'"):
+        FormationTorchRLEnv(SimpleNamespace(num_envs=1, num_agents=2, obs_layout={}, agents=[]))
 
 
 def test_the_bridge_needs_no_stable_baselines3():
