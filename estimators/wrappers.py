@@ -12,6 +12,22 @@ flag (invisible: predict only) and its measured own ``pose``. They append two
 | ``leader_estimate`` | 5 | estimated x, y, θ, v, ω of own leader (±1e6) | m, m, rad, m/s, rad/s |
 | ``leader_estimate_var`` | 5 | their posterior variances, in [0, 1e6] | SI² |
 
+With ``ego_obs=True`` (the env's egocentric fields) they append two more, the estimate
+re-expressed in the follower's own frame (x ahead, y to the left) as the env's
+``leader_ego`` and ``slot_ego`` express a communicated leader, so a learner need not
+rotate world coordinates:
+
+| field | size | content | unit |
+|---|---|---|---|
+| ``leader_estimate_ego`` | 5 | estimated leader x, y, θ − θ_f in the own frame; v, ω | SI |
+| ``slot_estimate_ego`` | 2 | own slot x, y in the own frame, from that leader pose | m |
+
+(relative to the measured own pose (x_f, y_f, θ_f), clipped to ±1e6 as the estimate).
+
+The slot is ``(x, y) + d^d (cos(θ + β^d), sin(θ + β^d))`` of the first three, the env's
+``slot_ego`` rule; the env's own ``slot_ego`` (from the raw measurement) is left as it
+is. Without ``ego_obs`` only ``leader_estimate`` and ``leader_estimate_var`` are appended.
+
 Both stay inside the declared observation space: a variance past 1e6 (x of a leader
 unseen for about 48 minutes, at the tuned noise) is published as 1e6, which reads
 "lost"; ``infos[...]["estimator"]["cov"]`` keeps the filter's own value.
@@ -45,6 +61,9 @@ _BIG = 1.0e6
 _EST_LOW = np.array([-_BIG, -_BIG, -np.pi, -_BIG, -_BIG])
 _EST_HIGH = np.array([_BIG, _BIG, np.pi, _BIG, _BIG])
 _VAR_MAX = _BIG
+#: Bounds of the egocentric fields (``ego_obs``): the estimate's, then the slot's x, y.
+_EGO_LOW = np.concatenate([_EST_LOW, [-_BIG, -_BIG]])
+_EGO_HIGH = np.concatenate([_EST_HIGH, [_BIG, _BIG]])
 
 
 def _noise_for(env: Any, noise: LeaderNoise | str) -> LeaderNoise:
@@ -86,6 +105,11 @@ class _Tracker:
         self.out_layout = dict(self.layout)
         self.out_layout["leader_estimate"] = slice(D, D + 5)
         self.out_layout["leader_estimate_var"] = slice(D + 5, D + 10)
+        self.ego = bool(getattr(env.config, "ego_obs", False))
+        if self.ego:  # the estimate in the own frame, as the env's ego fields
+            self.out_layout["leader_estimate_ego"] = slice(D + 10, D + 15)
+            self.out_layout["slot_estimate_ego"] = slice(D + 15, D + 17)
+        self.width = 17 if self.ego else 10  # columns appended
 
     def _fields(self, rows: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         L = self.layout
@@ -109,20 +133,36 @@ class _Tracker:
         return belief, np.where(seen, inn.nis, np.nan)
 
     def augment(self, rows: NDArray, belief: Any) -> NDArray[np.float32]:
-        """Rows (..., A, D) with the estimate and its variances appended, (..., A, D + 10).
+        """Rows (..., A, D) with the estimate and its variances appended, (..., A, D + 10),
+        and with ``ego_obs`` its egocentric fields too, (..., A, D + 17).
 
         The estimate is clipped to the space's ±1e6 and the variances saturate at 1e6
         (a leader unseen for very long), so every row stays in :meth:`space`.
         """
         est, var = self.estimate(belief)
         D = rows.shape[-1]
-        out = np.empty((*rows.shape[:-1], D + 10), np.float32)
+        out = np.empty((*rows.shape[:-1], D + self.width), np.float32)
         out[..., :D] = rows
         out[..., D : D + 5] = np.clip(est, _EST_LOW, _EST_HIGH)
-        out[..., D + 5 :] = np.clip(var, 0.0, _VAR_MAX)
+        out[..., D + 5 : D + 10] = np.clip(var, 0.0, _VAR_MAX)
+        if self.ego:
+            out[..., D + 10 :] = np.clip(self.ego_fields(rows, est), _EGO_LOW, _EGO_HIGH)
         if self._leaderless.size:  # agents without a leader get zeros
             out[..., self._leaderless, D:] = 0.0
         return out
+
+    def ego_fields(self, rows: NDArray, est: NDArray) -> NDArray:
+        """``leader_estimate_ego`` and ``slot_estimate_ego`` of rows (..., D) and their
+        estimates (..., 5): shape (..., 7) [m, m, rad, m/s, rad/s, m, m]."""
+        own = rows[..., self.layout["pose"]].astype(float)
+        slot = rows[..., self.layout["slot"]].astype(float)
+        dx, dy = est[..., 0] - own[..., 0], est[..., 1] - own[..., 1]
+        c, s = np.cos(own[..., 2]), np.sin(own[..., 2])
+        rx, ry = c * dx + s * dy, -s * dx + c * dy  # rotated by −θ_f into the own frame
+        rth = wrap_angle(est[..., THETA] - own[..., 2])
+        d, beta = slot[..., 0], slot[..., 1]
+        sx, sy = rx + d * np.cos(rth + beta), ry + d * np.sin(rth + beta)
+        return np.stack([rx, ry, rth, est[..., 3], est[..., 4], sx, sy], -1)
 
     def estimate(self, belief: Any) -> tuple[NDArray, NDArray]:
         """(x, y, θ, v, ω) and their variances, shapes (..., 5) (the filter's own order)."""
@@ -135,10 +175,10 @@ class _Tracker:
         return {"estimate": est, "cov": cov, "nis": nis, "error": err}
 
     def space(self, base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
-        low = np.concatenate([base.low, _EST_LOW.astype(np.float32), np.zeros(5, np.float32)])
-        high = np.concatenate(
-            [base.high, _EST_HIGH.astype(np.float32), np.full(5, _VAR_MAX, np.float32)]
-        )
+        ego_low, ego_high = (_EGO_LOW, _EGO_HIGH) if self.ego else ([], [])
+        low = np.concatenate([base.low, _EST_LOW, np.zeros(5), ego_low]).astype(np.float32)
+        high = np.concatenate([base.high, _EST_HIGH, np.full(5, _VAR_MAX), ego_high])
+        high = high.astype(np.float32)
         return gymnasium.spaces.Box(low, high, dtype=np.float32)
 
 
@@ -232,7 +272,8 @@ class LeaderStateEstimator(_make_parallel_wrapper_base()):  # type: ignore[misc]
 
 
 class VectorLeaderStateEstimator:
-    """The same for ``FormationVectorEnv``: obs (B, A, D) -> (B, A, D + 10).
+    """The same for ``FormationVectorEnv``: obs (B, A, D) -> (B, A, D + 10) (D + 17
+    with ``ego_obs``).
 
     Worlds that auto-reset (``infos["done"]``) restart their filters from the new
     episode's first observation.

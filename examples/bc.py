@@ -23,7 +23,14 @@ fixed scales (``--obs-scale``, as in ``examples/train_task_ppo.py``, saved as
 for one task episode, and the expert's controller state is forgotten before every label
 (ξ of the dynamic laws restarts from the follower's applied speed, Eq. 3.19), so a label
 under the clone's driving is what the expert would command from that state, not from its
-own past commands; with the expert driving, ξ already equals the applied speed. The
+own past commands; with the expert driving, ξ already equals the applied speed. On a
+task that allows estimators (``keep_measured``), ``--estimator FILTER`` sees the worlds
+through ``estimators.VectorLeaderStateEstimator(filter=FILTER)`` (it appends
+``leader_estimate``, its variances and, with ``ego_obs``, ``leader_estimate_ego`` and
+``slot_estimate_ego``; the raw fields stay as they are) and labels with the expert fed
+by that estimate (:func:`collect_worlds` says why); the ``.json`` records the filter as
+``estimator``, so ``baselines.benchmark``'s ``sb3:`` policies and
+``examples/train_task_ppo.py --init`` wrap the env the same way. The
 clone is measured by :func:`baselines.benchmark.evaluate` on the task's training seeds
 from ``train_task_ppo.CURVE_SEED`` (``eval_train`` in the ``.json``), and with
 ``--curve-episodes N`` after every round too (``<output>.curve.csv``, the columns of
@@ -36,6 +43,9 @@ Run::
     python examples/bc.py --output examples/models/bc_follower.zip --seed 0
     python examples/bc.py --task keep --expert blended_hybrid \\
         --fields slot_ego leader_ego velocity slot --output runs/bc_keep.zip
+    python examples/bc.py --task keep_measured --estimator ekf --expert blended_hybrid \\
+        --fields slot_estimate_ego leader_estimate_ego velocity slot \\
+        --output runs/bc_keep_measured.zip
 """
 
 from __future__ import annotations
@@ -113,6 +123,7 @@ def collect_worlds(
     policy: Any = None,
     beta: float = 1.0,
     expert: str = "blended_hybrid",
+    estimator: str | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Labelled (features, expert action) pairs of ``worlds`` vector-env worlds, one
     episode each, every label from a memoryless expert.
@@ -120,6 +131,17 @@ def collect_worlds(
     Before each step the expert's controller forgets its state (the dynamic extension ξ
     restarts from the follower's applied speed, Eq. 3.19), so the label of the next
     observation depends on that observation only, whoever drove.
+
+    With ``estimator``, the worlds are wrapped in
+    ``estimators.VectorLeaderStateEstimator(filter=estimator)``: the policy's rows are
+    the wrapped ones (the raw fields plus ``leader_estimate``, its variances and, with
+    ``ego_obs``, its egocentric fields), and the label is the expert fed by that same
+    estimate (``expert:NAME@FILTER`` of the benchmark), acting on the wrapped row. The
+    clone is scored behind that wrapper and sees only the estimate, never the truth,
+    so the expert that sees what it sees is the one it can imitate: a label from the
+    truth-fed expert would depend on the filter's error, which the inputs do not hold,
+    and the fit would average over it (and the expert's own α-β tracker of the raw
+    measurement, ``infos["expert_action"]`` of the bare env, is not what either reads).
 
     Args:
         kwargs: FormationConfig fields (``expert`` is set here).
@@ -130,13 +152,23 @@ def collect_worlds(
         beta: Probability per step that the expert drives every world instead of
             ``policy``.
         expert: The expert that labels (a name of ``controllers.EXPERT_NAMES``).
+        estimator: A filter name of ``estimators.FILTERS`` whose wrapper the worlds are
+            seen through, or None for the bare env.
 
     Returns:
         ``(x (n, F), y (n, 2))``, n = worlds × followers × steps.
     """
     import formation_env
 
-    env = formation_env.vector_env(worlds, **{**kwargs, "expert": expert})
+    if estimator is None:
+        env = formation_env.vector_env(worlds, **{**kwargs, "expert": expert})
+        labeller = None
+    else:
+        from controllers import expert_policy
+        from estimators.wrappers import VectorLeaderStateEstimator
+
+        env = VectorLeaderStateEstimator(formation_env.vector_env(worlds, **kwargs), estimator)
+        labeller = expert_policy(expert, env)  # the expert fed by the same estimate
     rng = np.random.default_rng(seed)
     xs: list[NDArray] = []
     ys: list[NDArray] = []
@@ -144,11 +176,16 @@ def collect_worlds(
     shape = obs.shape[:2]
     for _ in range(env.config.episode_cycles):  # one episode of every world
         x = transform(obs.reshape(-1, obs.shape[-1]))
-        y = infos["expert_action"].reshape(-1, 2)
+        if labeller is None:
+            y = infos["expert_action"].reshape(-1, 2)
+        else:
+            labeller.controller.reset()  # the label from this observation alone
+            y = labeller.act_batch(obs).reshape(-1, 2)
         xs.append(x)
         ys.append(y)
         act = y if policy is None or rng.random() < beta else policy(x)
-        env.expert.controller.reset()  # the next label from the next observation alone
+        if labeller is None:
+            env.expert.controller.reset()  # the next label from the next observation alone
         obs, _, term, trunc, infos = env.step(np.asarray(act).reshape(*shape, 2))
         if term.any() or trunc.any():  # auto-reset: the next observation is a new episode
             break
@@ -262,9 +299,13 @@ def score_task(task: Any, policy: Any, episodes: int) -> dict[str, Any]:
 
     if isinstance(policy, str):
         return evaluate(task, policy, episodes, CURVE_SEED, split="train")
-    model, obs_norm, fields = policy
+    model, obs_norm, fields, estimator = policy
 
     def make(env: Any, seed: int) -> tuple[Any, Policy]:
+        if estimator is not None:
+            from estimators.wrappers import VectorLeaderStateEstimator
+
+            env = VectorLeaderStateEstimator(env, filter=estimator)
         pol = SB3Policy(model, policy_transform("raw", env, obs_norm, fields))
         return env, Policy("bc", pol.act_batch)
 
@@ -295,6 +336,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --fields: divide a field by S (one, or one per element, "
                         "comma-separated), clip to ±10")
     p.add_argument("--expert", default="blended_hybrid", help="the expert that labels")
+    p.add_argument("--estimator", default=None, metavar="FILTER",
+                   help="with --task: see the task through the estimator wrapper of this "
+                        "filter (estimators.VectorLeaderStateEstimator), labels from the "
+                        "expert fed by it (expert:NAME@FILTER)")
     p.add_argument("--net", type=int, nargs="+", default=[64, 64],
                    help="hidden layer sizes of the policy and value MLPs")
     p.add_argument("--curve-episodes", type=int, default=0,
@@ -311,6 +356,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--leader is the task's with --task")
     if args.obs_scale and not args.fields:
         p.error("--obs-scale needs --fields")
+    if args.estimator is not None and args.task is None:
+        p.error("--estimator needs --task (the task says whether estimator wrappers are allowed)")
 
     import torch
 
@@ -332,6 +379,13 @@ def main(argv: list[str] | None = None) -> int:
             task = training_task(args.task)
         except ValueError as exc:
             p.error(str(exc))
+        if args.estimator and not task.estimators:
+            p.error(f"task {task.name!r} does not allow estimator wrappers")
+        if args.estimator:
+            from estimators import FILTERS
+
+            if args.estimator not in FILTERS:
+                p.error(f"--estimator must be one of {list(FILTERS)}, got {args.estimator!r}")
         kwargs = {**task.env_config(), "reward": env_kwargs()["reward"]}  # the training reward
         if args.max_cycles is not None:
             kwargs["max_cycles"] = args.max_cycles
@@ -340,14 +394,20 @@ def main(argv: list[str] | None = None) -> int:
             from formation_env.integrations.sb3 import FieldSelection
             from formation_env.vector import FormationVectorEnv
 
+            probe: Any = FormationVectorEnv(1, **kwargs)
+            if args.estimator:
+                from estimators.wrappers import VectorLeaderStateEstimator
+
+                probe = VectorLeaderStateEstimator(probe, filter=args.estimator)
             try:
-                sel = FieldSelection.for_env(args.fields, FormationVectorEnv(1, **kwargs))
+                sel = FieldSelection.for_env(args.fields, probe)
                 fixed = scale_norm(args.obs_scale, sel.fields, sel.sizes)
             except ValueError as exc:
                 p.error(str(exc))
     try:
         model = make_model(kwargs, seed=args.seed, features=features, fields=args.fields,
-                           obs_norm=fixed, log_std_init=args.log_std, net=tuple(args.net))
+                           obs_norm=fixed, estimator=args.estimator,
+                           log_std_init=args.log_std, net=tuple(args.net))
     except ValueError as exc:
         p.error(str(exc))
     transform = model.get_env().transform
@@ -359,7 +419,8 @@ def main(argv: list[str] | None = None) -> int:
     def labelled(seed: int, policy: Any = None, beta: float = 1.0) -> tuple[NDArray, NDArray]:
         if task is None:
             return collect(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
-        return collect_worlds(kwargs, transform, args.episodes, seed, policy, beta, args.expert)
+        return collect_worlds(kwargs, transform, args.episodes, seed, policy, beta, args.expert,
+                              args.estimator)
 
     curve_path = Path(str(args.output) + ".curve.csv")
     if task is not None and args.curve_episodes > 0:
@@ -371,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         """One row of the learning curve: the clone now on the curve episodes."""
         if task is None or args.curve_episodes < 1:
             return
-        row = score_task(task, (model, fixed, args.fields), args.curve_episodes)
+        row = score_task(task, (model, fixed, args.fields, args.estimator), args.curve_episodes)
         vals = [env_steps, env_steps * n_agents, round((time.perf_counter() - t0) / 60, 2),
                 round((time.process_time() - c0) / 60, 2), row["success_rate"], row["rms_e_d"]]
         with curve_path.open("a", newline="") as fh:
@@ -399,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
     meta: dict[str, Any] = {
         "algo": "PPO",
         "features": features,
-        "estimator": None,
+        "estimator": args.estimator,
         "env": {k: v for k, v in kwargs.items() if k != "reward"},
         "reward": kwargs["reward"].__dict__,
         "command": "python examples/bc.py " + " ".join(sys.argv[1:] if argv is None else argv),

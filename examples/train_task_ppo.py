@@ -20,8 +20,8 @@ and ``--warmup-steps`` shorten the *training* episodes (more resets, fewer steps
 metres from the slot); the learning curve and the benchmark score the task's own.
 ``--init MODEL`` starts from another model's weights (actor, critic and log σ, e.g. a
 behaviour clone of ``examples/bc.py --task``); its ``.json`` must name the same
-``fields`` and, as ``--no-norm-obs`` is then required, the same fixed ``obs_norm``
-(``--obs-scale``), so the policy sees the inputs it was fitted on. The curve's
+``fields``, the same ``estimator`` and, as ``--no-norm-obs`` is then required, the same
+fixed ``obs_norm`` (``--obs-scale``), so the policy sees the inputs it was fitted on. The curve's
 ``env_steps`` then count on from the model's own ``env_steps`` (its ``.json``; a clone's
 labelled and critic world-steps), so the two curves join.
 
@@ -212,11 +212,13 @@ def main(argv: list[str] | None = None) -> int:
             init_meta = load_metadata(args.init)
         except FileNotFoundError as exc:
             p.error(str(exc))
-        mine = {"features": "raw", "fields": args.fields, "obs_norm": fixed}
+        mine = {"features": "raw", "fields": args.fields, "obs_norm": fixed,
+                "estimator": args.estimator}
         for key, want in mine.items():
             if init_meta.get(key) != want:
                 p.error(f"--init {args.init}: its {key} is {init_meta.get(key)!r}, this run's "
-                        f"is {want!r} (give the --fields/--obs-scale it was trained with)")
+                        f"is {want!r} (give the --fields/--obs-scale/--estimator it was "
+                        "trained with)")
         try:
             model.set_parameters(str(args.init), exact_match=True, device="cpu")
         except (RuntimeError, ValueError) as exc:  # another net shape

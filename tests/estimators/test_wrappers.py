@@ -115,3 +115,41 @@ def test_estimate_stays_in_its_space_when_the_leader_is_never_seen():
     published = out[0, :, L["leader_estimate_var"]]
     assert published.max() == np.float32(1e6)  # ... and the observation saturates at it
     np.testing.assert_array_equal(published[var[0] < 1e6], var[0][var[0] < 1e6].astype(np.float32))
+
+
+def test_ego_obs_adds_the_estimate_in_the_own_frame_closer_to_the_slot_than_the_measurement():
+    from controllers import expert_policy
+    from formation_env.tasks import get_task
+
+    cfg = {**get_task("keep_measured").env_config(), "max_cycles": 300, "warmup_steps": 50}
+    bare = estimators.VectorLeaderStateEstimator(FormationVectorEnv(1, leader="vc_wc"), "ekf")
+    assert "leader_estimate_ego" not in bare.obs_layout  # without ego_obs: as before
+    assert bare.single_observation_space.shape == (40,)
+    env = estimators.VectorLeaderStateEstimator(FormationVectorEnv(2, **cfg), "ekf")
+    L = env.obs_layout
+    assert L["leader_estimate_ego"] == slice(42, 47) and L["slot_estimate_ego"] == slice(47, 49)
+    assert env.single_observation_space.shape == (49,)
+    pol = expert_policy("blended_hybrid", env)
+    obs, _ = env.reset(seed=4)
+    est_err, meas_err = [], []
+    for k in range(250):
+        obs, _, _, _, infos = env.step(pol.act_batch(obs))
+        assert env.single_observation_space.contains(obs[0, 0])
+        sim = env.env.sim
+        own = sim.pose[:, 1:]  # the followers' true poses
+        dx = sim.slot_xy - own[..., :2]
+        c, s = np.cos(own[..., 2]), np.sin(own[..., 2])
+        truth = np.stack([c * dx[..., 0] + s * dx[..., 1], -s * dx[..., 0] + c * dx[..., 1]], -1)
+        if k >= 100:
+            est_err.append(obs[..., L["slot_estimate_ego"]] - truth)
+            meas_err.append(obs[..., L["slot_ego"]] - truth)
+    rows = obs[0, 2]  # the estimate itself, rotated by the measured own pose
+    x, y, th = rows[L["leader_estimate"]][:3] - rows[L["pose"]]
+    c, s = np.cos(rows[L["pose"]][2]), np.sin(rows[L["pose"]][2])
+    np.testing.assert_allclose(
+        rows[L["leader_estimate_ego"]],
+        [c * x + s * y, -s * x + c * y, np.angle(np.exp(1j * th)), *rows[L["leader_estimate"]][3:]],
+        atol=1e-4,
+    )
+    est_rms, meas_rms = np.sqrt(np.mean(np.square(est_err))), np.sqrt(np.mean(np.square(meas_err)))
+    assert est_rms < 0.1 and est_rms < 0.5 * meas_rms, (est_rms, meas_rms)

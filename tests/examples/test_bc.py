@@ -118,3 +118,76 @@ def test_bad_clone_options_are_refused(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit):
         _example("bc").main([*argv, "--output", str(tmp_path / "m.zip")])
     assert message in capsys.readouterr().err
+
+
+def test_estimated_world_labels_are_the_expert_fed_by_the_same_estimate():
+    from controllers.expert import expert_policy
+    from estimators.wrappers import VectorLeaderStateEstimator
+    from formation_env.integrations.features import ObsTransform
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    cfg = {**get_task("keep_measured").env_config(), "max_cycles": 30}
+    wrapped = VectorLeaderStateEstimator(FormationVectorEnv(1, **cfg), filter="ekf")
+    D = wrapped.single_observation_space.shape[0]  # the raw row + the estimator's fields
+    transform = ObsTransform.for_env("raw", wrapped)  # whole wrapped rows
+    still = lambda x: np.zeros((len(x), 2), np.float32)  # noqa: E731 - the clone stands
+    x, y = _example("bc").collect_worlds(
+        cfg, transform, 2, 7, still, 0.0, "dynamic_fl", estimator="ekf"
+    )
+    assert x.shape == (30 * 2 * 5, D) and y.shape == (30 * 2 * 5, 2)
+    L = wrapped.obs_layout
+    assert np.all(x[:, L["leader_estimate_var"]] > 0)  # the filter's rows, not zeros
+    fresh = expert_policy("dynamic_fl", VectorLeaderStateEstimator(FormationVectorEnv(2, **cfg)))
+    want = []
+    for rows in x.reshape(30, 2, 5, D):
+        fresh.controller.reset()  # ξ from this row's applied speed, not from past labels
+        want.append(fresh.act_batch(rows))
+    np.testing.assert_allclose(y, np.concatenate(want).reshape(-1, 2), atol=1e-6)
+    bare = expert_policy("dynamic_fl", FormationVectorEnv(2, **cfg))  # its own α-β tracker
+    raw = x.reshape(30, 2, 5, D)[..., : FormationVectorEnv(1, **cfg).single_observation_space.shape[0]]
+    theirs = np.concatenate([bare.act_batch(rows) for rows in raw]).reshape(-1, 2)
+    assert np.abs(theirs - y).max() > 0.05  # so the labels above are the estimate's
+
+
+def test_a_clone_behind_an_estimator_records_it_and_is_scored_behind_it(tmp_path):
+    from baselines.policies import make_policy
+    from estimators.wrappers import VectorLeaderStateEstimator
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    out = tmp_path / "bc.zip"
+    fields = ["slot_estimate_ego", "leader_estimate_ego", "velocity", "slot"]
+    argv = ["--task", "keep_measured", "--estimator", "ekf", "--fields", *fields,
+            "--obs-scale", "slot_estimate_ego=0.1", "--expert", "dynamic_fl",
+            "--episodes", "2", "--rounds", "1", "--epochs", "2", "--max-cycles", "20",
+            "--net", "16", "--curve-episodes", "1", "--eval-episodes", "1",
+            "--output", str(out)]
+    assert _example("bc").main(argv) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["task"] == "keep_measured-v1" and meta["estimator"] == "ekf"
+    assert meta["fields"] == fields and meta["obs_norm"]["var"][:2] == pytest.approx([0.01] * 2)
+    assert 0.0 <= meta["eval_train"]["success_rate"] <= 1.0 and meta["eval_train"]["rms_e_d"] > 0
+    with open(str(out) + ".curve.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 2  # one row per round, scored behind the filter
+    env = FormationVectorEnv(2, **get_task("keep_measured").env_config())
+    seen, pol = make_policy(f"sb3:{out}", env)
+    assert isinstance(seen, VectorLeaderStateEstimator)  # the benchmark wraps it the same way
+    obs, _ = seen.reset(seed=1_000_000)
+    act = pol.act(obs, None)
+    assert act.shape == (2, 5, 2) and np.all(np.isfinite(act))
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--estimator", "ekf"], "--estimator needs --task"),
+        (["--task", "keep", "--estimator", "ekf"],
+         "task 'keep' does not allow estimator wrappers"),
+        (["--task", "keep_measured", "--estimator", "kf"], "--estimator must be one of ["),
+    ],
+)
+def test_bad_estimator_options_are_refused(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        _example("bc").main([*argv, "--output", str(tmp_path / "m.zip")])
+    assert message in capsys.readouterr().err

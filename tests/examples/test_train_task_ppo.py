@@ -180,3 +180,19 @@ def test_rewards_are_scaled_unless_told_not_to():
     raw = venv.step(zeros)[1]
     np.testing.assert_array_equal(rewards[1], raw)  # the env's own rewards reach PPO
     assert not np.allclose(rewards[0], raw)  # scaled by the running return std
+
+
+def test_init_refuses_a_clone_seen_through_another_estimator(tmp_path, capsys):
+    import bc
+
+    init = tmp_path / "bc.zip"
+    fields = ["slot_ego", "velocity"]  # fields of the bare env and of the wrapped one
+    assert bc.main(["--task", "keep_measured", "--estimator", "ekf", "--fields", *fields,
+                    "--episodes", "1", "--rounds", "0", "--epochs", "1", "--max-cycles", "10",
+                    "--net", "16", "--no-eval", "--output", str(init)]) == 0
+    with pytest.raises(SystemExit):
+        train_task_ppo.main(["--task", "keep_measured", "--total-timesteps", "10",
+                             "--num-worlds", "1", "--net", "16", "--fields", *fields,
+                             "--no-norm-obs", "--init", str(init),
+                             "--output", str(tmp_path / "m.zip")])
+    assert "its estimator is 'ekf', this run's is None" in capsys.readouterr().err
