@@ -12,12 +12,12 @@ from formation_env import formation_v1
 from formation_env.vector import FormationVectorEnv
 
 
-@pytest.mark.parametrize("filt", ["srukf", "ekf"])
-def test_parallel_api(filt):
-    parallel_api_test(
-        estimators.LeaderStateEstimator(formation_v1.parallel_env(leader="vc_wd"), filt),
-        num_cycles=30,
-    )
+@pytest.mark.parametrize(("filt", "ego"), [("srukf", False), ("ekf", False), ("ekf", True)])
+def test_parallel_api(filt, ego):
+    env = formation_v1.parallel_env(leader="vc_wd", ego_obs=ego)
+    wrapped = estimators.LeaderStateEstimator(env, filt)
+    assert ("slot_estimate_ego" in wrapped.obs_layout) == ego
+    parallel_api_test(wrapped, num_cycles=30)
 
 
 def test_layout_space_and_estimate_track_truth():
