@@ -124,13 +124,20 @@ def collect_worlds(
     beta: float = 1.0,
     expert: str = "blended_hybrid",
     estimator: str | None = None,
+    *,
+    memoryless: bool = True,
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Labelled (features, expert action) pairs of ``worlds`` vector-env worlds, one
-    episode each, every label from a memoryless expert.
+    """Labelled (features, expert action) pairs of ``worlds`` vector-env worlds.
 
-    Before each step the expert's controller forgets its state (the dynamic extension ξ
-    restarts from the follower's applied speed, Eq. 3.19), so the label of the next
-    observation depends on that observation only, whoever drove.
+    A memoryless expert (``memoryless=True``, the formation controllers) forgets its
+    state before each step (the dynamic extension ξ restarts from the follower's applied
+    speed, Eq. 3.19), so the label of the next observation depends on that observation
+    only, whoever drove; the round is one episode of every world (it stops at the first
+    episode end). A stateful expert (``memoryless=False``: ``des``, whose automaton,
+    echo memory and leader tracker are its state, Sec. 5.3) keeps its state along each
+    world's own trajectory, so a label is what the expert would command having seen that
+    history, whoever drove; every world runs ``episode_cycles`` steps, and a world
+    whose episode ends starts its next one (the env restarts the expert there).
 
     With ``estimator``, the worlds are wrapped in
     ``estimators.VectorLeaderStateEstimator(filter=estimator)``: the policy's rows are
@@ -153,13 +160,22 @@ def collect_worlds(
             ``policy``.
         expert: The expert that labels (a name of ``controllers.EXPERT_NAMES``).
         estimator: A filter name of ``estimators.FILTERS`` whose wrapper the worlds are
-            seen through, or None for the bare env.
+            seen through, or None for the bare env (a memoryless expert only).
+        memoryless: Whether the expert's state is reset before every label (above).
+
+    Raises:
+        ValueError: ``estimator`` with a stateful expert (``memoryless=False``).
 
     Returns:
-        ``(x (n, F), y (n, 2))``, n = worlds × followers × steps.
+        ``(x (n, F), y (n, 2))``, n = steps × worlds × followers (in that order).
     """
     import formation_env
 
+    if estimator is not None and not memoryless:
+        raise ValueError(
+            f"estimator={estimator!r} needs a memoryless expert (memoryless=True); the "
+            f"stateful {expert!r} is labelled on the bare env only"
+        )
     if estimator is None:
         env = formation_env.vector_env(worlds, **{**kwargs, "expert": expert})
         labeller = None
@@ -184,10 +200,10 @@ def collect_worlds(
         xs.append(x)
         ys.append(y)
         act = y if policy is None or rng.random() < beta else policy(x)
-        if labeller is None:
+        if labeller is None and memoryless:
             env.expert.controller.reset()  # the next label from the next observation alone
         obs, _, term, trunc, infos = env.step(np.asarray(act).reshape(*shape, 2))
-        if term.any() or trunc.any():  # auto-reset: the next observation is a new episode
+        if memoryless and (term.any() or trunc.any()):  # auto-reset: a new episode next
             break
     env.close()
     return np.concatenate(xs).astype(np.float32), np.concatenate(ys).astype(np.float32)
@@ -201,17 +217,84 @@ def fit_actor(
     The learning rate is 1e-3; with ``final_lr`` it falls along a cosine from 1e-3 at
     the first epoch to ``final_lr`` at the last.
     """
-    import math
-
     import torch
 
     pol = model.policy
     torch.manual_seed(seed)
     params = [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters()]
     params += list(pol.features_extractor.parameters())
-    opt = torch.optim.Adam(params, lr=1e-3)
     X, Y = torch.as_tensor(x), torch.as_tensor(np.clip(y, -1.0, 1.0))
-    n = len(X)
+
+    def loss_of(idx: Any) -> Any:
+        feat = pol.extract_features(X[idx], pol.pi_features_extractor)
+        mean = pol.action_net(pol.mlp_extractor.forward_actor(feat))
+        return torch.mean((mean - Y[idx]) ** 2)
+
+    return _regress(params, loss_of, len(X), epochs, 512, final_lr)
+
+
+def fit_torchrl_actor(
+    actor: Any,
+    x: NDArray,
+    y: NDArray,
+    epochs: int,
+    seed: int,
+    final_lr: float | None = None,
+    scale: float = 0.2,
+) -> float:
+    """:func:`fit_actor` for a TorchRL actor of
+    :func:`formation_env.integrations.torchrl.make_actor`: MSE of its deterministic
+    action (the ``TanhNormal``'s, what the benchmark runs) onto ``y``, plus MSE of its
+    ``scale`` output onto ``scale`` (the exploration a fine-tune starts from); returns
+    the final action MSE.
+
+    Args:
+        actor: The actor (N followers, F inputs, shared parameters).
+        x: Features, shape (n, F), n a multiple of N (rows of one world-step together,
+            as :func:`collect_worlds` returns them).
+        y: Expert actions, shape (n, 2) in [-1, 1].
+        epochs: Passes over the data (minibatches of about 512 rows).
+        seed: Torch seed of the minibatch order.
+        final_lr: As :func:`fit_actor`.
+        scale: Target of the Gaussian's scale before the tanh [-].
+    """
+    import torch
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from formation_env.integrations.torchrl import GROUP
+
+    torch.manual_seed(seed)
+    N = int(actor.module[0].module[0].n_agents)  # the MultiAgentMLP's followers
+    if len(x) % N:
+        raise ValueError(f"x must hold a multiple of {N} rows (whole world-steps), got {len(x)}")
+    X = torch.as_tensor(x).reshape(-1, N, x.shape[-1])
+    Y = torch.as_tensor(np.clip(y, -1.0, 1.0)).reshape(-1, N, 2)
+    out = [0.0]
+
+    def loss_of(idx: Any) -> Any:
+        td = TensorDict({(GROUP, "observation"): X[idx]}, batch_size=[len(idx)])
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = actor(td)
+        mse = torch.mean((td[GROUP, "action"] - Y[idx]) ** 2)
+        out[0] = float(mse.item())
+        return mse + torch.mean((td[GROUP, "scale"] - scale) ** 2)
+
+    _regress(list(actor.parameters()), loss_of, len(X), epochs, max(1, 512 // N), final_lr)
+    return out[0]
+
+
+def _regress(
+    params: list[Any], loss_of: Any, n: int, epochs: int, batch: int, final_lr: float | None
+) -> float:
+    """Adam (lr 1e-3, cosine to ``final_lr`` when given) on ``loss_of(indices)`` over
+    ``epochs`` shuffled passes of ``n`` samples in minibatches of ``batch``; returns the
+    last minibatch's loss."""
+    import math
+
+    import torch
+
+    opt = torch.optim.Adam(params, lr=1e-3)
     loss = torch.tensor(0.0)
     for epoch in range(epochs):
         if final_lr is not None:
@@ -219,11 +302,9 @@ def fit_actor(
             for group in opt.param_groups:
                 group["lr"] = final_lr + (1e-3 - final_lr) * c
         perm = torch.randperm(n)
-        for i in range(0, n, 512):
-            idx = perm[i : i + 512]
-            feat = pol.extract_features(X[idx], pol.pi_features_extractor)
-            mean = pol.action_net(pol.mlp_extractor.forward_actor(feat))
-            loss = torch.mean((mean - Y[idx]) ** 2)
+        for i in range(0, n, batch):
+            idx = perm[i : i + batch]
+            loss = loss_of(idx)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -288,25 +369,32 @@ def evaluate_rms(model_path: Path, seeds: int = 3) -> dict[str, tuple[float, flo
 def score_task(task: Any, policy: Any, episodes: int) -> dict[str, Any]:
     """The benchmark row of ``policy`` on ``episodes`` of ``task``'s training seeds from
     ``train_task_ppo.CURVE_SEED`` (the learning curves' episodes): a saved model's spec
-    (``"sb3:PATH"``) or an SB3 model in memory (raw features, cut and scaled as the
-    ``.json`` would say: ``(model, obs_norm, fields)``)."""
+    (``"sb3:PATH"``, ``"torchrl:PATH"``) or a model in memory, an SB3 model or a TorchRL
+    actor (a torch module), on raw features cut and scaled as its file would say, seen
+    through the estimator wrapper it names (or None): ``(model, obs_norm, fields,
+    estimator)``."""
     from train_task_ppo import CURVE_SEED
 
     from baselines.benchmark import evaluate
     from baselines.policies import Policy
     from formation_env.integrations.features import policy_transform
-    from formation_env.integrations.sb3 import SB3Policy
 
     if isinstance(policy, str):
         return evaluate(task, policy, episodes, CURVE_SEED, split="train")
     model, obs_norm, fields, estimator = policy
 
     def make(env: Any, seed: int) -> tuple[Any, Policy]:
+        import torch
+
         if estimator is not None:
             from estimators.wrappers import VectorLeaderStateEstimator
 
             env = VectorLeaderStateEstimator(env, filter=estimator)
-        pol = SB3Policy(model, policy_transform("raw", env, obs_norm, fields))
+        if isinstance(model, torch.nn.Module):
+            from formation_env.integrations.torchrl import TorchRLPolicy as Wrap
+        else:
+            from formation_env.integrations.sb3 import SB3Policy as Wrap
+        pol = Wrap(model, policy_transform("raw", env, obs_norm, fields))
         return env, Policy("bc", pol.act_batch)
 
     return evaluate(task, make, episodes, CURVE_SEED, split="train", label="bc")
@@ -348,8 +436,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-episodes", type=int, default=8,
                    help="with --task: training-seed episodes of the final measurement")
     p.add_argument("--log-std", type=float, default=-1.6, help="log std of the saved policy")
+    p.add_argument("--format", choices=["sb3", "torchrl"], default="sb3",
+                   help="torchrl (with --task): save a TorchRL actor checkpoint (.pt) that "
+                        "examples/train_torchrl.py --init warm-starts")
+    p.add_argument("--init-scale", type=float, default=0.4,
+                   help="torchrl: the actor's init_scale (as train_torchrl.py's)")
     p.add_argument("--no-eval", action="store_true")
     args = p.parse_args(argv)
+    if args.format == "torchrl":
+        return _main_torchrl(p, args, argv)
     if args.task is None and (args.fields or args.obs_scale):
         p.error("--fields and --obs-scale need --task (they select raw observation fields)")
     if args.task is not None and args.leader is not None:
@@ -484,6 +579,117 @@ def main(argv: list[str] | None = None) -> int:
               f"RMS e_d {s['rms_e_d']:.4f} m, contacts {s['collisions_per_episode']:.2f}")
     save_metadata(args.output, meta)
     print(json.dumps({k: meta[k] for k in ("bc", "seconds")}, indent=1))
+    return 0
+
+
+def _main_torchrl(p: argparse.ArgumentParser, args: argparse.Namespace,
+                  argv: list[str] | None) -> int:
+    """``--format torchrl``: DAgger into the TorchRL actor of ``examples/train_torchrl.py``
+    (fields and scales by default that script's :data:`train_torchrl.DEFAULTS` of the
+    task), saved by :func:`formation_env.integrations.torchrl.save_checkpoint`."""
+    if args.task is None:
+        p.error("--format torchrl needs --task")
+    if args.leader is not None:
+        p.error("--leader is the task's with --task")
+    if args.estimator is not None:
+        p.error("--estimator is not supported with --format torchrl (the bare env only)")
+    if args.output.suffix != ".pt":
+        p.error(f"--format torchrl writes a .pt checkpoint; --output must end in .pt, "
+                f"got {str(args.output)!r}")
+    import torch
+    from train_task_ppo import scale_norm
+    from train_torchrl import DEFAULTS
+
+    from controllers.expert import EXPERTS
+    from formation_env.integrations.features import policy_transform
+    from formation_env.integrations.sb3 import FieldSelection
+    from formation_env.integrations.torchrl import make_actor, save_checkpoint
+    from formation_env.tasks import training_task
+    from formation_env.vector import FormationVectorEnv
+
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        task = training_task(args.task)
+    except ValueError as exc:
+        p.error(str(exc))
+    defaults = DEFAULTS.get(task.name, {})
+    fields = args.fields or defaults.get("fields")
+    scales = args.obs_scale if args.obs_scale is not None else (
+        defaults.get("obs_scale") if args.fields is None else None)
+    if scales and not fields:
+        p.error("--obs-scale needs --fields")
+    kwargs = {**task.env_config(), "reward": env_kwargs()["reward"]}
+    if args.max_cycles is not None:
+        kwargs["max_cycles"] = args.max_cycles
+    try:
+        venv = FormationVectorEnv(1, **kwargs)
+        fixed = None
+        if scales:
+            sel = FieldSelection.for_env(fields, venv)
+            fixed = scale_norm(scales, sel.fields, sel.sizes)
+        transform = policy_transform("raw", venv, fixed, fields)
+    except ValueError as exc:
+        p.error(str(exc))
+    N, F = int(venv.num_agents), int(transform.space.shape[0])
+    actor = make_actor(N, F, args.net, share_params=True, init_scale=args.init_scale)
+    memoryless = args.expert in EXPERTS  # the formation controllers; des keeps its state
+
+    def clone(x: NDArray) -> NDArray:
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        X = torch.as_tensor(x).reshape(-1, N, F)
+        td = TensorDict({("followers", "observation"): X}, batch_size=X.shape[:1])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            act = actor(td)["followers", "action"]
+        return act.reshape(-1, 2).numpy()
+
+    def labelled(seed: int, policy: Any = None, beta: float = 1.0) -> tuple[NDArray, NDArray]:
+        return collect_worlds(kwargs, transform, args.episodes, seed, policy, beta, args.expert,
+                              memoryless=memoryless)
+
+    curve_path = Path(str(args.output) + ".curve.csv")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    if args.curve_episodes > 0:
+        with curve_path.open("w", newline="") as fh:
+            csv.writer(fh).writerow(CURVE_HEADER)
+    x, y = labelled(args.seed + 1000)
+    log: list[dict[str, float]] = []
+    scale = float(np.exp(args.log_std))
+    for rnd in range(args.rounds + 1):
+        loss = fit_torchrl_actor(actor, x, y, args.epochs, args.seed + rnd, args.final_lr, scale)
+        log.append({"round": rnd, "samples": len(x), "mse": loss})
+        print(f"round {rnd}: {len(x)} samples, actor MSE {loss:.2e}", flush=True)
+        if args.curve_episodes > 0:
+            row = score_task(task, (actor, fixed, fields, None), args.curve_episodes)
+            steps = len(x) // N
+            vals = [steps, steps * N, round((time.perf_counter() - t0) / 60, 2),
+                    round((time.process_time() - c0) / 60, 2), row["success_rate"],
+                    row["rms_e_d"]]
+            with curve_path.open("a", newline="") as fh:
+                csv.writer(fh).writerow(vals)
+        if rnd < args.rounds:
+            xn, yn = labelled(args.seed + 2000 + 100 * rnd, clone, 0.3)
+            x, y = np.concatenate([x, xn]), np.concatenate([y, yn])
+    meta: dict[str, Any] = {
+        "algo": "bc", "task": task.id, "n_agents": N, "n_inputs": F, "net": list(args.net),
+        "share_params": True, "fields": list(fields or []) or None, "obs_norm": fixed,
+        "estimator": None, "init_scale": args.init_scale, "expert": args.expert,
+        "env": {k: v for k, v in kwargs.items() if k != "reward"}, "bc": log,
+        "env_steps": len(x) // N, "minutes": round((time.perf_counter() - t0) / 60, 2),
+        "cpu_minutes": round((time.process_time() - c0) / 60, 2),
+        "command": "python examples/bc.py " + " ".join(sys.argv[1:] if argv is None else argv),
+    }
+    ckpt = save_checkpoint(args.output, actor, meta)
+    if not args.no_eval:
+        meta["eval_train"] = s = score_task(task, f"torchrl:{ckpt}", args.eval_episodes)
+        save_checkpoint(args.output, actor, meta)
+        print(f"BC on {task.name} (training seeds): success {s['success_rate']:.2f}, "
+              f"RMS e_d {s['rms_e_d']:.4f} m, contacts {s['collisions_per_episode']:.2f}")
+    print(json.dumps({"saved": str(ckpt), "bc": log, "env_steps": meta["env_steps"],
+                      "cpu_minutes": meta["cpu_minutes"]}))
     return 0
 
 

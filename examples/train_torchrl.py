@@ -28,6 +28,15 @@ evaluation seeds; at the end on ``--eval-episodes`` of them, through the policy 
     python examples/train_torchrl.py --algo mappo --task keep --seed 0 \\
         --max-minutes 12 --total-frames 5000000 --out runs/torchrl/mappo_keep_s0
 
+``--init CHECKPOINT`` starts the actor from a saved one (a behaviour clone of
+``examples/bc.py --format torchrl``, or another run's ``policy.pt``): its ``n_agents``,
+``n_inputs``, ``net``, ``share_params``, ``fields``, ``obs_norm`` and ``init_scale``
+must be this run's, so the actor sees the inputs it was fitted on. The critic starts
+fresh; ``--critic-warmup K`` fits it alone on the first K batches (the actor, and so
+the data it collects, unchanged), so the first actor updates do not follow a random
+critic's advantages. The curve's ``env_steps`` count on from the checkpoint's
+``env_steps`` (a clone's labelled world-steps), so the two curves join.
+
 Writes ``DIR/policy.pt`` (:func:`formation_env.integrations.torchrl.save_checkpoint`: the
 actor and its settings), ``DIR/curve.csv`` (``env_steps, minutes, cpu_minutes,
 success_rate, rms_e_d``; ``examples/plot_curves.py`` reads it) and ``DIR/run.json``
@@ -104,6 +113,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--eval-cycles", type=int, default=None,
                    help="cut evaluation episodes to this many steps (smoke tests only)")
+    p.add_argument("--init", type=Path, default=None, metavar="CHECKPOINT",
+                   help="start the actor from this checkpoint (same fields, scales and net)")
+    p.add_argument("--critic-warmup", type=int, default=0, metavar="K",
+                   help="fit only the critic on the first K batches (0: none)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -125,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("total_frames", "num_worlds", "n_steps", "minibatch", "epochs"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.critic_warmup < 0:
+        p.error(f"--critic-warmup must be >= 0, got {args.critic_warmup}")
     if scales and not fields:
         p.error("--obs-scale needs --fields")
 
@@ -145,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     from formation_env.integrations.torchrl import (
         GROUP,
         TorchRLPolicy,
+        load_checkpoint,
         make_actor,
         save_checkpoint,
         torchrl_env,
@@ -177,6 +193,22 @@ def main(argv: list[str] | None = None) -> int:
     S = int(env.observation_spec["state"].shape[-1])
 
     actor = make_actor(N, F, args.net, share_params=True, init_scale=args.init_scale)
+    mine = {"n_agents": N, "n_inputs": F, "net": list(args.net), "share_params": True,
+            "fields": list(fields or []) or None, "obs_norm": obs_norm,
+            "init_scale": args.init_scale}
+    offset = 0  # env-steps before this run (the --init checkpoint's)
+    if args.init is not None:
+        try:
+            init_actor, init_meta = load_checkpoint(args.init)
+        except (FileNotFoundError, ValueError) as exc:
+            p.error(f"--init {args.init}: {exc}")
+        for key, want in mine.items():
+            if init_meta.get(key) != want:
+                p.error(f"--init {args.init}: its {key} is {init_meta.get(key)!r}, this run's "
+                        f"is {want!r} (give the --fields/--obs-scale/--net/--init-scale it "
+                        "was trained with)")
+        actor.load_state_dict(init_actor.state_dict())
+        offset = int(init_meta.get("env_steps", 0))
     mappo = args.algo == "mappo"
     critic_keys = [(GROUP, "observation")]
     pre: list[Any] = []
@@ -220,11 +252,7 @@ def main(argv: list[str] | None = None) -> int:
 
     eval_task, eval_over = (task, {}) if args.eval_cycles is None else shorten(
         task, args.eval_cycles)
-    meta: dict[str, Any] = {
-        "algo": args.algo, "task": task.id, "n_agents": N, "n_inputs": F,
-        "net": list(args.net), "share_params": True, "fields": list(fields or []) or None,
-        "obs_norm": obs_norm, "estimator": None, "init_scale": args.init_scale,
-    }
+    meta: dict[str, Any] = {"algo": args.algo, "task": task.id, **mine, "estimator": None}
 
     def score(episodes: int) -> dict[str, Any]:
         pol = TorchRLPolicy(actor, env.transform)
@@ -253,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             w.writerows(curve)
         return point
 
-    env_steps, next_point = 0, 0
+    env_steps, next_point, batches = offset, offset, 0
     bar = tqdm(total=args.total_frames, unit="step", mininterval=5.0, file=sys.stderr,
                disable=args.no_progress)
     for data in collector:
@@ -265,12 +293,14 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.epochs):
             for _ in range(frames // buffer.batch_size):
                 out = loss(buffer.sample())
-                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                total = out["loss_critic"] if batches < args.critic_warmup else (
+                    out["loss_objective"] + out["loss_critic"] + out["loss_entropy"])
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
                 optim.step()
                 optim.zero_grad()
         collector.update_policy_weights_()
+        batches += 1
         env_steps += data.numel()
         bar.update(data.numel())
         if args.curve_every > 0 and env_steps >= next_point:
@@ -288,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     command = "python examples/train_torchrl.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
     meta.update({"env": env_cfg, "reward": reward.__dict__, "env_steps": env_steps,
+                 "init": None if args.init is None else str(args.init),
+                 "init_env_steps": offset, "critic_warmup": args.critic_warmup,
                  "minutes": round(minutes, 2), "cpu_minutes": round(cpu, 2),
                  "command": command})
     ckpt = save_checkpoint(args.out / "policy.pt", actor, meta)

@@ -191,3 +191,82 @@ def test_bad_estimator_options_are_refused(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit):
         _example("bc").main([*argv, "--output", str(tmp_path / "m.zip")])
     assert message in capsys.readouterr().err
+
+
+def test_a_torchrl_clone_fits_its_labels_and_its_exploration_scale():
+    pytest.importorskip("torchrl")
+    from formation_env.integrations.torchrl import GROUP, make_actor
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 6)).astype(np.float32)  # 100 world-steps of 3 followers
+    y = np.tanh(x[:, :2] - 0.5 * x[:, 2:4]).astype(np.float32)
+    actor = make_actor(3, 6, [32], init_scale=0.4)
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    def predict():
+        td = TensorDict({(GROUP, "observation"): torch.as_tensor(x).reshape(100, 3, 6)}, [100])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = actor(td)
+        return td[GROUP, "action"].reshape(-1, 2).numpy(), td[GROUP, "scale"].numpy()
+
+    before = float(np.mean((predict()[0] - y) ** 2))
+    mse = _example("bc").fit_torchrl_actor(actor, x, y, epochs=500, seed=0, scale=0.1)
+    act, scale = predict()
+    assert float(np.mean((act - y) ** 2)) == pytest.approx(mse, rel=0.5)
+    assert mse < 0.2 * before, (before, mse)
+    assert np.abs(scale - 0.1).mean() < 0.03  # the fine-tune's exploration (0.4 untrained)
+    with pytest.raises(ValueError, match=r"multiple of 3 rows \(whole world-steps\), got 299"):
+        _example("bc").fit_torchrl_actor(actor, x[:299], y[:299], epochs=1, seed=0)
+
+
+def test_a_torchrl_clone_of_des_runs_as_a_torchrl_policy(tmp_path):
+    pytest.importorskip("torchrl")
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from baselines.policies import make_policy
+    from formation_env.integrations.sb3 import FieldSelection
+    from formation_env.integrations.torchrl import load_checkpoint
+    from formation_env.tasks import get_task
+    from formation_env.vector import FormationVectorEnv
+
+    out = tmp_path / "bc.pt"
+    argv = ["--format", "torchrl", "--task", "obstacles", "--expert", "des", "--episodes", "2",
+            "--rounds", "1", "--epochs", "1", "--max-cycles", "15", "--no-eval",
+            "--output", str(out)]
+    assert _example("bc").main(argv) == 0
+    actor, meta = load_checkpoint(out)
+    defaults = _example("train_torchrl").DEFAULTS["obstacles"]
+    assert meta["fields"] == defaults["fields"] and meta["n_agents"] == 3
+    assert meta["n_inputs"] == 16 + 2 + 5 + 2 + 3 and meta["net"] == [64, 64]
+    assert meta["obs_norm"]["var"][:16] == pytest.approx([49.0] * 16)  # sonar / 7 m
+    # the stateful expert labels every world for the whole (shortened) episode, each round
+    assert [r["samples"] for r in meta["bc"]] == [15 * 2 * 3, 2 * 15 * 2 * 3]
+    assert meta["env_steps"] == 2 * 15 * 2 and meta["expert"] == "des"
+    env = FormationVectorEnv(2, **get_task("obstacles").env_config())
+    env, policy = make_policy(f"torchrl:{out}", env)
+    obs, _ = env.reset(seed=1_000_000)
+    act = policy.act(obs, None)
+    x = FieldSelection.for_env(meta["fields"], env)(obs) / np.sqrt(meta["obs_norm"]["var"])
+    td = TensorDict({("followers", "observation"): torch.as_tensor(np.clip(x, -10, 10),
+                                                                   dtype=torch.float32)}, [2])
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mean = actor(td)["followers", "action"].numpy()
+    assert act.shape == (2, 3, 2)
+    np.testing.assert_allclose(act, mean, atol=1e-6)
+
+
+def test_a_torchrl_clone_needs_a_task_and_a_pt_output(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        _example("bc").main(["--format", "torchrl", "--output", str(tmp_path / "m.pt")])
+    assert "--format torchrl needs --task" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _example("bc").main(["--format", "torchrl", "--task", "obstacles",
+                             "--output", str(tmp_path / "m.zip")])
+    assert "--output must end in .pt, got" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _example("bc").main(["--format", "torchrl", "--task", "keep_measured", "--estimator",
+                             "ekf", "--output", str(tmp_path / "m.pt")])
+    assert "--estimator is not supported with --format torchrl" in capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -91,3 +92,75 @@ def test_a_torchrl_checkpoint_of_another_task_is_refused(tmp_path):
         make_policy(f"torchrl:{path}", env)
     with pytest.raises(ValueError, match=r"policy 'torchrl:nope.pt': no file nope.pt"):
         make_policy("torchrl:nope.pt", env)
+
+
+def _clone_checkpoint(path, **changes):
+    """A checkpoint as ``examples/bc.py --format torchrl`` writes one for the tiny keep
+    runs below (their fields, scales and net), with random non-default weights."""
+    from train_task_ppo import scale_norm
+
+    from formation_env.integrations.torchrl import make_actor, save_checkpoint
+
+    keep = train_torchrl.DEFAULTS["keep"]
+    meta = {"algo": "bc", "n_agents": 5, "n_inputs": 12, "net": [8], "share_params": True,
+            "fields": keep["fields"], "init_scale": 0.4,
+            "obs_norm": scale_norm(keep["obs_scale"], keep["fields"], [2, 5, 2, 3]),
+            "estimator": None, "env_steps": 1000}
+    meta.update(changes)
+    torch.manual_seed(3)
+    actor = make_actor(5, 12, meta["net"], init_scale=meta["init_scale"])
+    with torch.no_grad():
+        for w in actor.parameters():
+            w.add_(torch.randn_like(w))
+    return save_checkpoint(path, actor, meta), actor
+
+
+_TINY = ["--algo", "mappo", "--task", "keep", "--num-worlds", "2", "--n-steps", "8",
+         "--total-frames", "16", "--minibatch", "8", "--epochs", "1", "--net", "8",
+         "--curve-every", "0", "--eval-episodes", "1", "--eval-cycles", "5", "--no-progress"]
+
+
+def test_init_warm_starts_the_actor_from_the_checkpoint(tmp_path):
+    from formation_env.integrations.torchrl import load_checkpoint
+
+    ckpt, clone = _clone_checkpoint(tmp_path / "bc.pt")
+    # the only batch fits the critic alone: the saved actor is the checkpoint's, weight for weight
+    out = tmp_path / "warm"
+    argv = [*_TINY, "--init", str(ckpt), "--critic-warmup", "1", "--out", str(out)]
+    assert train_torchrl.main(argv) == 0
+    actor, meta = load_checkpoint(out / "policy.pt")
+    want = clone.state_dict()
+    assert set(actor.state_dict()) == set(want)
+    for key, value in actor.state_dict().items():
+        torch.testing.assert_close(value, want[key], rtol=0, atol=0, msg=key)
+    assert meta["init"] == str(ckpt) and meta["init_env_steps"] == 1000
+    assert meta["env_steps"] == 1000 + 16  # the curve counts on from the clone's steps
+    # without the warm-up the PPO update moves it (the warm start is the starting point)
+    out = tmp_path / "tuned"
+    assert train_torchrl.main([*_TINY, "--init", str(ckpt), "--out", str(out)]) == 0
+    tuned, _ = load_checkpoint(out / "policy.pt")
+    moved = [k for k, v in tuned.state_dict().items() if not torch.equal(v, want[k])]
+    assert moved, "one PPO update changed no actor weight"
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"net": [16]}, r"its net is \[16\], this run's is \[8\]"),
+        ({"fields": ["slot_ego", "leader_ego", "velocity", "goal"]},
+         r"its fields is \['slot_ego', 'leader_ego', 'velocity', 'goal'\]"),
+        ({"obs_norm": None}, r"its obs_norm is None, this run's is \{'mean'"),
+        ({"init_scale": 1.0}, r"its init_scale is 1.0, this run's is 0.4"),
+    ],
+)
+def test_init_refuses_a_checkpoint_of_other_inputs_or_net(changes, message, tmp_path, capsys):
+    ckpt, _ = _clone_checkpoint(tmp_path / "bc.pt", **changes)
+    with pytest.raises(SystemExit):
+        train_torchrl.main([*_TINY, "--init", str(ckpt), "--out", str(tmp_path / "o")])
+    assert re.search(message, capsys.readouterr().err)
+
+
+def test_init_refuses_a_file_that_is_no_checkpoint(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        train_torchrl.main([*_TINY, "--init", str(tmp_path / "none.pt"), "--out", str(tmp_path)])
+    assert "no TorchRL checkpoint" in capsys.readouterr().err
