@@ -38,6 +38,17 @@ from ``train_task_ppo.CURVE_SEED`` (``eval_train`` in the ``.json``), and with
 ``.json``'s ``env_steps`` adds the critic's rollouts). It warm-starts
 ``examples/train_task_ppo.py --init``, whose curve counts on from that ``env_steps``.
 
+``--format torchrl`` (with ``--task``) clones into the actor of
+``examples/train_torchrl.py`` instead (:func:`formation_env.integrations.torchrl.make_actor`,
+its ``DEFAULTS`` fields and scales of the task unless ``--fields``/``--obs-scale`` say
+otherwise): MSE of the ``TanhNormal``'s deterministic action onto the labels, its scale
+fitted to ``exp(--log-std)``, saved by :func:`~formation_env.integrations.torchrl.save_checkpoint`
+(``--output`` a ``.pt``), so ``baselines.benchmark`` runs it as ``torchrl:PATH`` and
+``train_torchrl.py --init`` warm-starts MAPPO or IPPO from it (that script fits the
+critic). With a stateful expert (``des``: its automaton and memories, Sec. 5.3) the
+expert keeps its state along each world's own trajectory, whoever drives, and every
+world runs the whole ``episode_cycles`` (see :func:`collect_worlds`).
+
 Run::
 
     python examples/bc.py --output examples/models/bc_follower.zip --seed 0
@@ -46,6 +57,8 @@ Run::
     python examples/bc.py --task keep_measured --estimator ekf --expert blended_hybrid \\
         --fields slot_estimate_ego leader_estimate_ego velocity slot \\
         --output runs/bc_keep_measured.zip
+    python examples/bc.py --format torchrl --task obstacles --expert des --episodes 32 \\
+        --rounds 0 --epochs 30 --final-lr 1e-4 --output runs/bc_obstacles.pt
 """
 
 from __future__ import annotations

@@ -252,7 +252,9 @@ def main(argv: list[str] | None = None) -> int:
 
     eval_task, eval_over = (task, {}) if args.eval_cycles is None else shorten(
         task, args.eval_cycles)
-    meta: dict[str, Any] = {"algo": args.algo, "task": task.id, **mine, "estimator": None}
+    meta: dict[str, Any] = {"algo": args.algo, "task": task.id, **mine}
+    meta = {**{k: v for k, v in meta.items() if k != "init_scale"}, "estimator": None,
+            "init_scale": args.init_scale}  # the key order of runs before --init
 
     def score(episodes: int) -> dict[str, Any]:
         pol = TorchRLPolicy(actor, env.transform)
@@ -318,10 +320,11 @@ def main(argv: list[str] | None = None) -> int:
     command = "python examples/train_torchrl.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
     meta.update({"env": env_cfg, "reward": reward.__dict__, "env_steps": env_steps,
-                 "init": None if args.init is None else str(args.init),
-                 "init_env_steps": offset, "critic_warmup": args.critic_warmup,
                  "minutes": round(minutes, 2), "cpu_minutes": round(cpu, 2),
                  "command": command})
+    if args.init is not None:
+        meta.update({"init": str(args.init), "init_env_steps": offset,
+                     "critic_warmup": args.critic_warmup})
     ckpt = save_checkpoint(args.out / "policy.pt", actor, meta)
     final = evaluate(eval_task, f"torchrl:{ckpt}", args.eval_episodes, overrides=eval_over)
     run = {**meta, "settings": {k: (str(v) if isinstance(v, Path) else v)
