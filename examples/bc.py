@@ -479,21 +479,9 @@ def main(argv: list[str] | None = None) -> int:
         kwargs = env_kwargs(leader=args.leader or "vc_wc", max_cycles=max_cycles)
         features = "tracking"
     else:
-        from train_task_ppo import scale_norm
+        from train_task_ppo import parse_task, scale_norm
 
-        from formation_env.tasks import training_task
-
-        try:
-            task = training_task(args.task)
-        except ValueError as exc:
-            p.error(str(exc))
-        if args.estimator and not task.estimators:
-            p.error(f"task {task.name!r} does not allow estimator wrappers")
-        if args.estimator:
-            from estimators import FILTERS
-
-            if args.estimator not in FILTERS:
-                p.error(f"--estimator must be one of {list(FILTERS)}, got {args.estimator!r}")
+        task = parse_task(p, args.task, args.estimator)
         kwargs = {**task.env_config(), "reward": env_kwargs()["reward"]}  # the training reward
         if args.max_cycles is not None:
             kwargs["max_cycles"] = args.max_cycles

@@ -115,6 +115,25 @@ def scale_norm(
             "epsilon": 0.0}
 
 
+def parse_task(p: argparse.ArgumentParser, name: str, estimator: str | None) -> Any:
+    """The training task ``name`` (:func:`formation_env.tasks.training_task`), with
+    ``estimator`` checked against it and the filters: a bad one is a usage error of ``p``."""
+    from formation_env.tasks import training_task
+
+    try:
+        task = training_task(name)
+    except ValueError as exc:
+        p.error(str(exc))
+    if estimator:
+        from estimators import FILTERS
+
+        if not task.estimators:
+            p.error(f"task {task.name!r} does not allow estimator wrappers")
+        if estimator not in FILTERS:
+            p.error(f"--estimator must be one of {list(FILTERS)}, got {estimator!r}")
+    return task
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     p = argparse.ArgumentParser(description="PPO (SB3) on a benchmark task, raw observation.")
@@ -148,14 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-minutes", type=float, default=30.0, help="wall-time limit")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    from formation_env.tasks import training_task
-
-    try:
-        task = training_task(args.task)
-    except ValueError as exc:
-        p.error(str(exc))
-    if args.estimator and not task.estimators:
-        p.error(f"task {task.name!r} does not allow estimator wrappers")
+    task = parse_task(p, args.task, args.estimator)
     if args.total_timesteps < 1:
         p.error(f"--total-timesteps must be >= 1, got {args.total_timesteps}")
     if args.obs_scale and not (args.fields and args.no_norm_obs):
