@@ -85,6 +85,7 @@ def test_an_unknown_field_is_refused_with_the_known_ones(tmp_path, capsys):
         (["--task", "nope"], "unknown task 'nope'"),
         (["--task", "office_random"], "draws a map per episode"),
         (["--task", "keep", "--estimator", "ekf"], "does not allow estimator wrappers"),
+        (["--task", "keep_measured", "--estimator", "kf"], "--estimator must be one of ["),
     ],
 )
 def test_bad_tasks_are_refused(argv, message, tmp_path, capsys):
