@@ -599,28 +599,18 @@ def _main_torchrl(p: argparse.ArgumentParser, args: argparse.Namespace,
                 f"got {str(args.output)!r}")
     import torch
     from train_task_ppo import scale_norm
-    from train_torchrl import DEFAULTS
+    from train_torchrl import task_inputs
 
     from controllers.expert import EXPERTS
     from formation_env.integrations.features import policy_transform
     from formation_env.integrations.sb3 import FieldSelection
     from formation_env.integrations.torchrl import make_actor, save_checkpoint
-    from formation_env.tasks import training_task
     from formation_env.vector import FormationVectorEnv
 
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     t0, c0 = time.perf_counter(), time.process_time()
-    try:
-        task = training_task(args.task)
-    except ValueError as exc:
-        p.error(str(exc))
-    defaults = DEFAULTS.get(task.name, {})
-    fields = args.fields or defaults.get("fields")
-    scales = args.obs_scale if args.obs_scale is not None else (
-        defaults.get("obs_scale") if args.fields is None else None)
-    if scales and not fields:
-        p.error("--obs-scale needs --fields")
+    task, fields, scales = task_inputs(p, args.task, args.fields, args.obs_scale)
     kwargs = {**task.env_config(), "reward": env_kwargs()["reward"]}
     if args.max_cycles is not None:
         kwargs["max_cycles"] = args.max_cycles

@@ -121,27 +121,37 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def task_inputs(
+    p: argparse.ArgumentParser, name: str, fields: list[str] | None, obs_scale: list[str] | None
+) -> tuple[Any, list[str] | None, list[str] | None]:
+    """The training task ``name`` and the actor's fields and scales: those given, else
+    the task's :data:`DEFAULTS` (its scales only when no fields are given). A bad task
+    or scales without fields is a usage error of ``p``."""
+    from formation_env.tasks import training_task
+
+    try:
+        task = training_task(name)
+    except ValueError as exc:
+        p.error(str(exc))
+    defaults = DEFAULTS.get(task.name, {})
+    chosen = fields or defaults.get("fields")
+    scales = obs_scale if obs_scale is not None else (
+        defaults.get("obs_scale") if fields is None else None)  # fmt: skip
+    if scales and not chosen:
+        p.error("--obs-scale needs --fields")
+    return task, chosen, scales
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     p = _parser()
     args = p.parse_args(argv)
-    from formation_env.tasks import training_task
-
-    try:
-        task = training_task(args.task)
-    except ValueError as exc:
-        p.error(str(exc))
-    defaults = DEFAULTS.get(task.name, {})
-    fields = args.fields or defaults.get("fields")
-    scales = args.obs_scale if args.obs_scale is not None else (
-        defaults.get("obs_scale") if args.fields is None else None)
     for name in ("total_frames", "num_worlds", "n_steps", "minibatch", "epochs"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.critic_warmup < 0:
         p.error(f"--critic-warmup must be >= 0, got {args.critic_warmup}")
-    if scales and not fields:
-        p.error("--obs-scale needs --fields")
+    task, fields, scales = task_inputs(p, args.task, args.fields, args.obs_scale)
 
     import torch
     from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -172,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     env_cfg = task.env_config()
     for key in ("max_cycles", "warmup_steps"):
         value = getattr(args, key)
-        value = defaults.get(key) if value < 0 else (value or None)
+        value = DEFAULTS.get(task.name, {}).get(key) if value < 0 else (value or None)
         if value is not None:
             env_cfg[key] = value
     reward = RewardConfig(w_d=args.w_d, w_beta=args.w_beta, w_theta=args.w_theta,
