@@ -48,6 +48,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from controllers.state import check_positive
 from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
 from formation_env.robot import P3AT_SONARS
 
@@ -72,6 +73,9 @@ class Governor:
         share: Fraction of the free travel this robot may use: an echo may be another
             robot braking toward it, and two governed robots split the gap between
             them (reciprocal responsibility; 1 for a world of static obstacles).
+
+    Raises:
+        ValueError: a setting that is not finite and > 0, or ``share`` above 1, named.
     """
 
     radius: float
@@ -80,6 +84,11 @@ class Governor:
     gain: float = 1.0
     gap: float = 0.05
     share: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_positive(self, "radius", "a_max", "dt", "gain", "gap", "share")
+        if self.share > 1.0:
+            raise ValueError(f"Governor.share must be <= 1 (a fraction), got {self.share!r}")
 
     def params(self, static_share: float | None = None) -> tuple[float, ...]:
         """``[radius, a_max, dt, gain, gap, share, static_share]`` of :func:`_govern`

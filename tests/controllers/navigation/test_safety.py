@@ -154,3 +154,18 @@ def test_governed_speed_is_the_stop_bound_of_the_free_travel(gain):
         want = np.clip(v, -bound(astern), bound(ahead))
         assert np.mean(np.abs(want - v) > 1e-9) > (0.2 if scale < 1 else 0.0)  # bounds bind
         np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("radius", 0.0, r"Governor\.radius must be finite and > 0, got 0\.0"),
+        ("a_max", float("nan"), r"Governor\.a_max must be finite and > 0, got nan"),
+        ("dt", -0.1, r"Governor\.dt must be finite and > 0"),
+        ("share", 1.5, r"Governor\.share must be <= 1 \(a fraction\), got 1\.5"),
+    ],
+)
+def test_governor_refuses_settings_that_would_divide_by_zero_or_overclaim(field, value, message):
+    settings = {"radius": R, "a_max": A_MAX, "dt": DT, field: value}
+    with pytest.raises(ValueError, match=message):
+        Governor(**settings)
