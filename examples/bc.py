@@ -82,6 +82,17 @@ from train_sb3_ppo import env_kwargs, make_model
 CURVE_HEADER = ["env_steps", "timesteps", "minutes", "cpu_minutes", "success_rate", "rms_e_d"]
 
 
+def append_curve_row(
+    path: Path, env_steps: int, n_agents: int, t0: float, c0: float, row: dict[str, Any]
+) -> None:
+    """Append one :data:`CURVE_HEADER` row to ``path``: the clone's benchmark ``row``
+    after ``env_steps`` world-steps, with wall and CPU minutes since ``t0``/``c0``."""
+    vals = [env_steps, env_steps * n_agents, round((time.perf_counter() - t0) / 60, 2),
+            round((time.process_time() - c0) / 60, 2), row["success_rate"], row["rms_e_d"]]
+    with path.open("a", newline="") as fh:
+        csv.writer(fh).writerow(vals)
+
+
 def collect(
     kwargs: dict[str, Any],
     transform: Any,
@@ -529,10 +540,7 @@ def main(argv: list[str] | None = None) -> int:
         if task is None or args.curve_episodes < 1:
             return
         row = score_task(task, (model, fixed, args.fields, args.estimator), args.curve_episodes)
-        vals = [env_steps, env_steps * n_agents, round((time.perf_counter() - t0) / 60, 2),
-                round((time.process_time() - c0) / 60, 2), row["success_rate"], row["rms_e_d"]]
-        with curve_path.open("a", newline="") as fh:
-            csv.writer(fh).writerow(vals)
+        append_curve_row(curve_path, env_steps, n_agents, t0, c0, row)
 
     n_agents = model.get_env().A
     x, y = labelled(args.seed + 1000)
@@ -655,12 +663,7 @@ def _main_torchrl(p: argparse.ArgumentParser, args: argparse.Namespace,
         print(f"round {rnd}: {len(x)} samples, actor MSE {loss:.2e}", flush=True)
         if args.curve_episodes > 0:
             row = score_task(task, (actor, fixed, fields, None), args.curve_episodes)
-            steps = len(x) // N
-            vals = [steps, steps * N, round((time.perf_counter() - t0) / 60, 2),
-                    round((time.process_time() - c0) / 60, 2), row["success_rate"],
-                    row["rms_e_d"]]
-            with curve_path.open("a", newline="") as fh:
-                csv.writer(fh).writerow(vals)
+            append_curve_row(curve_path, len(x) // N, N, t0, c0, row)
         if rnd < args.rounds:
             xn, yn = labelled(args.seed + 2000 + 100 * rnd, clone, 0.3)
             x, y = np.concatenate([x, xn]), np.concatenate([y, yn])
