@@ -368,7 +368,7 @@ def _lane_free_at(
     for i in range(k):
         px, py, dx, dy = lane[i, 0], lane[i, 1], lane[i, 2], lane[i, 3]
         qx, qy = px - dy * shift, py + dx * shift
-        if _clearance(qx, qy, segments, circles) < body:
+        if not _clear_of(qx, qy, segments, circles, body):
             return False
         if not _passable(prev_x, prev_y, qx, qy, segments, circles, radius):
             return False
@@ -377,15 +377,29 @@ def _lane_free_at(
 
 
 @nb.njit(cache=True)
-def _clearance(x: float, y: float, segments: NDArray, circles: NDArray) -> float:
-    """Distance from (x, y) to the nearest wall or circle surface [m]."""
-    c = math.inf
+def _clear_of(x: float, y: float, segments: NDArray, circles: NDArray, body: float) -> bool:
+    """Whether (x, y) is at least ``body`` from every wall and circle surface.
+
+    A wall or circle whose bounding box, grown by ``body``, leaves out (x, y) is
+    farther than ``body`` and is skipped before any distance is computed (exact: the
+    distance is at least the gap along either axis).
+    """
     for j in range(segments.shape[0]):
         s = segments[j]
-        c = min(c, _to_segment(x, y, s[0], s[1], s[2], s[3]))
+        if (
+            x < min(s[0], s[2]) - body or x > max(s[0], s[2]) + body
+            or y < min(s[1], s[3]) - body or y > max(s[1], s[3]) + body
+        ):  # fmt: skip
+            continue
+        if _to_segment(x, y, s[0], s[1], s[2], s[3]) < body:
+            return False
     for j in range(circles.shape[0]):
-        c = min(c, math.hypot(x - circles[j, 0], y - circles[j, 1]) - circles[j, 2])
-    return c
+        reach = circles[j, 2] + body
+        if abs(x - circles[j, 0]) > reach or abs(y - circles[j, 1]) > reach:
+            continue
+        if math.hypot(x - circles[j, 0], y - circles[j, 1]) - circles[j, 2] < body:
+            return False
+    return True
 
 
 @nb.njit(cache=True)
@@ -442,14 +456,28 @@ def _passable(
     ax: float, ay: float, bx: float, by: float, segments: NDArray, circles: NDArray,
     radius: float,
 ) -> bool:  # fmt: skip
-    """Whether a disc of ``radius`` can drive straight from a to b past walls and circles."""
+    """Whether a disc of ``radius`` can drive straight from a to b past walls and circles.
+
+    Walls and circles whose bounding boxes are farther than the clearance from a-b's
+    along either axis are skipped (exact, as in :func:`_clear_of`).
+    """
     clear = radius + OPEN_MARGIN
+    lo_x, hi_x = min(ax, bx) - clear, max(ax, bx) + clear
+    lo_y, hi_y = min(ay, by) - clear, max(ay, by) + clear
     for j in range(segments.shape[0]):
-        if _segment_gap(ax, ay, bx, by, segments[j]) < clear:
+        s = segments[j]
+        if (
+            max(s[0], s[2]) < lo_x or min(s[0], s[2]) > hi_x
+            or max(s[1], s[3]) < lo_y or min(s[1], s[3]) > hi_y
+        ):  # fmt: skip
+            continue
+        if _segment_gap(ax, ay, bx, by, s) < clear:
             return False
     for j in range(circles.shape[0]):
-        cx, cy = circles[j, 0], circles[j, 1]
-        if _to_segment(cx, cy, ax, ay, bx, by) < circles[j, 2] + clear:
+        cx, cy, cr = circles[j, 0], circles[j, 1], circles[j, 2]
+        if cx + cr < lo_x or cx - cr > hi_x or cy + cr < lo_y or cy - cr > hi_y:
+            continue
+        if _to_segment(cx, cy, ax, ay, bx, by) < cr + clear:
             return False
     return True
 
@@ -502,7 +530,7 @@ def _via(
     free = np.zeros((nx, ny), dtype=np.bool_)
     for i in range(nx):
         for j in range(ny):
-            free[i, j] = _clearance(x0 + i * _GRID, y0 + j * _GRID, segments, circles) >= clear
+            free[i, j] = _clear_of(x0 + i * _GRID, y0 + j * _GRID, segments, circles, clear)
     si = min(max(int((qx - x0) / _GRID + 0.5), 0), nx - 1)
     sj = min(max(int((qy - y0) / _GRID + 0.5), 0), ny - 1)
     gi = min(max(int((cx - x0) / _GRID + 0.5), 0), nx - 1)
