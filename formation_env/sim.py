@@ -456,7 +456,14 @@ class Simulator:
         self, rng: np.random.Generator, circles: NDArray, start: NDArray
     ) -> tuple[NDArray | None, int]:
         """Draw the followers around a leader at ``start``: ``(pose, -1)`` or ``(None, k)``
-        when follower k found no free place in ``spawn_max_tries`` draws."""
+        when follower k found no free place in ``spawn_max_tries`` draws.
+
+        A follower is drawn about its slot, and only where it sees its leader (no wall
+        between them) in the leader's room when the map names rooms. A slot that lies
+        behind a wall or in another room is first moved to its feasible slot
+        (:func:`~formation_env.geometry.feasible_slots`): a follower never starts cut
+        off from its team.
+        """
         cfg = self.config
         r = cfg.robot.radius
         pose = np.zeros((self.R, 3))
@@ -464,12 +471,19 @@ class Simulator:
         for k in range(self.N):  # reset only; each follower placed after its leader
             lead = pose[self.leader_index[k]]
             d, beta, _ = self.slots[k]
+            ang = lead[2] + beta
+            centre = lead[:2] + d * np.array([np.cos(ang), np.sin(ang)])
+            if not self._in_sight(lead[:2], centre):
+                moved, _ = feasible_slots(
+                    lead[None, None, :2], centre[None, None], self.segments, circles[None],
+                    self.world.bounds, r, rooms=self._rooms, separate=False,
+                    doors=self.world.doors,
+                )  # fmt: skip
+                centre = moved[0, 0]
             for _try in range(cfg.spawn_max_tries):
-                ang = lead[2] + beta
-                xy = lead[:2] + d * np.array([np.cos(ang), np.sin(ang)])
-                xy = xy + rng.normal(0.0, cfg.spawn_xy_std, 2)
+                xy = centre + rng.normal(0.0, cfg.spawn_xy_std, 2)
                 th = wrap_angle(lead[2] + rng.normal(0.0, cfg.spawn_theta_std))
-                if self._free(xy, pose[: k + 1, :2], circles, r):
+                if self._free(xy, pose[: k + 1, :2], circles, r) and self._in_sight(lead[:2], xy):
                     pose[k + 1] = (xy[0], xy[1], th)
                     break
             else:
@@ -514,6 +528,26 @@ class Simulator:
                     continue
                 out.append((np.array([xy[0], xy[1], heading]), w))
         return out
+
+    def _in_sight(self, a: NDArray, b: NDArray) -> bool:
+        """Whether no wall crosses the segment a -> b and, when the map names rooms and
+        a stands in one, b lies in that room too."""
+        s = self.segments
+        if len(s):
+            ab, e = b - a, s[:, 2:] - s[:, :2]
+            side_1 = ab[0] * (s[:, 1] - a[1]) - ab[1] * (s[:, 0] - a[0])
+            side_2 = ab[0] * (s[:, 3] - a[1]) - ab[1] * (s[:, 2] - a[0])
+            side_a = e[:, 0] * (a[1] - s[:, 1]) - e[:, 1] * (a[0] - s[:, 0])
+            side_b = e[:, 0] * (b[1] - s[:, 1]) - e[:, 1] * (b[0] - s[:, 0])
+            if np.any((side_1 * side_2 < 0) & (side_a * side_b < 0)):
+                return False
+        rooms = self._rooms
+        home = (rooms[:, 0] < a[0]) & (a[0] < rooms[:, 1])
+        home &= (rooms[:, 2] < a[1]) & (a[1] < rooms[:, 3])
+        if home.any():
+            q = rooms[np.argmax(home)]
+            return bool(q[0] < b[0] < q[1] and q[2] < b[1] < q[3])
+        return True
 
     def _free(self, xy: NDArray, others: NDArray, circles: NDArray, r: float) -> bool:
         """Whether a disc of radius r at xy clears robots, circles, walls and bounds."""

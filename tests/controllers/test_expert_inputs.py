@@ -19,12 +19,17 @@ def _followers(env):
     return [a for a in env.possible_agents if a.startswith("follower_")]
 
 
+#: Sonars of 2.5 m: the wedge's followers beyond the first two start out of range of
+#: their leader (no follower starts behind a wall: the spawn keeps each in sight).
+SHORT_SIGHT = dict(scenario="office", sonar=formation_env.SonarConfig(max_range=2.5))
+
+
 def test_every_expert_is_finite_at_200_office_resets():
-    """At an office reset many followers do not see their leader (the tracker's
-    placeholder for it is the follower's own pose, d = 0): every expert stays finite,
-    in ``infos["expert_action"]`` and called directly, and the formation laws hold
-    the followers that have no leader estimate still."""
-    venv = formation_env.vector_env(SEEDS, scenario="office", expert="blended_hybrid")
+    """At an office reset with short sonars most followers do not see their leader
+    (the tracker's placeholder for it is the follower's own pose, d = 0): every expert
+    stays finite, in ``infos["expert_action"]`` and called directly, and the formation
+    laws hold the followers that have no leader estimate still."""
+    venv = formation_env.vector_env(SEEDS, expert="blended_hybrid", **SHORT_SIGHT)
     obs, vinfos = venv.reset(seed=0)  # world b == a single env reset with seed b
     assert np.isfinite(vinfos["expert_action"]).all()
     rows = venv.agents.index("follower_0") + np.arange(venv.sim.N)
@@ -36,7 +41,7 @@ def test_every_expert_is_finite_at_200_office_resets():
         if name != "des":  # the DES supervisor has its own behaviour for a lost leader
             np.testing.assert_array_equal(act[unseen], 0.0)
             assert (np.abs(act[~unseen]).sum(axis=-1) > 0).mean() > 0.9, name
-    env = formation_env.parallel_env(scenario="office", expert="blended_hybrid")
+    env = formation_env.parallel_env(expert="blended_hybrid", **SHORT_SIGHT)
     for seed in range(SEEDS):
         _, infos = env.reset(seed=seed)
         label = np.stack([infos[a]["expert_action"] for a in _followers(env)])

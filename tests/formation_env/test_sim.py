@@ -373,6 +373,29 @@ def test_a_formation_that_fits_at_the_start_starts_there():
     np.testing.assert_array_equal(env.sim.pose[0, 0], env.sim.world.start)
 
 
+def test_no_follower_starts_cut_off_from_its_leader():
+    """The office's default team (wedge, 5 followers): the fifth slot lies through the
+    wall in the room above on some seeds; such a follower starts at its feasible slot
+    instead, in sight of its leader and in its room (it once started in the next room
+    and its reference waited there for good)."""
+    env = formation_env.vector_env(8, scenario="office")
+    env.reset(seed=0)
+    sim = env.sim
+    rooms = np.array(list(sim.world.rooms.values()))
+    lead = sim.pose[:, sim.leader_index, :2]  # (B, N, 2)
+    fol = sim.pose[:, 1:, :2]
+    crosses = path_crosses_wall(lead.reshape(-1, 2), fol.reshape(-1, 2), sim.segments)
+    assert not crosses.any()
+
+    def room(xy):
+        inside = (rooms[:, 0] < xy[..., :1]) & (xy[..., :1] < rooms[:, 1])
+        inside &= (rooms[:, 2] < xy[..., 1:]) & (xy[..., 1:] < rooms[:, 3])
+        return np.argmax(inside, axis=-1)
+
+    np.testing.assert_array_equal(room(fol), room(lead))
+    assert penetration(sim) <= 0.0
+
+
 def test_a_formation_that_fits_nowhere_still_raises():
     with pytest.raises(
         ValueError, match=r"does not fit the map's start area or anywhere along its route"
