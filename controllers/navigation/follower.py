@@ -854,7 +854,10 @@ class DESFollowerExpert:
             vl, wl = point_control(
                 own[lost], goal, np.zeros(2), 0.6, cfg.gains.offset, cfg.recovery_speed
             )
-            go = far & self.seen[lost]
+            # a reference is known once the leader sent one; a last-seen place once seen
+            sent = None if self.channel is None else self.channel.sent[:, None]
+            known = (self.seen if sent is None else np.broadcast_to(sent, lost.shape))[lost]
+            go = far & known
             v[lost], w[lost] = np.where(go, vl, 0.0), np.where(go, wl, 0.0)
         ra = beh == names.index("reactive_avoidance")
         if ra.any():

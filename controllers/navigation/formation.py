@@ -34,6 +34,10 @@ its followers over a team channel (:class:`TeamChannel`):
     filing into the room through the door), the way round the map alone, and the
     reference queues behind them: it comes no nearer than ``2 r + spacing_margin`` to
     a mate it is closing on.
+  - **cut off:** a reference that has found no lane it can enter for ``_CUT_OFF``
+    seconds (its follower in another room or behind a wall) heads, from where its
+    follower stands, for the feasible slot by the grid search's way round the walls
+    (:func:`_via`) until a lane opens: a follower is never left waiting for good.
 
   Each reference is pushed out of walls and obstacles (to ``r + ref_margin``) after
   every move, so it never passes through one. The trail leads through free space
@@ -98,6 +102,9 @@ _GRID_PAD = 2.0
 #: farther out than the slot's own.
 _LANE_STEP = 0.1
 _LANE_WIDEN = 5
+#: A reference that found no lane it can enter for this long is cut off from the team
+#: (its follower in another room, behind a wall) and is led round the walls [s].
+_CUT_OFF = 2.0
 #: A way is open where a disc this much wider than a robot's body passes [m].
 OPEN_MARGIN = 0.05
 #: A follower's way to its slot at the goal counts as comfortably open where a disc
@@ -184,6 +191,7 @@ class TeamChannel:
             reference's distance to where it should be beyond a leash, shape (B, N) [m].
         clear: Whether the straight way from each follower to its reference is free on
             the leader's map, shape (B, N).
+        waited: How long each reference has found no lane it can enter, shape (B, N) [s].
         sent: Which worlds' leaders sent references this episode, shape (B,).
     """
 
@@ -202,6 +210,7 @@ class TeamChannel:
         self.lag = np.zeros((B, N))
         self.clear = np.zeros((B, N), dtype=bool)
         self.via = np.zeros((B, N, 2))  # the way to a feasible slot round an obstacle
+        self.waited = np.zeros((B, N))
         self.sent = np.zeros(B, dtype=bool)
         self.fresh = np.ones(B, dtype=bool)
 
@@ -217,6 +226,7 @@ class TeamChannel:
         self.rank[w] = np.arange(len(self.slots))
         self.lag[w] = 0.0
         self.clear[w] = False
+        self.waited[w] = 0.0
         for field in (self.pose, self.vel, self.target, self.desired, self.via):
             field[w] = 0.0
 
@@ -676,6 +686,7 @@ def _team_references(
     lag: NDArray,
     clear: NDArray,
     via: NDArray,
+    waited: NDArray,
 ) -> None:
     """The leader's references for every follower of every world (in place).
 
@@ -693,7 +704,7 @@ def _team_references(
         prm: ``[radius, spacing_margin, wall_margin, ref_margin, ref_speed, dt,
             look_ahead, leash]``.
         fresh: Worlds whose references start on their desired points (B,).
-        rank, mode, desired, target, target_vel, ref, lag, clear, via: The
+        rank, mode, desired, target, target_vel, ref, lag, clear, via, waited: The
             channel's fields, updated (:class:`TeamChannel`).
     """
     radius, gap, wall_margin, ref_margin, ref_speed, dt, look, leash = (
@@ -777,9 +788,17 @@ def _team_references(
                     circ, body, radius, placed, q + 1, apart,
                 )  # fmt: skip
                 mode[b, k] = MODE_SLOT if found == 1 else MODE_QUEUED
+                waited[b, k] = waited[b, k] + dt if found == 0 else 0.0
                 if found == 0:  # no free lane it can enter: the reference waits
                     cx, cy = sx, sy
                     mode[b, k] = MODE_WAITING
+                    if heard[b, k] and waited[b, k] >= _CUT_OFF:
+                        # cut off (another room, behind a wall): toward its feasible
+                        # slot round the walls, from where its follower is
+                        cx, cy, _ = _via(
+                            fpose[b, k, 0], fpose[b, k, 1], feasible[b, k, 0],
+                            feasible[b, k, 1], lx, ly, segments, circ, radius,
+                        )  # fmt: skip
             placed[q + 1, 0], placed[q + 1, 1] = cx, cy
             desired[b, k, 0], desired[b, k, 1] = cx, cy
             # the reference moves toward it through free space
@@ -917,6 +936,7 @@ def team_references(
         ch.lag,
         ch.clear,
         ch.via,
+        ch.waited,
     )
     ch.sent[:] = True
     ch.fresh[:] = False

@@ -226,6 +226,36 @@ def test_the_team_arrives_together_in_the_office_goal_room(formation, seed):
     assert np.all((x0 < pose[:, 0]) & (pose[:, 0] < x1) & (y0 < pose[:, 1]) & (pose[:, 1] < y1))
 
 
+def test_a_follower_cut_off_in_the_next_room_rejoins_and_the_team_arrives(monkeypatch):
+    """The office's default team (wedge, 5 followers) with its last follower started in
+    the room above the start, through the wall: no lane of the trail can be entered
+    from there, so its reference is led round the walls (the team layer's cut-off
+    rule), and the follower, which has never seen its leader, tracks it (the reference
+    comes over the channel). It once stood there for good and the team never arrived;
+    now it arrives at 162 s (a five-follower wedge is slow through the office)."""
+    from formation_env.sim import Simulator
+
+    spawn = Simulator._spawn
+
+    def cut_off(self, rng, circles):
+        pose, w = spawn(self, rng, circles)
+        pose[5, :2] = (0.5, 10.8)  # the upper-left room; the door is at x 3.0-4.6
+        return pose, w
+
+    monkeypatch.setattr(Simulator, "_spawn", cut_off)
+    env = FormationVectorEnv(1, scenario="office", leader="des", max_cycles=2500)
+    obs, _ = env.reset(seed=1)
+    ex = expert_policy("des", env)
+    arrived, left = False, False
+    for _ in range(2500):  # bounded: the episode ends at team arrival
+        obs, _, terminated, truncated, infos = env.step(ex.act_batch(obs))
+        left |= bool(env.sim.pose[0, 5, 1] < 10.0)  # through the door, into the start room
+        if terminated[0].any() or truncated[0].any():
+            arrived = bool(infos["team_arrived"][0])
+            break
+    assert left and arrived, env.sim.slot_error[0]
+
+
 def test_the_last_follower_settles_soon_after_the_leader_arrives():
     """Triangle, office seed 0: the followers come through the goal door one behind the
     other, each reference queued behind the mate in its way instead of waiting where it
