@@ -7,8 +7,11 @@
 Targets, 1 leader + 5 followers with 16 sonars each:
 single env on ``open`` ≥ 5× MPE2 ``simple_spread_v4`` (6 agents); ``vector_env`` at
 B = 1024 ≥ 10× VMAS ``navigation`` (6 agents, 12-ray lidar, CPU) at 1024 envs;
-``office`` within 3× of ``open``. MPE2 and VMAS are measured when the ``bench`` extra is
-installed. Figures are env-steps/s (one step of one world with all its agents).
+``office`` within 3× of ``open``; the office driven by the DES expert (B = 128) with
+its DES leader ≥ 0.6× the same with ``leader="route"``, and the ``des`` expert's
+``act_batch`` ≤ 3× ``blended_hybrid``'s on the same observations (``--driven-envs``).
+MPE2 and VMAS are measured when the ``bench`` extra is installed. Figures are
+env-steps/s (one step of one world with all its agents).
 """
 
 from __future__ import annotations
@@ -69,6 +72,39 @@ def batched(scenario: str, formation: str, num_envs: int, steps: int, leader: st
     return rate(lambda: venv.step(acts), steps, num_envs)
 
 
+def driven(leader: str, num_envs: int, steps: int, warmup: int = 50) -> tuple[float, float, float]:
+    """The office with the DES expert driving its followers, as a user runs it.
+
+    Random actions leave the followers jittering at the start, where the DES leader's
+    team layer (lanes, queues, ways round walls) costs least; driven, the team spreads
+    along the route and queues at doors. Times ``vector_env.step`` and, on the same
+    observations, the ``des`` and ``blended_hybrid`` experts' ``act_batch`` over
+    ``steps`` steps after ``warmup``.
+
+    Returns:
+        ``(env-steps/s, des act_batch [ms], blended_hybrid act_batch [ms])``.
+    """
+    from controllers import expert_policy
+
+    venv = formation_env.vector_env(
+        num_envs, scenario="office", formation="wedge", n_followers=5, leader=leader
+    )
+    obs, _ = venv.reset(seed=0)
+    des, hybrid = expert_policy("des", venv), expert_policy("blended_hybrid", venv)
+    t_env = t_des = t_hyb = 0.0
+    for i in range(warmup + steps):  # bounded
+        t0 = time.perf_counter()
+        act = des.act_batch(obs)
+        t1 = time.perf_counter()
+        hybrid.act_batch(obs)
+        t2 = time.perf_counter()
+        obs, *_ = venv.step(act)
+        t3 = time.perf_counter()
+        if i >= warmup:
+            t_des, t_hyb, t_env = t_des + t1 - t0, t_hyb + t2 - t1, t_env + t3 - t2
+    return steps * num_envs / t_env, 1e3 * t_des / steps, 1e3 * t_hyb / steps
+
+
 def mpe2(steps: int) -> float | None:
     try:
         from mpe2 import simple_spread_v4
@@ -106,6 +142,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer steps, skip VMAS at 1024")
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument(
+        "--driven-envs",
+        type=int,
+        default=128,
+        help="worlds of the office rows driven by the DES expert (0: skip them)",
+    )
+    parser.add_argument(
         "--leader",
         nargs="+",
         default=list(OFFICE_LEADERS),
@@ -125,6 +167,9 @@ def main(argv: list[str] | None = None) -> None:
     fig[f"formation open, B={B}"] = batched("open", "table3_1", B, nb, OPEN_LEADER)
     for lead, name in office.items():
         fig[f"{name}, B={B}"] = batched("office", "wedge", B, nb, lead)
+    D, cost = args.driven_envs, {}
+    for lead, name in office.items() if D else ():
+        fig[f"{name}, B={D}, driven by expert:des"], *cost[lead] = driven(lead, D, nb * 2)
     fig["MPE2 simple_spread_v4 (6 agents), single"] = mpe2(n1)
     fig["VMAS navigation (6 agents), 1 env"] = vmas(1, max(n1 // 10, 50))
     fig[f"VMAS navigation (6 agents), {B} envs"] = None if args.quick else vmas(B, 20)
@@ -152,6 +197,18 @@ def main(argv: list[str] | None = None) -> None:
     for name in office.values():
         ratio(f"formation open, B={B}", f"{name}, B={B}", 3, better="lower")
         ratio("formation open, single", f"{name}, single", 3, better="lower")
+    if "route" in office and "des" in office and D:
+        ratio(
+            f"{office['des']}, B={D}, driven by expert:des",
+            f"{office['route']}, B={D}, driven by expert:des",
+            0.6,
+        )
+    for lead, (t_des, t_hyb) in cost.items():
+        print(
+            f"- office (leader={lead}), B={D}, driven: act_batch des {t_des:.2f} ms, "
+            f"blended_hybrid {t_hyb:.2f} ms = {t_des / t_hyb:.1f}x (target <= 3x: "
+            f"{'met' if t_des <= 3 * t_hyb else 'NOT met'})"
+        )
 
 
 if __name__ == "__main__":
