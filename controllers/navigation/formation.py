@@ -537,16 +537,14 @@ def _via(
     nx = int((max(qx, cx, ax) + _GRID_PAD - x0) / _GRID) + 1
     ny = int((max(qy, cy, ay) + _GRID_PAD - y0) / _GRID) + 1
     clear = radius + margin
-    free = np.zeros((nx, ny), dtype=np.bool_)
-    for i in range(nx):
-        for j in range(ny):
-            free[i, j] = _clear_of(x0 + i * _GRID, y0 + j * _GRID, segments, circles, clear)
+    # whether a cell is free, computed when the search first reaches it (-1: not yet)
+    free = np.full((nx, ny), -1, dtype=np.int8)
     si = min(max(int((qx - x0) / _GRID + 0.5), 0), nx - 1)
     sj = min(max(int((qy - y0) / _GRID + 0.5), 0), ny - 1)
     gi = min(max(int((cx - x0) / _GRID + 0.5), 0), nx - 1)
     gj = min(max(int((cy - y0) / _GRID + 0.5), 0), ny - 1)
-    free[si, sj] = True  # the robot's own cell, and its goal
-    free[gi, gj] = True
+    free[si, sj] = 1  # the robot's own cell, and its goal
+    free[gi, gj] = 1
     parent = np.full(nx * ny, -1, dtype=np.int64)
     queue = np.empty(nx * ny, dtype=np.int64)
     start, goal = si * ny + sj, gi * ny + gj
@@ -560,7 +558,13 @@ def _via(
         for di in range(-1, 2):
             for dj in range(-1, 2):
                 ni, nj = ci + di, cj + dj
-                if 0 <= ni < nx and 0 <= nj < ny and free[ni, nj]:
+                if not (0 <= ni < nx and 0 <= nj < ny):
+                    continue
+                if free[ni, nj] < 0:
+                    free[ni, nj] = _clear_of(
+                        x0 + ni * _GRID, y0 + nj * _GRID, segments, circles, clear
+                    )  # fmt: skip
+                if free[ni, nj] == 1:
                     n = ni * ny + nj
                     if parent[n] < 0:
                         parent[n] = cell

@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.navigation.formation import REACH_MARGIN, TeamConfig, _via, slots_reachable
+from controllers.navigation.formation import (
+    OPEN_MARGIN,
+    REACH_MARGIN,
+    TeamConfig,
+    _clear_of,
+    _passable,
+    _via,
+    slots_reachable,
+)
+from formation_env.geometry import _crosses, _to_segment
 
 R = 0.3
 # a corridor 1.2 m wide along x (walls at y = ±0.6), closed at x = -5 and x = 5
@@ -88,3 +97,35 @@ def test_a_via_point_from_a_start_too_near_an_obstacle_is_the_next_cell_on_the_w
 def test_team_config_names_a_bad_field(field):
     with pytest.raises(ValueError, match=f"TeamConfig.{field} must be finite and > 0, got -1"):
         TeamConfig(**{field: -1.0})
+
+
+def _gap(ax, ay, bx, by, w):
+    """Distance between the segment a-b and the wall w (0 where they cross)."""
+    if _crosses(ax, ay, bx, by, *w):
+        return 0.0
+    return min(
+        _to_segment(w[0], w[1], ax, ay, bx, by), _to_segment(w[2], w[3], ax, ay, bx, by),
+        _to_segment(ax, ay, *w), _to_segment(bx, by, *w),
+    )  # fmt: skip
+
+
+def test_the_culled_clearance_and_straight_drive_tests_agree_with_the_full_ones():
+    """The team layer skips walls and circles whose bounding boxes are out of reach
+    before computing a distance; on random maps and queries that skipping changes no
+    answer (the full tests: every wall and circle, as the layer once computed them)."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(0, 10, (20, 2))
+        segments = np.concatenate([a, a + rng.uniform(-3, 3, (20, 2))], axis=1)
+        circles = np.concatenate([rng.uniform(0, 10, (8, 2)), rng.uniform(0.1, 0.8, (8, 1))], 1)
+        for x, y, bx, by, body in rng.uniform([0, 0, 0, 0, 0.05], [10, 10, 10, 10, 1.0], (50, 5)):
+            near = min(
+                [_to_segment(x, y, *w) for w in segments]
+                + [np.hypot(x - cx, y - cy) - cr for cx, cy, cr in circles]
+            )
+            assert _clear_of(x, y, segments, circles, body) == (near >= body)
+            clear = body + OPEN_MARGIN
+            full = all(_gap(x, y, bx, by, w) >= clear for w in segments) and all(
+                _to_segment(cx, cy, x, y, bx, by) >= cr + clear for cx, cy, cr in circles
+            )
+            assert _passable(x, y, bx, by, segments, circles, body) == full
