@@ -275,9 +275,9 @@ class FormationEnv(SimulatorViews, ParallelEnv):
       along the map's route when the formation does not fit (v0 raised); out-of-range
       config values, seeds, leader returns and actions raise naming them; the opt-in
       egocentric fields (``ego_obs``, off by default, appended after every other field;
-      the default layout is unchanged); a follower whose slot lies behind a wall or in
-      another room at the start is drawn about its feasible slot instead, in sight of
-      its leader and in its room (the default ``office`` team's fifth follower started
+      the default layout is unchanged); a follower is drawn only in sight of its leader and
+      in its room, about its feasible slot when its slot lies in free space behind a
+      wall or in another room (the default ``office`` team's fifth follower started
       in the room above on some seeds; the benchmark tasks' resets on their evaluation
       seeds are unchanged).
     * v0, as last released: besides the first release's dynamics and observations,

@@ -459,10 +459,12 @@ class Simulator:
         when follower k found no free place in ``spawn_max_tries`` draws.
 
         A follower is drawn about its slot, and only where it sees its leader (no wall
-        between them) in the leader's room when the map names rooms. A slot that lies
-        behind a wall or in another room is first moved to its feasible slot
-        (:func:`~formation_env.geometry.feasible_slots`): a follower never starts cut
-        off from its team.
+        between them) in the leader's room when the map names rooms: a follower never
+        starts cut off from its team. A slot in free space behind a wall or in another
+        room is first moved to its feasible slot
+        (:func:`~formation_env.geometry.feasible_slots`); one inside a wall, an
+        obstacle or out of bounds is not (the formation does not fit here, and the
+        start moves along the route).
         """
         cfg = self.config
         r = cfg.robot.radius
@@ -473,7 +475,9 @@ class Simulator:
             d, beta, _ = self.slots[k]
             ang = lead[2] + beta
             centre = lead[:2] + d * np.array([np.cos(ang), np.sin(ang)])
-            if not self._in_sight(lead[:2], centre):
+            if self._free(centre, pose[:0, :2], circles, r) and not self._in_sight(
+                lead[:2], centre
+            ):
                 moved, _ = feasible_slots(
                     lead[None, None, :2], centre[None, None], self.segments, circles[None],
                     self.world.bounds, r, rooms=self._rooms, separate=False,
