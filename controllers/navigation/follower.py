@@ -76,9 +76,9 @@ from controllers.navigation.perception import (
     KIND_CONTACT,
     KIND_NONE,
     PerceptionConfig,
+    mates_in_way,
     perceive,
     robot_echoes,
-    segment_distance_to,
     track_wall,
 )
 from controllers.navigation.planner import world_walls
@@ -563,34 +563,21 @@ class DESFollowerExpert:
             self.robot.a_max if cfg.stop_outlines else np.inf, self.dt,
         )  # fmt: skip
 
-    def _mate_in_way(self, own: NDArray) -> tuple[NDArray, NDArray]:
-        """The nearest team mate on the way to the reference within obstacle range.
+    def _mate_in_way(self, own: NDArray) -> NDArray:
+        """The nearest team mate closing in on the way to the reference within obstacle
+        range (index (B, N), -1 for none; :func:`mates_in_way`).
 
-        Returns ``(index (B, N), -1 for none, its distance (B, N))``.
+        Only a team mate coming closer: one driving ahead in the same lane is the
+        governor's business (it credits the mate's own braking distance).
         """
         ch, B, N = self.channel, self.B, self.N
-        none = np.full((B, N), -1, dtype=np.int64)
         if ch is None or N < 2:
-            return none, np.full((B, N), np.inf)
+            return np.full((B, N), -1, dtype=np.int64)
         r = self.robot.radius
-        mates = ch.pose[:, None, :, :2]  # (B, 1, N, 2)
-        p = own[..., None, :2]  # (B, N, 1, 2)
-        t = self.target[..., None, :]
-        rel = mates - p
-        dist = np.linalg.norm(rel, axis=-1)  # (B, N, N)
-        on_path = segment_distance_to(mates, p, t) < 2 * r + self.config.block_margin
-        ahead = np.sum(rel * (t - p), -1) > 0.0
-        close = dist - 2 * r < self.config.mate_gap
-        # only a team mate coming closer: one driving ahead in the same lane is the
-        # governor's business (it credits the mate's own braking distance)
-        heading = np.stack([np.cos(ch.pose[..., 2]), np.sin(ch.pose[..., 2])], -1)
-        vel = ch.vel[..., 0:1] * heading  # (B, N, 2)
-        closing = np.sum((vel[:, None] - vel[:, :, None]) * rel, -1) < -0.1 * dist
-        cand = on_path & ahead & close & closing & ~np.eye(N, dtype=bool)[None]
-        dist = np.where(cand, dist, np.inf)
-        j = np.argmin(dist, axis=-1)
-        best = np.take_along_axis(dist, j[..., None], -1)[..., 0]
-        return np.where(np.isfinite(best), j, none), best
+        return mates_in_way(
+            own, self.target, ch.pose, ch.vel, 2 * r + self.config.block_margin, 2 * r,
+            self.config.mate_gap,
+        )  # fmt: skip
 
     def _events(
         self, own: NDArray, ranges: NDArray, skip: NDArray, visible: NDArray, ps: Any,
@@ -651,7 +638,7 @@ class DESFollowerExpert:
         on_wall = (have_wall & (off < _ON_WALL)) | (in_o2 & (off_followed < _ON_WALL))
         held = (self.blocked_for >= cfg.block_after) & ~clear & ~mapped & (kind != KIND_NONE)
         held &= ~on_wall
-        mate, _ = self._mate_in_way(own)
+        mate = self._mate_in_way(own)
         use_mate = (mate >= 0) & ~held & ~mapped
         blocking = held | use_mate
         is_mate = self.ob_mate >= 0

@@ -52,6 +52,7 @@ __all__ = [
     "Wall",
     "fit_circle",
     "fit_line",
+    "mates_in_way",
     "perceive",
     "perceive_obstacle",
     "perceive_wall",
@@ -166,6 +167,74 @@ def segment_distance_to(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
     e = b - a
     u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-12), 0.0, 1.0)
     return np.linalg.norm(a + u[..., None] * e - c, axis=-1)
+
+
+def mates_in_way(
+    pose: NDArray, target: NDArray, mates: NDArray, mates_vel: NDArray, path_reach: float,
+    diameter: float, gap: float,
+) -> NDArray[np.int64]:  # fmt: skip
+    """The nearest team mate closing in on each follower's straight way to its target.
+
+    Mate j is in follower i's way when its centre lies within ``path_reach`` of the
+    segment from i to its target, ahead of i along it, less than ``gap`` beyond touching
+    (centre distance − ``diameter`` < ``gap``), and closing in: the relative velocity
+    (each robot's ``v`` along its heading) brings it nearer at more than a tenth of its
+    distance per second. One compiled pass over worlds × followers × mates.
+
+    Args:
+        pose: Followers' poses, shape (B, N, 3). target: Their targets, (B, N, 2).
+        mates: Team mates' broadcast poses, shape (B, N, 3) (mate j is follower j; its
+            own row gives follower i's heading), and ``mates_vel`` their (v, ω), (B, N, 2).
+        path_reach: Centre distance from the segment that counts as on the way [m].
+        diameter, gap: Two robots' radii and the gap that counts as close [m].
+
+    Returns:
+        The mate's index, shape (B, N), -1 for none; ties go to the lower index.
+    """
+    B, N = pose.shape[:2]
+    out = np.empty((B, N), dtype=np.int64)
+    _mates_in_way(
+        np.ascontiguousarray(pose, float), np.ascontiguousarray(target, float),
+        np.ascontiguousarray(mates, float), np.ascontiguousarray(mates_vel, float),
+        float(path_reach), float(diameter), float(gap), out,
+    )  # fmt: skip
+    return out
+
+
+@nb.njit(cache=True)
+def _mates_in_way(
+    pose: NDArray, target: NDArray, mates: NDArray, mates_vel: NDArray, path_reach: float,
+    diameter: float, gap: float, out: NDArray,
+) -> None:  # fmt: skip
+    """:func:`mates_in_way` of every follower, written into ``out`` (B, N)."""
+    B, N = pose.shape[0], pose.shape[1]
+    for b in range(B):
+        for i in range(N):
+            px, py = pose[b, i, 0], pose[b, i, 1]
+            ex, ey = target[b, i, 0] - px, target[b, i, 1] - py
+            ee = max(ex * ex + ey * ey, 1e-12)
+            vix = mates_vel[b, i, 0] * math.cos(mates[b, i, 2])
+            viy = mates_vel[b, i, 0] * math.sin(mates[b, i, 2])
+            best, pick = math.inf, -1
+            for j in range(N):
+                if j == i:
+                    continue
+                rx, ry = mates[b, j, 0] - px, mates[b, j, 1] - py
+                dist = math.sqrt(rx * rx + ry * ry)
+                along = rx * ex + ry * ey
+                u = min(max(along / ee, 0.0), 1.0)
+                qx, qy = px + u * ex - mates[b, j, 0], py + u * ey - mates[b, j, 1]
+                if not math.sqrt(qx * qx + qy * qy) < path_reach:
+                    continue
+                if not (along > 0.0 and dist - diameter < gap):
+                    continue
+                vjx = mates_vel[b, j, 0] * math.cos(mates[b, j, 2])
+                vjy = mates_vel[b, j, 0] * math.sin(mates[b, j, 2])
+                if not ((vjx - vix) * rx + (vjy - viy) * ry < -0.1 * dist):
+                    continue
+                if dist < best:
+                    best, pick = dist, j
+            out[b, i] = pick
 
 
 def sonar_hits(pose: ArrayLike, ranges: ArrayLike, max_range: float) -> tuple[NDArray, NDArray]:

@@ -11,6 +11,7 @@ from controllers.navigation.perception import (
     PerceptionConfig,
     Wall,
     fit_circle,
+    mates_in_way,
     perceive_obstacle,
     perceive_wall,
     robot_echoes,
@@ -172,3 +173,28 @@ def test_a_crossing_mate_counts_where_it_would_stop():
     # without a braking model there are no stopping outlines
     _, (_, _, valid, _) = robot_echoes(*args, 0.3, 0.25)
     assert not valid[0, 0, stop].any()
+
+
+def test_a_mate_is_in_the_way_only_ahead_on_the_path_close_and_closing():
+    """Follower 0 at the origin drives to (3, 0); mates 1-3 are tried one change at a
+    time from a mate 0.7 m ahead on the path coming toward it at 0.3 m/s."""
+    reach, diameter, gap = 0.64, 0.54, 0.35
+
+    def mate(x, y, heading, v, v0=0.0):
+        pose = np.array([[[0.0, 0.0, 0.0], [x, y, heading]]])
+        vel = np.array([[[v0, 0.0], [v, 0.0]]])
+        target = np.array([[[3.0, 0.0], [x, y]]])
+        return mates_in_way(pose, target, pose, vel, reach, diameter, gap)[0, 0]
+
+    assert mate(0.7, 0.0, np.pi, 0.3) == 1  # ahead, on the path, close, coming
+    assert mate(-0.6, 0.0, 0.0, 0.3) == -1  # behind (on the path: within reach of its start)
+    assert mate(0.7, 0.7, np.pi, 0.3) == -1  # off the path
+    assert mate(1.5, 0.0, np.pi, 0.3) == -1  # farther than the gap
+    assert mate(0.7, 0.0, 0.0, 0.3) == -1  # driving away
+    assert mate(0.7, 0.0, 0.0, 0.0, v0=0.3) == 1  # standing while follower 0 drives on
+    # the nearest of two in the way; on a tie, the lower index
+    pose = np.array([[[0.0, 0.0, 0.0], [0.8, 0.0, np.pi], [0.7, 0.05, np.pi], [0.7, 0.05, np.pi]]])
+    vel = np.zeros((1, 4, 2))
+    vel[0, 1:, 0] = 0.3
+    target = np.concatenate([[[[3.0, 0.0]]], pose[:, 1:, :2]], 1)
+    assert mates_in_way(pose, target, pose, vel, reach, diameter, gap)[0, 0] == 2
