@@ -12,8 +12,9 @@ import numba as nb
 
 __all__ = ["CONTROLLER_PARALLEL_MIN", "serial_and_parallel"]
 
-#: The controllers' compiled kernels (the DES experts' percepts, speed governor and
-#: team layer) run thread-parallel from this many robots on. Each takes well under a
+#: The controllers' compiled kernels (the DES experts' percepts and speed governor)
+#: run thread-parallel from this many robots on (the team layer, whose cost is per
+#: world and far higher, has its own threshold). Each takes well under a
 #: millisecond serial at a few hundred robots, less than a parallel launch can cost:
 #: it wakes the worker threads and waits for them at a barrier, which on a machine
 #: whose cores are busy (OpenMP's spinning workers competing with other processes)

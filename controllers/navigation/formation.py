@@ -64,7 +64,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_env.geometry import _OFFSETS, _crosses, _to_segment, feasible_slots, slot_position
-from formation_env.jit import CONTROLLER_PARALLEL_MIN, serial_and_parallel
+from formation_env.jit import serial_and_parallel
 
 __all__ = [
     "MODE_QUEUED",
@@ -105,6 +105,12 @@ _LANE_WIDEN = 5
 #: A reference that found no lane it can enter for this long is cut off from the team
 #: (its follower in another room, behind a wall) and is led round the walls [s].
 _CUT_OFF = 2.0
+#: The team layer runs thread-parallel over worlds from this many on. A world costs it
+#: 0.05–0.5 ms (lanes through doors, searches round walls; measured on the office
+#: driven by the DES expert), far above a robot's share in the other controller
+#: kernels (:data:`formation_env.jit.CONTROLLER_PARALLEL_MIN` robots): a launch pays from a few
+#: worlds on (B = 128: 1.3–1.5x the env-steps/s on an idle 2-core machine).
+_TEAM_PARALLEL_MIN = 16
 #: A way is open where a disc this much wider than a robot's body passes [m].
 OPEN_MARGIN = 0.05
 #: A follower's way to its slot at the goal counts as comfortably open where a disc
@@ -902,7 +908,7 @@ def team_references(
         np.broadcast_to(base[:, None, :2], nominal.shape), nominal, segments, circles,
         None, radius, rooms=rooms, doors=doors,
     )  # fmt: skip
-    kernel = _team_parallel if B * len(slots) >= CONTROLLER_PARALLEL_MIN else _team_serial
+    kernel = _team_parallel if B >= _TEAM_PARALLEL_MIN else _team_serial
     kernel(
         np.ascontiguousarray(leader, float),
         np.ascontiguousarray(slots, float),
