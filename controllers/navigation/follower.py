@@ -154,8 +154,9 @@ class FollowerConfig:
         mate_gap: A team mate coming closer than this gap on the way to the reference
             is an obstacle (β1); one farther off, or not closing in, is left to the
             governor [m].
-        yield_after: Held back this long next to a team mate of lower index, a
-            follower backs off (jams between team mates resolve by rank) [s].
+        yield_after: Held back this long next to a team mate of lower index, or
+            within a metre in front of its leader and facing it, a follower backs off
+            (jams between team mates resolve by rank; the leader has way over all) [s].
         yield_time: ... for this long, reversing slowly [s].
         recovery_speed: Speed of the leader-lost search (O1F1) [m/s].
         track_gain: Gain of the tracking of the team channel's reference point in
@@ -405,7 +406,9 @@ class DESFollowerExpert:
         # held back to a crawl: a follower slowed behind a mate that drives on is not
         stuck = (np.abs(wanted) > 0.05) & (np.abs(v) < np.minimum(0.5 * np.abs(wanted), _CRAWL))
         self.stuck_for = np.where(stuck, self.stuck_for + self.dt, 0.0)
-        v, w = self._yield(own, v, w)
+        v, w = self._yield(
+            own, v, w, ps.leader_pose, self.unseen < self.config.perception.lost_after
+        )
         back = self.backing > 0.0
         if back.any():  # backing off for a mate is governed too (by the echoes behind)
             v = np.where(back, self.memory.govern(v, w, own, self.governor, **governed), v)
@@ -916,16 +919,28 @@ class DESFollowerExpert:
         carrot = centre + radius[:, None] * np.stack([np.cos(phi), np.sin(phi)], -1)
         return point_control(pose, carrot, np.zeros(2), 0.9, o, self.robot.v_max)
 
-    def _yield(self, own: NDArray, v: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
-        """Break a jam between team mates: the later one backs off for ``yield_time``.
+    def _yield(
+        self, own: NDArray, v: NDArray, w: NDArray, leader: NDArray, known: NDArray
+    ) -> tuple[NDArray, NDArray]:
+        """Break a jam between team mates, or with the leader: the follower backs off for
+        ``yield_time``.
 
         Within a metre of each other, the one of higher index gives way: it reverses
         slowly, straight, when it has been held back for ``yield_after`` itself, or when
         the other one has (it may be parked on its slot in the other's way). One whose
         way back is shut (it has backed off ``yield_after`` without moving) hands the
-        turn to the other.
+        turn to the other. A follower held back for ``yield_after`` within a metre in
+        front of its leader (``leader`` (B, N, 3), where ``known``), facing it, gives
+        way to it likewise: the two stood nose to nose for good, each braked for the
+        other (beyond the thesis).
         """
         cfg, ch, N = self.config, self.channel, self.N
+        rel = own[..., :2] - leader[..., :2]
+        ahead = np.sum(rel * np.stack([np.cos(leader[..., 2]), np.sin(leader[..., 2])], -1), -1)
+        facing = -np.sum(rel * np.stack([np.cos(own[..., 2]), np.sin(own[..., 2])], -1), -1)
+        in_way = known & (np.linalg.norm(rel, axis=-1) < 1.0) & (ahead > 0.0) & (facing > 0.0)
+        jam_leader = in_way & (self.stuck_for >= cfg.yield_after)
+        jam_leader &= self.back_blocked < cfg.yield_after
         if ch is not None and N > 1:
             d = np.linalg.norm(own[:, :, None, :2] - ch.pose[:, None, :, :2], axis=-1)
             earlier = np.tril(np.ones((N, N), bool), k=-1)[None]  # mates j < k
@@ -937,7 +952,10 @@ class DESFollowerExpert:
             cannot = self.back_blocked >= cfg.yield_after
             later = close & ~earlier & ~np.eye(N, dtype=bool)[None]  # mates j > k
             jam = (jam & ~cannot) | np.any(later & cannot[:, None, :], axis=-1)
-            self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
+        else:
+            jam = np.zeros_like(jam_leader)
+        jam |= jam_leader
+        self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
         back = self.backing > 0.0
         v = np.where(back, -0.15, v)
         w = np.where(back, 0.0, w)

@@ -256,6 +256,21 @@ def test_a_follower_cut_off_in_the_next_room_rejoins_and_the_team_arrives(monkey
     assert left and arrived, env.sim.slot_error[0]
 
 
+def test_a_follower_nose_to_nose_with_its_leader_gives_way():
+    """``obstacles`` seed 7: at about 57 s the third follower stands in front of its
+    leader in the furniture, facing it (its reference lies behind the leader). Each
+    braked for the other and neither went round (followers skip the leader's echoes as
+    obstacles, the leader its followers'), so they stood nose to nose and touched 39
+    times in the episode; the follower now backs off for its leader as for a team mate
+    of lower index."""
+    env = FormationVectorEnv(1, scenario="obstacles", leader="des")
+    obs, _ = env.reset(seed=7)
+    ex = expert_policy("des", env)
+    for _ in range(700):  # 70 s; bounded
+        obs, *_ = env.step(ex.act_batch(obs))
+    assert not env.sim.collisions.any(), env.sim.collisions
+
+
 def test_the_last_follower_settles_soon_after_the_leader_arrives():
     """Triangle, office seed 0: the followers come through the goal door one behind the
     other, each reference queued behind the mate in its way instead of waiting where it
