@@ -164,13 +164,34 @@ def test_a_follower_that_cannot_back_off_hands_the_turn_to_its_mate():
     ex.stuck_for[:] = 0.0
     ex.stuck_for[0, 0] = cfg.yield_after  # follower_0 held back by follower_2
     ex.backing[:] = 0.0
-    v1, _ = ex._yield(own, v, w)
+    far = (np.full((1, 4, 3), 1e3), np.zeros((1, 4), bool))  # no leader about
+    v1, _ = ex._yield(own, v, w, *far)
     assert v1[0, 2] < 0.0 and v1[0, 0] > 0.0  # the later one reverses
     ex.back_blocked[0, 2] = cfg.yield_after  # ... but its way back is shut
     ex.stuck_for[0, 0] = cfg.yield_after
-    v2, _ = ex._yield(own, v, w)
+    v2, _ = ex._yield(own, v, w, *far)
     assert v2[0, 0] < 0.0, v2  # now follower_0 gives way
     assert v2[0, 1] == 0.3 and v2[0, 3] == 0.3  # the ones far off drive on
+
+
+def test_a_follower_gives_way_to_its_leader_only_nose_to_nose():
+    """Held back for ``yield_after``: follower_0 0.7 m in front of its leader, facing it,
+    reverses; follower_1 as near but behind the leader, follower_2 in front but facing
+    away, and follower_3 in front but with its leader unknown, drive on."""
+    env = FormationVectorEnv(1, scenario="office", leader="des", formation="line", n_followers=4)
+    obs, _ = env.reset(seed=0)
+    ex = expert_policy("des", env)
+    ex.act_batch(obs)
+    # each follower with its own view of the leader, 10 m apart (no mates about)
+    base = np.array([[[10.0 * k, 8.0, 0.0] for k in range(4)]])
+    leader = base.copy()  # facing +x
+    own = base + np.array([[[0.7, 0.0, np.pi], [-0.7, 0, 0], [0.7, 0.3, 0], [0.7, 0.0, np.pi]]])
+    ex.channel.pose[:] = own
+    ex.stuck_for[:] = ex.config.yield_after
+    ex.backing[:], ex.back_blocked[:] = 0.0, 0.0
+    known = np.array([[True, True, True, False]])
+    v, _ = ex._yield(own, np.full((1, 4), 0.3), np.zeros((1, 4)), leader, known)
+    assert v[0, 0] < 0.0 and np.all(v[0, 1:] == 0.3), v
 
 
 def test_a_column_keeps_its_slots_behind_the_measured_leader_down_the_corridor():
