@@ -68,6 +68,7 @@ from controllers.navigation.planner import PlannerConfig, VoronoiPlanner, world_
 from controllers.navigation.safety import EchoMemory, Governor, check_memory_steps
 from formation_env.geometry import feasible_slots, segment_distance, slot_position
 from formation_env.kinematics import scale_velocity, wrap_angle
+from formation_env.robot import P3AT_SONARS
 
 __all__ = ["LEADER_STATES", "DESLeader", "LeaderConfig", "make_des_leader"]
 
@@ -79,8 +80,13 @@ _EPISODE_STATE = (
     "_patrol_goal",
 )  # fmt: skip
 
-#: The rear sonars facing straight back (±170°) of the P3AT ring.
-_REAR = np.array([11, 12])
+#: The P3AT ring's sonar axes in the robot frame [rad].
+_MOUNT_ANGLES = np.asarray(P3AT_SONARS)[:, 2]
+#: A plan that leaves more than this off the leader's first heading is a sharp start:
+#: its trail starts behind the way it will go [rad]; the way is taken to the first
+#: waypoint farther than ``_START_REACH`` [m].
+_SHARP_START = np.pi / 4
+_START_REACH = 0.5
 
 #: Leader DES states, in code order (:attr:`SupervisedDES.state` values index this).
 LEADER_STATES = ("O1G1", "O1G2", "O2G1", "O2G2", "O3G1", "O3G2")
@@ -321,14 +327,42 @@ class DESLeader:
 
     def _plan_pending(self, pose: NDArray, ranges: NDArray) -> None:
         first = np.flatnonzero(self.need_plan)
-        if len(first):  # the trail starts straight back, short of what the rear sonars see
-            behind = ranges[first][:, _REAR].min(axis=1) - self.robot.radius
-            self.trail.seed(first, pose[first], np.clip(behind, 0.0, 6.0))
         for b in first:  # at episode start only
             start = pose[b, :2].copy()
             self.home[b] = start
             self._plan(int(b), start, self._goal_of(int(b), start))
+        if len(first):
+            self.trail.seed(first, *self._trail_start(pose[first], ranges[first], first))
         self.need_plan[:] = False
+
+    def _trail_start(
+        self, pose: NDArray, ranges: NDArray, worlds: NDArray
+    ) -> tuple[NDArray, NDArray]:
+        """Where a new episode's trail lies: straight back from the leader, short of
+        what the sonars facing that way see; ``(poses (k, 3), lengths (k,))``.
+
+        Straight back along its heading, unless its plan leaves more than
+        ``_SHARP_START`` off that heading: then straight back along the way it will
+        go, so that the rear slots are laid behind the team's way and not, once the
+        leader has turned, ahead of it (beyond the thesis, whose leader starts along
+        its path).
+        """
+        rows = np.arange(len(worlds))
+        wps, n = self.waypoints[worlds], self.n_waypoints[worlds]
+        far = np.linalg.norm(wps - pose[:, None, :2], axis=-1) > _START_REACH
+        far &= np.arange(wps.shape[1])[None] < n[:, None]
+        k = np.where(far.any(axis=1), np.argmax(far, axis=1), n - 1)
+        d = wps[rows, k] - pose[:, :2]
+        way = np.arctan2(d[:, 1], d[:, 0])
+        sharp = np.abs(wrap_angle(way - pose[:, 2])) > _SHARP_START
+        start = pose.copy()
+        start[:, 2] = np.where(sharp, way, pose[:, 2])
+        # the two sonars nearest straight back of that heading, in the robot's frame
+        back = wrap_angle(start[:, 2] + np.pi - pose[:, 2])
+        off = np.abs(wrap_angle(_MOUNT_ANGLES[None] - back[:, None]))
+        pair = np.argsort(off, axis=1, kind="stable")[:, :2]
+        behind = np.take_along_axis(ranges, pair, axis=1).min(axis=1) - self.robot.radius
+        return start, np.clip(behind, 0.0, 6.0)
 
     # ------------------------------------------------------------------ step
     def __call__(self, obs: NDArray, t: NDArray) -> tuple[NDArray, NDArray]:

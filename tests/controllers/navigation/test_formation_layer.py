@@ -129,3 +129,29 @@ def test_the_culled_clearance_and_straight_drive_tests_agree_with_the_full_ones(
                 _to_segment(cx, cy, x, y, bx, by) >= cr + clear for cx, cy, cr in circles
             )
             assert _passable(x, y, bx, by, segments, circles, body) == full
+
+
+@pytest.mark.parametrize(("scenario", "seed", "sharp"), [("obstacles", 7, True), ("office", 0, False)])
+def test_a_sharp_start_lays_the_trail_behind_the_way_the_leader_will_go(scenario, seed, sharp):
+    """``obstacles`` starts the leader facing east with its plan going north: its trail
+    (along which the rear slots are laid) starts straight back along the plan's way, not
+    along the heading, where after the turn the rear-left slot lay ahead of the leader
+    and its follower was pushed before it (seeds 7, 8). The office starts along its
+    route: the trail starts straight back along the heading, as before."""
+    from controllers import expert_policy
+    from formation_env.vector import FormationVectorEnv
+
+    env = FormationVectorEnv(1, scenario=scenario, leader="des")
+    obs, _ = env.reset(seed=seed)
+    env.step(expert_policy("des", env).act_batch(obs))  # the leader plans at its first step
+    lead, trail = env.scripted_leader, env.scripted_leader.trail
+    start = lead.home[0]
+    wps = lead.waypoints[0, : lead.n_waypoints[0]]
+    way = next(w for w in wps if np.linalg.norm(w - start) > 0.5) - start
+    pts = trail.points[0, 1 : trail.count[0] - 1]  # the seeded line (index 0 may be new)
+    back = pts.mean(axis=0) - start
+    heading = env.sim.pose[0, 0, 2]  # barely turned after one step
+    behind_way = np.dot(back, way) / (np.linalg.norm(back) * np.linalg.norm(way))
+    behind_heading = np.dot(back, [np.cos(heading), np.sin(heading)]) / np.linalg.norm(back)
+    assert behind_way < -0.99 if sharp else behind_heading < -0.99
+    assert (abs(np.arctan2(way[1], way[0]) - heading) > np.pi / 4) == sharp

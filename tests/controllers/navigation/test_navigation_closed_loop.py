@@ -174,6 +174,23 @@ def test_a_follower_that_cannot_back_off_hands_the_turn_to_its_mate():
     assert v2[0, 1] == 0.3 and v2[0, 3] == 0.3  # the ones far off drive on
 
 
+def test_the_team_arrives_after_a_sharp_start_in_the_furniture():
+    """``obstacles`` seed 7: the leader starts facing east, its plan goes north. With its
+    trail laid along the first heading the rear-left follower ended up in front of the
+    leader and backed off before it for good (the team never arrived); with the trail
+    laid behind the plan's way the team arrives."""
+    env = FormationVectorEnv(1, scenario="obstacles", leader="des")
+    obs, _ = env.reset(seed=7)
+    ex = expert_policy("des", env)
+    arrived = False
+    for _ in range(1500):  # bounded: the episode ends at team arrival
+        obs, _, terminated, truncated, infos = env.step(ex.act_batch(obs))
+        if terminated[0].any() or truncated[0].any():
+            arrived = bool(infos["team_arrived"][0])
+            break
+    assert arrived and not env.sim.collisions.any()
+
+
 def test_a_follower_gives_way_to_its_leader_only_nose_to_nose():
     """Held back for ``yield_after``: follower_0 0.7 m in front of its leader, facing it,
     reverses; follower_1 as near but behind the leader, follower_2 in front but facing
@@ -277,13 +294,15 @@ def test_a_follower_cut_off_in_the_next_room_rejoins_and_the_team_arrives(monkey
     assert left and arrived, env.sim.slot_error[0]
 
 
-def test_a_follower_nose_to_nose_with_its_leader_gives_way():
-    """``obstacles`` seed 7: at about 57 s the third follower stands in front of its
-    leader in the furniture, facing it (its reference lies behind the leader). Each
-    braked for the other and neither went round (followers skip the leader's echoes as
-    obstacles, the leader its followers'), so they stood nose to nose and touched 39
-    times in the episode; the follower now backs off for its leader as for a team mate
-    of lower index."""
+def test_a_follower_nose_to_nose_with_its_leader_gives_way(monkeypatch):
+    """``obstacles`` seed 7 with the trail laid along the leader's first heading (the
+    sharp-start rule off, as it was): at about 57 s the third follower stands in front
+    of its leader in the furniture, facing it (its reference lies behind the leader).
+    Each braked for the other and neither went round (followers skip the leader's
+    echoes as obstacles, the leader its followers'), so they stood nose to nose and
+    touched 39 times in the episode; the follower now backs off for its leader as for a
+    team mate of lower index."""
+    monkeypatch.setattr("controllers.navigation.leader._SHARP_START", 10.0)
     env = FormationVectorEnv(1, scenario="obstacles", leader="des")
     obs, _ = env.reset(seed=7)
     ex = expert_policy("des", env)
