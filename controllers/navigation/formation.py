@@ -240,8 +240,9 @@ class TeamChannel:
 class Trail:
     """Each world's leader trail: its measured positions, ``spacing`` apart (a ring buffer).
 
-    A new episode's trail starts as the straight line behind the leader's first pose
-    (``seed``), so that the formation starts rigid.
+    A new episode's trail starts as a straight line (``seed``) behind the leader's first
+    pose, so that the formation starts rigid; at a sharp start (its plan leaves far off
+    its first heading) the DES leader seeds it behind the way it will go instead.
 
     Args:
         num_worlds: B.
