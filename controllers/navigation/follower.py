@@ -939,22 +939,18 @@ class DESFollowerExpert:
         ahead = np.sum(rel * np.stack([np.cos(leader[..., 2]), np.sin(leader[..., 2])], -1), -1)
         facing = -np.sum(rel * np.stack([np.cos(own[..., 2]), np.sin(own[..., 2])], -1), -1)
         in_way = known & (np.linalg.norm(rel, axis=-1) < 1.0) & (ahead > 0.0) & (facing > 0.0)
-        jam_leader = in_way & (self.stuck_for >= cfg.yield_after)
-        jam_leader &= self.back_blocked < cfg.yield_after
+        jam = in_way & (self.stuck_for >= cfg.yield_after) & (self.back_blocked < cfg.yield_after)
         if ch is not None and N > 1:
             d = np.linalg.norm(own[:, :, None, :2] - ch.pose[:, None, :, :2], axis=-1)
             earlier = np.tril(np.ones((N, N), bool), k=-1)[None]  # mates j < k
             close = d < 1.0
             near = close & earlier
             stuck = self.stuck_for >= cfg.yield_after
-            jam = (stuck & np.any(near, axis=-1)) | np.any(near & stuck[:, None, :], axis=-1)
+            mates = (stuck & np.any(near, axis=-1)) | np.any(near & stuck[:, None, :], axis=-1)
             # one that cannot back off (its way back is shut) hands the turn to the other
             cannot = self.back_blocked >= cfg.yield_after
             later = close & ~earlier & ~np.eye(N, dtype=bool)[None]  # mates j > k
-            jam = (jam & ~cannot) | np.any(later & cannot[:, None, :], axis=-1)
-        else:
-            jam = np.zeros_like(jam_leader)
-        jam |= jam_leader
+            jam |= (mates & ~cannot) | np.any(later & cannot[:, None, :], axis=-1)
         self.backing = np.where(jam, cfg.yield_time, np.maximum(self.backing - self.dt, 0.0))
         back = self.backing > 0.0
         v = np.where(back, -0.15, v)

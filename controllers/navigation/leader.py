@@ -354,7 +354,8 @@ class DESLeader:
         k = np.where(far.any(axis=1), np.argmax(far, axis=1), n - 1)
         d = wps[rows, k] - pose[:, :2]
         way = np.arctan2(d[:, 1], d[:, 0])
-        sharp = np.abs(wrap_angle(way - pose[:, 2])) > _SHARP_START
+        # (a goal nearer than _START_REACH gives no way to go: never a sharp start)
+        sharp = far.any(axis=1) & (np.abs(wrap_angle(way - pose[:, 2])) > _SHARP_START)
         start = pose.copy()
         start[:, 2] = np.where(sharp, way, pose[:, 2])
         # the two sonars nearest straight back of that heading, in the robot's frame
